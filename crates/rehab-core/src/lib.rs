@@ -1,0 +1,24 @@
+//! `rehab-core`: the sampled force and position controllers of robot-assisted upper-limb
+//! rehabilitation, and the exact stability analysis of the loops they close.
+//!
+//! The crate is split along what a real-time loop may touch:
+//! - the controllers and robot dynamics are allocation-free and build `#![no_std]`
+//!   (`cargo build -p rehab-core --no-default-features`);
+//! - [`analysis`] (feature `std`, on by default) builds exact discrete maps of sampled loops,
+//!   their multipliers, stability charts and (feature `robust`) Lyapunov certificates.
+//!
+//! Sources are cited on every item, e.g. "Kovács & Stépán eq. (17)"; see
+//! `shared/reference/README.md` of the project for what each seed contributes.
+#![cfg_attr(not(feature = "std"), no_std)]
+#![allow(confusable_idents, mixed_script_confusables)]
+
+#[cfg(feature = "std")]
+pub mod analysis;
+
+/// Errors of `rehab-core`.
+pub mod error;
+
+pub use error::RehabError;
+
+#[cfg(feature = "robust")]
+extern crate openblas_src as _;
