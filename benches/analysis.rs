@@ -1,1 +1,57 @@
-fn main() {}
+//! Benchmarks of the stability analysis (issue: workspace and stability analysis).
+//! Run: `cargo bench --bench analysis`.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+#![allow(missing_docs)]
+
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use rehab::core::analysis::chart::{Axis, Method, Param, TeachingInChart};
+use rehab::core::analysis::plants::{human_machine_chain, ChainParams};
+use rehab::core::analysis::sampled::{ControlLaw, SampledLoop};
+use rehab::core::analysis::TeachingIn;
+
+fn spec() -> TeachingInChart {
+    TeachingInChart {
+        base: TeachingIn::case_study(false),
+        kp_s_per_kg: 0.01,
+        delay_samples: 1,
+        ms_kg: 0.0,
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    let ti = TeachingIn::case_study(false);
+    c.bench_function("multipliers/closed_form_one_point", |b| {
+        b.iter(|| black_box(&ti).multipliers(black_box(0.01)));
+    });
+    c.bench_function("multipliers/map_eigenvalues_one_point", |b| {
+        b.iter(|| black_box(&ti).map_eigenvalues(black_box(0.01)));
+    });
+    let x = Axis::new(Param::Gamma, 0.01, 2.5, 1000).unwrap();
+    let y = Axis::new(Param::P, -2.5, 3.0, 1000).unwrap();
+    let mut g = c.benchmark_group("chart_1000x1000");
+    g.sample_size(10);
+    g.bench_function("closed_form", |b| {
+        b.iter(|| spec().compute(x, y, Method::ClosedForm).unwrap());
+    });
+    g.bench_function("map_eigenvalues_rayon", |b| {
+        b.iter(|| spec().compute(x, y, Method::MapEigenvalues).unwrap());
+    });
+    g.finish();
+    let p = ChainParams::default();
+    c.bench_function("general_map/3dof_chain_build", |b| {
+        b.iter(|| {
+            SampledLoop::new(
+                human_machine_chain(black_box(&p)).unwrap(),
+                &ControlLaw::KovacsStepan { kp_s_per_kg: 0.01 },
+                0.03,
+                1,
+            )
+            .unwrap()
+            .map()
+            .unwrap()
+        });
+    });
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

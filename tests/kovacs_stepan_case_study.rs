@@ -1,6 +1,7 @@
 //! Every number of the Kovács & Stépán case study (eqs. (37)–(41)), the deadbeat point
 //! (eq. (36)) and the NS frequency band (§5.2), with stated tolerances. The paper prints
 //! rounded values; each tolerance is half a unit of its last printed digit unless noted.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use rehab::core::analysis::sim::{
     mean_after, measure_period, simulate_teaching_in, steady_force_error_ratio_exact,
@@ -40,7 +41,10 @@ fn critical_gain_0_024() {
     let fold_kp = cs().kp_from_p(teaching_in::boundary_p(0.6)[2]);
     assert!(fold_kp < 0.0);
     assert!(cs().is_stable(0.999 * fold_kp) && !cs().is_stable(1.001 * fold_kp));
-    assert_eq!(cs().bifurcation(1.001 * fold_kp).unwrap().kind, Bifurcation::Fold);
+    assert_eq!(
+        cs().bifurcation(1.001 * fold_kp).unwrap().kind,
+        Bifurcation::Fold
+    );
 }
 
 #[test]
@@ -73,7 +77,10 @@ fn ns_band_is_one_sixth_to_one_half_of_sampling_rate() {
         let g = f64::from(k) / 2000.0 * 2.0 * core::f64::consts::FRAC_PI_3 * 0.9999;
         let w = teaching_in::ns_omega(g).unwrap();
         let f_over_fs = w / (2.0 * core::f64::consts::PI);
-        assert!(f_over_fs > 1.0 / 6.0 - 1e-12 && f_over_fs < 0.5 + 1e-12, "{g} {f_over_fs}");
+        assert!(
+            f_over_fs > 1.0 / 6.0 - 1e-12 && f_over_fs < 0.5 + 1e-12,
+            "{g} {f_over_fs}"
+        );
     }
     // and the ends are reached in the limits
     let lo = teaching_in::ns_omega(1e-6).unwrap() / (2.0 * core::f64::consts::PI);
@@ -89,7 +96,10 @@ fn ns_multipliers_on_unit_circle_at_boundary() {
     let mu = cs().multipliers(kc);
     assert!((mu[1].norm() - 1.0).abs() < 1e-12);
     assert!((mu[1].im.abs().atan2(mu[1].re) - cs().ns_omega().unwrap()).abs() < 1e-12);
-    assert_eq!(cs().bifurcation(kc).unwrap().kind, Bifurcation::NeimarkSacker);
+    assert_eq!(
+        cs().bifurcation(kc).unwrap().kind,
+        Bifurcation::NeimarkSacker
+    );
 }
 
 #[test]
@@ -111,7 +121,10 @@ fn deadbeat_point() {
             }
         }
     }
-    assert!((best.1 - g).abs() < 0.01 && (best.2 - p).abs() < 0.01, "{best:?}");
+    assert!(
+        (best.1 - g).abs() < 0.01 && (best.2 - p).abs() < 0.01,
+        "{best:?}"
+    );
 }
 
 #[test]
@@ -130,8 +143,7 @@ fn simulation_force_error_tends_to_minus_3_n() {
     assert!((mean + 3.0).abs() < 0.015 * 3.0, "{mean}");
     // and back to zero when the force is removed
     let (t, fe) =
-        simulate_teaching_in(&cs(), 0.01, &|t| if t < 3.0 { 5.0 } else { 0.0 }, 8.0, 10)
-            .unwrap();
+        simulate_teaching_in(&cs(), 0.01, &|t| if t < 3.0 { 5.0 } else { 0.0 }, 8.0, 10).unwrap();
     let m = mean_after(&t, &fe, 7.0).unwrap();
     assert!(m.abs() < 1e-3, "{m}");
 }
@@ -145,7 +157,10 @@ fn simulation_self_excited_period_0_152_s() {
     let period = measure_period(&t, &fe, 5.0).unwrap();
     assert!((period - 0.152).abs() < 5e-4, "{period}");
     let predicted = 1.0 / cs().ns_frequency_hz().unwrap();
-    assert!((period - predicted).abs() / predicted < 2e-3, "{period} vs {predicted}");
+    assert!(
+        (period - predicted).abs() / predicted < 2e-3,
+        "{period} vs {predicted}"
+    );
     // and the oscillation grows (unstable), where just below it decays
     let amp = |v: &[f64]| v.iter().fold(0.0f64, |a, x| a.max((x + 3.0 * 0.0).abs()));
     let n = fe.len();

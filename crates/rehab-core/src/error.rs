@@ -76,7 +76,11 @@ pub fn non_negative(field: &'static str, value: f64) -> Result<f64, RehabError> 
     if value.is_finite() && value >= 0.0 {
         Ok(value)
     } else {
-        Err(RehabError::out_of_range(field, value, "a finite value >= 0"))
+        Err(RehabError::out_of_range(
+            field,
+            value,
+            "a finite value >= 0",
+        ))
     }
 }
 

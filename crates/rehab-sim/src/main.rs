@@ -1,1 +1,221 @@
-fn main() {}
+//! The headless `rehab-sim` binary: analysis, charts (and, with the simulation, sessions).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use rehab_core::analysis::chart::{Axis, Method, Param, TeachingInChart};
+use rehab_core::analysis::TeachingIn;
+use rehab_sim::{plot, report};
+
+/// Digital force control for robot-assisted rehabilitation: analysis and simulation.
+#[derive(Parser, Debug)]
+#[command(name = "rehab-sim", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand, Debug)]
+enum Cmd {
+    /// Stability analysis of a sampled force loop.
+    Analyze {
+        #[command(subcommand)]
+        what: AnalyzeWhat,
+    },
+    /// Stability chart over two parameters: CSV and PNG.
+    Chart {
+        #[command(subcommand)]
+        what: ChartWhat,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum AnalyzeWhat {
+    /// The teaching-in loop of Kovács & Stépán (2002).
+    TeachingIn(DeviceArgs),
+}
+
+#[derive(Subcommand, Debug)]
+enum ChartWhat {
+    /// Chart of the teaching-in loop (Kovács & Stépán Fig. 7).
+    TeachingIn(ChartArgs),
+}
+
+#[derive(Args, Debug)]
+struct DeviceArgs {
+    /// Handle mass m2 [kg].
+    #[arg(long, value_name = "KG", allow_negative_numbers = true)]
+    m2: f64,
+    /// Relaxer stiffness s2 [N/m].
+    #[arg(long, value_name = "N_PER_M", allow_negative_numbers = true)]
+    s2: f64,
+    /// Sampling time τ [s].
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    tau: f64,
+    /// F/T-sensor stiffness s1 [N/m] (default: rigid sensor).
+    #[arg(long, value_name = "N_PER_M", allow_negative_numbers = true)]
+    s1: Option<f64>,
+    /// Force gain kp [s/kg].
+    #[arg(long, value_name = "S_PER_KG", allow_negative_numbers = true)]
+    kp: Option<f64>,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Copy, Clone, Debug, ValueEnum)]
+enum MethodArg {
+    /// Closed form of eqs. (23)–(28) (d = 1).
+    ClosedForm,
+    /// Eigenvalues of the 3×3 map of eq. (17) (d = 1).
+    Eigen,
+    /// Eigenvalues of the general exact map (any delay, sensor node mass).
+    General,
+}
+
+#[derive(Args, Debug)]
+#[allow(clippy::struct_excessive_bools)]
+struct ChartArgs {
+    /// γ axis MIN:MAX:N.
+    #[arg(long, value_name = "MIN:MAX:N", allow_hyphen_values = true)]
+    gamma: Option<String>,
+    /// p axis MIN:MAX:N.
+    #[arg(long, value_name = "MIN:MAX:N", allow_hyphen_values = true)]
+    p: Option<String>,
+    /// τ axis [s] MIN:MAX:N.
+    #[arg(long, value_name = "MIN:MAX:N")]
+    tau: Option<String>,
+    /// kp axis [s/kg] MIN:MAX:N.
+    #[arg(long, value_name = "MIN:MAX:N", allow_hyphen_values = true)]
+    kp: Option<String>,
+    /// s2 axis [N/m] MIN:MAX:N.
+    #[arg(long, value_name = "MIN:MAX:N")]
+    s2: Option<String>,
+    /// m2 axis [kg] MIN:MAX:N.
+    #[arg(long, value_name = "MIN:MAX:N")]
+    m2: Option<String>,
+    /// Delay axis [samples] MIN:MAX:N (general method).
+    #[arg(long, value_name = "MIN:MAX:N")]
+    delay: Option<String>,
+    /// Fixed m2 [kg] when not an axis.
+    #[arg(long, default_value_t = 3.0)]
+    m2_kg: f64,
+    /// Fixed s2 [N/m] when not an axis.
+    #[arg(long, default_value_t = 1200.0)]
+    s2_n_per_m: f64,
+    /// Fixed τ [s] when not an axis.
+    #[arg(long, default_value_t = 0.03)]
+    tau_s: f64,
+    /// Fixed kp [s/kg] when not an axis.
+    #[arg(long, default_value_t = 0.01)]
+    kp_s_per_kg: f64,
+    /// Fixed delay [samples] when not an axis.
+    #[arg(long, default_value_t = 1)]
+    delay_samples: usize,
+    /// F/T-sensor stiffness s1 [N/m] (default: rigid).
+    #[arg(long)]
+    s1: Option<f64>,
+    /// Node mass between sensor and relaxer [kg] (general method only).
+    #[arg(long, default_value_t = 0.0)]
+    ms_kg: f64,
+    /// How each cell is computed (default: closed form where it applies).
+    #[arg(long, value_enum)]
+    method: Option<MethodArg>,
+    /// Output directory for chart.csv and chart.png.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+}
+
+fn analyze(a: &DeviceArgs) -> Result<()> {
+    let ti = TeachingIn::new(a.m2, a.s2, a.tau, a.s1)?;
+    if let Some(kp) = a.kp {
+        TeachingIn::check_gain(kp)?;
+    }
+    if a.json {
+        println!("{}", report::teaching_in_json(&ti, a.kp));
+    } else {
+        print!("{}", report::teaching_in_text(&ti, a.kp));
+    }
+    Ok(())
+}
+
+fn chart(a: &ChartArgs) -> Result<()> {
+    let base = TeachingIn::new(a.m2_kg, a.s2_n_per_m, a.tau_s, a.s1)?;
+    TeachingIn::check_gain(a.kp_s_per_kg)?;
+    let mut axes = Vec::new();
+    for (param, text) in [
+        (Param::Gamma, &a.gamma),
+        (Param::P, &a.p),
+        (Param::TauS, &a.tau),
+        (Param::KpSPerKg, &a.kp),
+        (Param::S2NPerM, &a.s2),
+        (Param::M2Kg, &a.m2),
+        (Param::Delay, &a.delay),
+    ] {
+        if let Some(t) = text {
+            axes.push(Axis::parse(param, t)?);
+        }
+    }
+    if axes.len() != 2 {
+        bail!(
+            "a chart needs exactly two axes (e.g. --gamma 0:2.2:400 --p -2:3:400), got {}",
+            axes.len()
+        );
+    }
+    let general = a.delay_samples != 1 || a.ms_kg > 0.0 || a.delay.is_some();
+    let method = match a.method {
+        Some(MethodArg::ClosedForm) => Method::ClosedForm,
+        Some(MethodArg::Eigen) => Method::MapEigenvalues,
+        Some(MethodArg::General) => Method::General,
+        None if general => Method::General,
+        None => Method::ClosedForm,
+    };
+    let spec = TeachingInChart {
+        base,
+        kp_s_per_kg: a.kp_s_per_kg,
+        delay_samples: a.delay_samples,
+        ms_kg: a.ms_kg,
+    };
+    let chart = spec.compute(axes[0], axes[1], method)?;
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("cannot create output directory {}", a.out.display()))?;
+    let csv = a.out.join("chart.csv");
+    std::fs::write(&csv, chart.to_csv())
+        .with_context(|| format!("cannot write {}", csv.display()))?;
+    let png = a.out.join("chart.png");
+    let title = format!(
+        "Teaching-in stability chart (Kovács & Stépán Fig. 7), d = {}",
+        a.delay_samples
+    );
+    plot::draw_chart_png(&chart, &png, &title, (1000, 800))?;
+    let stable = chart.stable().iter().filter(|s| **s).count();
+    println!(
+        "wrote {} and {} ({} of {} cells stable)",
+        csv.display(),
+        png.display(),
+        stable,
+        chart.spectral_radius.len()
+    );
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let res = match &cli.cmd {
+        Cmd::Analyze {
+            what: AnalyzeWhat::TeachingIn(a),
+        } => analyze(a),
+        Cmd::Chart {
+            what: ChartWhat::TeachingIn(a),
+        } => chart(a),
+    };
+    match res {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -237,8 +237,7 @@ impl TeachingInChart {
     /// d ≠ 1 or a delay axis, or `tau_s`/`m2_kg`/`s2_n_per_m` when an axis reaches values ≤ 0.
     pub fn compute(&self, x: Axis, y: Axis, method: Method) -> Result<Chart, RehabError> {
         let closed = matches!(method, Method::ClosedForm | Method::MapEigenvalues);
-        if closed
-            && (self.delay_samples != 1 || x.param == Param::Delay || y.param == Param::Delay)
+        if closed && (self.delay_samples != 1 || x.param == Param::Delay || y.param == Param::Delay)
         {
             return Err(RehabError::out_of_range(
                 "method",
@@ -247,8 +246,10 @@ impl TeachingInChart {
             ));
         }
         for ax in [x, y] {
-            if matches!(ax.param, Param::TauS | Param::M2Kg | Param::S2NPerM | Param::Gamma)
-                && ax.min <= 0.0
+            if matches!(
+                ax.param,
+                Param::TauS | Param::M2Kg | Param::S2NPerM | Param::Gamma
+            ) && ax.min <= 0.0
             {
                 return Err(RehabError::BadGrid {
                     field: ax.param.name(),
@@ -256,25 +257,51 @@ impl TeachingInChart {
                 });
             }
         }
-        let rows: Vec<Vec<(f64, f64)>> = (0..y.n)
-            .into_par_iter()
-            .map(|j| {
-                let yv = y.value(j);
-                (0..x.n)
-                    .map(|i| {
+        let mut spectral_radius = vec![0.0; x.n * y.n];
+        let mut dominant_arg = vec![0.0; x.n * y.n];
+        let dimensionless = |a: Param| matches!(a, Param::Gamma | Param::P);
+        if method == Method::ClosedForm
+            && dimensionless(x.param)
+            && dimensionless(y.param)
+            && x.param != y.param
+        {
+            // Fast path on the paper's own axes: sin γ, cos γ once per γ value.
+            let gamma_on_x = x.param == Param::Gamma;
+            let g_axis = if gamma_on_x { &x } else { &y };
+            let sc: Vec<(f64, f64)> = (0..g_axis.n)
+                .map(|i| libm::sincos(g_axis.value(i)))
+                .collect();
+            spectral_radius
+                .par_chunks_mut(x.n)
+                .zip(dominant_arg.par_chunks_mut(x.n))
+                .enumerate()
+                .for_each(|(j, (rho_row, arg_row))| {
+                    for i in 0..x.n {
+                        let ((s, c), p) = if gamma_on_x {
+                            (sc[i], y.value(j))
+                        } else {
+                            (sc[j], x.value(i))
+                        };
+                        let (r, a) =
+                            teaching_in::dominant_multiplier(1.0 - 2.0 * c, 1.0 - c + p * s);
+                        rho_row[i] = r;
+                        arg_row[i] = a;
+                    }
+                });
+        } else {
+            spectral_radius
+                .par_chunks_mut(x.n)
+                .zip(dominant_arg.par_chunks_mut(x.n))
+                .enumerate()
+                .for_each(|(j, (rho_row, arg_row))| {
+                    let yv = y.value(j);
+                    for i in 0..x.n {
                         let c = self.cell(&x, x.value(i), &y, yv);
-                        self.eval(c, method)
-                    })
-                    .collect()
-            })
-            .collect();
-        let mut spectral_radius = Vec::with_capacity(x.n * y.n);
-        let mut dominant_arg = Vec::with_capacity(x.n * y.n);
-        for row in rows {
-            for (r, a) in row {
-                spectral_radius.push(r);
-                dominant_arg.push(a);
-            }
+                        let (r, a) = self.eval(c, method);
+                        rho_row[i] = r;
+                        arg_row[i] = a;
+                    }
+                });
         }
         Ok(Chart {
             x,
@@ -368,10 +395,19 @@ impl Chart {
                     }
                 }
                 match pts.len() {
-                    2 => out.push(Segment { a: pts[0], b: pts[1] }),
+                    2 => out.push(Segment {
+                        a: pts[0],
+                        b: pts[1],
+                    }),
                     4 => {
-                        out.push(Segment { a: pts[0], b: pts[1] });
-                        out.push(Segment { a: pts[2], b: pts[3] });
+                        out.push(Segment {
+                            a: pts[0],
+                            b: pts[1],
+                        });
+                        out.push(Segment {
+                            a: pts[2],
+                            b: pts[3],
+                        });
                     }
                     _ => {}
                 }

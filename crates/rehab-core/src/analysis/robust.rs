@@ -233,14 +233,7 @@ fn quotient_free_mode(maps: &[DMatrix<f64>]) -> Vec<DMatrix<f64>> {
     if maps.iter().any(|m| (m * &v - &v).norm() > 1e-9) {
         return maps.to_vec();
     }
-    // Orthonormal complement of v: Householder-free, via QR of [v | I].
-    let mut basis_m = DMatrix::zeros(n, n + 1);
-    basis_m.set_column(0, &v);
-    basis_m
-        .view_mut((0, 1), (n, n))
-        .copy_from(&DMatrix::identity(n, n));
-    let q = basis_m.transpose().qr().q(); // not what we need; build by Gram–Schmidt below
-    drop(q);
+    // Orthonormal complement of v by Gram–Schmidt against the unit vectors.
     let mut cols: Vec<DVector<f64>> = vec![v.clone()];
     for k in 0..n {
         let mut e = DVector::zeros(n);
@@ -370,20 +363,17 @@ pub fn certify_maps(maps: &[DMatrix<f64>], tol: f64) -> Result<RobustReport, Reh
             }
         }
     }
-    if let Some((mut hi, _)) = best.clone() {
-        let mut lo = worst;
+    if let Some((first, _)) = &best {
+        let (mut lo, mut hi) = (worst, *first);
         while hi - lo > tol {
             let mid = 0.5 * (lo + hi);
-            match lmi_feasible(&reduced, mid)
-                .and_then(|p| verified_decay(&p, &reduced).map(|r| (r, p)))
-            {
+            let verified = lmi_feasible(&reduced, mid)
+                .and_then(|p| verified_decay(&p, &reduced).map(|r| (r, p)));
+            match verified {
                 Some((r, p)) if r < 1.0 => {
-                    hi = r.min(mid.max(r));
+                    hi = mid.min(r.max(lo));
                     if best.as_ref().is_none_or(|(b, _)| r < *b) {
                         best = Some((r, p));
-                    }
-                    if r <= mid {
-                        hi = mid;
                     }
                 }
                 _ => lo = mid,
@@ -426,11 +416,9 @@ pub fn max_certified_gain(
     unc.validate()?;
     // Upper bound: the frozen critical gain at the stiffest, slowest corner (eq. (39)).
     let corner = TeachingIn::new(base.m2_kg, unc.s2_n_per_m.1, unc.tau_s.1, base.s1_n_per_m)?;
-    let mut hi = corner
-        .critical_gain()
-        .ok_or(RehabError::Numerical {
-            what: "no positive stable gain at the stiffest corner",
-        })?;
+    let mut hi = corner.critical_gain().ok_or(RehabError::Numerical {
+        what: "no positive stable gain at the stiffest corner",
+    })?;
     let mut lo = 0.0;
     let mut best = None;
     while hi - lo > rel_tol * hi {

@@ -96,14 +96,11 @@ impl ContinuousPlant {
         self.c.nrows()
     }
 
-    /// Exact ZOH discretisation over `tau_s` (Van Loan): (Φ, Γ, Γ_w).
+    /// Exact ZOH discretisation over `tau_s` (Van Loan).
     ///
     /// # Errors
     /// [`RehabError::OutOfRange`] when `tau_s` is not finite and > 0.
-    pub fn discretize(
-        &self,
-        tau_s: f64,
-    ) -> Result<(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>), RehabError> {
+    pub fn discretize(&self, tau_s: f64) -> Result<Zoh, RehabError> {
         positive("tau_s", tau_s)?;
         let n = self.n_states();
         let m = self.n_inputs();
@@ -122,8 +119,23 @@ impl ContinuousPlant {
                 what: "matrix exponential of the plant",
             });
         }
-        Ok((phi, gamma, gamma_w))
+        Ok(Zoh {
+            phi,
+            gamma,
+            gamma_w,
+        })
     }
+}
+
+/// The exact zero-order-hold discretisation of a plant over one interval.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Zoh {
+    /// Φ = e^{Aτ}.
+    pub phi: DMatrix<f64>,
+    /// Γ = ∫₀^τ e^{As} ds B.
+    pub gamma: DMatrix<f64>,
+    /// Γ_w = ∫₀^τ e^{As} ds E.
+    pub gamma_w: DMatrix<f64>,
 }
 
 fn check_size(
@@ -206,7 +218,12 @@ impl ControlLaw {
     /// [`RehabError::OutOfRange`] for a non-finite gain or a filter constant ≤ 0,
     /// [`RehabError::SizeMismatch`] when a user-given state space or the Kovács–Stépán law
     /// does not fit the plant.
-    pub fn realize(&self, q: usize, m: usize, tau_s: f64) -> Result<DiscreteController, RehabError> {
+    pub fn realize(
+        &self,
+        q: usize,
+        m: usize,
+        tau_s: f64,
+    ) -> Result<DiscreteController, RehabError> {
         let siso = |nc: usize| {
             (
                 DMatrix::<f64>::zeros(nc, nc),
@@ -386,7 +403,11 @@ impl SampledLoop {
                 "at least the delay in samples",
             ));
         }
-        let (phi, gamma, gamma_w) = self.plant.discretize(self.tau_s)?;
+        let Zoh {
+            phi,
+            gamma,
+            gamma_w,
+        } = self.plant.discretize(self.tau_s)?;
         let n = self.plant.n_states();
         let mi = self.plant.n_inputs();
         let nc = self.controller.ac.nrows();
@@ -414,8 +435,7 @@ impl SampledLoop {
         if line_len > 0 {
             // newest slot: c_k
             m.view_mut((r0, 0), (mi, n)).copy_from(&k);
-            m.view_mut((r0, n), (mi, nc))
-                .copy_from(&self.controller.cc);
+            m.view_mut((r0, n), (mi, nc)).copy_from(&self.controller.cc);
             for j in 1..line_len {
                 for i in 0..mi {
                     m[(r0 + j * mi + i, r0 + (j - 1) * mi + i)] = 1.0;

@@ -51,7 +51,8 @@ impl Simulator {
         }
         #[allow(clippy::cast_precision_loss)]
         let h = lp.tau_s / substeps as f64;
-        let (phi_h, gam_h, gamw_h) = lp.plant.discretize(h)?;
+        let zoh = lp.plant.discretize(h)?;
+        let (phi_h, gam_h, gamw_h) = (zoh.phi, zoh.gamma, zoh.gamma_w);
         Ok(Self {
             lp,
             substeps,

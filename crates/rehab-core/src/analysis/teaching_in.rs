@@ -99,6 +99,21 @@ pub fn spectral_radius_23(gamma: f64, p: f64) -> f64 {
     }
 }
 
+/// The largest of the two roots of μ² + b1 μ + b0 (eq. (23)): its modulus and its argument
+/// in [0, π] [rad].
+#[must_use]
+pub fn dominant_multiplier(b1: f64, b0: f64) -> (f64, f64) {
+    let disc = b1 * b1 - 4.0 * b0;
+    if disc < 0.0 {
+        (b0.sqrt(), (-disc).sqrt().atan2(-b1))
+    } else {
+        let r = disc.sqrt();
+        let (m1, m2) = (0.5 * (-b1 + r), 0.5 * (-b1 - r));
+        let m = if m1.abs() >= m2.abs() { m1 } else { m2 };
+        (m.abs(), if m >= 0.0 { 0.0 } else { core::f64::consts::PI })
+    }
+}
+
 /// Stability in closed form: all of a0, a1, a2 > 0 (Kovács & Stépán eq. (27)).
 #[must_use]
 pub fn is_stable_closed_form(gamma: f64, p: f64) -> bool {
@@ -378,9 +393,21 @@ mod tests {
         let e = TeachingIn::new(3.0, 1200.0, f64::NAN, None).unwrap_err();
         assert!(matches!(e, RehabError::OutOfRange { field: "tau_s", .. }));
         let e = TeachingIn::new(3.0, -1.0, 0.03, None).unwrap_err();
-        assert!(matches!(e, RehabError::OutOfRange { field: "s2_n_per_m", .. }));
+        assert!(matches!(
+            e,
+            RehabError::OutOfRange {
+                field: "s2_n_per_m",
+                ..
+            }
+        ));
         let e = TeachingIn::new(3.0, 1.0, 0.03, Some(f64::INFINITY)).unwrap_err();
-        assert!(matches!(e, RehabError::OutOfRange { field: "s1_n_per_m", .. }));
+        assert!(matches!(
+            e,
+            RehabError::OutOfRange {
+                field: "s1_n_per_m",
+                ..
+            }
+        ));
     }
 
     #[test]

@@ -1,0 +1,101 @@
+//! The `rehab-sim` command line: analysis JSON, charts, and errors that exit non-zero.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_rehab-sim"))
+}
+
+#[test]
+fn analyze_json_has_the_case_study_numbers() {
+    let out = bin()
+        .args([
+            "analyze", "teaching-in", "--m2", "3", "--s2", "1200", "--tau", "0.03", "--kp",
+            "0.01", "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let f = |k: &str| v[k].as_f64().unwrap();
+    assert!((f("omega_n") - 20.0).abs() < 1e-12);
+    assert!((f("gamma") - 0.6).abs() < 1e-12);
+    assert!((f("p") - 0.6).abs() < 1e-12);
+    assert!((f("critical_gain") - 0.024).abs() < 5e-4);
+    assert!((f("stiffness_limit") - 8200.0).abs() < 50.0);
+    assert!((f("force_error_ratio") - 0.6).abs() < 1e-12);
+    assert!((f("ns_omega") - 1.239).abs() < 5e-4);
+    assert!((f("ns_frequency_hz") - 6.575).abs() < 5e-3);
+    assert_eq!(v["multipliers"].as_array().unwrap().len(), 3);
+    assert!(v["stable"].as_bool().unwrap());
+    assert!(f("spectral_radius") < 1.0);
+    assert_eq!(v["bifurcation"]["type"], "neimark-sacker");
+    // keys that need kp are absent without it
+    let out = bin()
+        .args(["analyze", "teaching-in", "--m2", "3", "--s2", "1200", "--tau", "0.03", "--json"])
+        .output()
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v.get("multipliers").is_none() && v.get("p").is_none());
+    assert!(v.get("critical_gain").is_some());
+}
+
+#[test]
+fn bad_input_exits_nonzero_and_names_the_field() {
+    for (args, field) in [
+        (vec!["--m2", "-3", "--s2", "1200", "--tau", "0.03"], "m2_kg"),
+        (vec!["--m2", "3", "--s2", "0", "--tau", "0.03"], "s2_n_per_m"),
+        (vec!["--m2", "3", "--s2", "1200", "--tau", "-0.03"], "tau_s"),
+        (vec!["--m2", "3", "--s2", "1200", "--tau", "nan"], "tau_s"),
+        (vec!["--m2", "3", "--s2", "1200", "--tau", "0.03", "--kp", "inf"], "kp_s_per_kg"),
+    ] {
+        let out = bin().arg("analyze").arg("teaching-in").args(&args).output().unwrap();
+        assert!(!out.status.success(), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(field), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn chart_writes_csv_and_png() {
+    let dir = std::env::temp_dir().join(format!("rehab-chart-{}", std::process::id()));
+    let out = bin()
+        .args(["chart", "teaching-in", "--gamma", "0.05:2.5:80", "--p", "-2:3:60", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let csv = std::fs::read_to_string(dir.join("chart.csv")).unwrap();
+    assert!(csv.starts_with("gamma,p,spectral_radius,stable\n"));
+    assert_eq!(csv.lines().count(), 1 + 80 * 60);
+    let png = std::fs::read(dir.join("chart.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    // physical axes with the general method and two samples of delay
+    let out = bin()
+        .args([
+            "chart", "teaching-in", "--tau", "0.005:0.05:20", "--kp", "0:0.04:20",
+            "--delay-samples", "2", "--out",
+        ])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let csv = std::fs::read_to_string(dir.join("chart.csv")).unwrap();
+    assert!(csv.starts_with("tau_s,kp_s_per_kg,"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn reversed_or_empty_grid_is_an_error() {
+    let dir = std::env::temp_dir().join("rehab-chart-bad");
+    for g in ["2:1:10", "0:1:1", "0:1", "a:b:c"] {
+        let out = bin()
+            .args(["chart", "teaching-in", "--gamma", g, "--p", "-1:1:10", "--out"])
+            .arg(&dir)
+            .output()
+            .unwrap();
+        assert!(!out.status.success(), "{g}");
+        assert!(String::from_utf8_lossy(&out.stderr).contains("gamma"), "{g}");
+    }
+}
