@@ -11,8 +11,17 @@ fn bin() -> Command {
 fn analyze_json_has_the_case_study_numbers() {
     let out = bin()
         .args([
-            "analyze", "teaching-in", "--m2", "3", "--s2", "1200", "--tau", "0.03", "--kp",
-            "0.01", "--json",
+            "analyze",
+            "teaching-in",
+            "--m2",
+            "3",
+            "--s2",
+            "1200",
+            "--tau",
+            "0.03",
+            "--kp",
+            "0.01",
+            "--json",
         ])
         .output()
         .unwrap();
@@ -33,7 +42,17 @@ fn analyze_json_has_the_case_study_numbers() {
     assert_eq!(v["bifurcation"]["type"], "neimark-sacker");
     // keys that need kp are absent without it
     let out = bin()
-        .args(["analyze", "teaching-in", "--m2", "3", "--s2", "1200", "--tau", "0.03", "--json"])
+        .args([
+            "analyze",
+            "teaching-in",
+            "--m2",
+            "3",
+            "--s2",
+            "1200",
+            "--tau",
+            "0.03",
+            "--json",
+        ])
         .output()
         .unwrap();
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
@@ -45,12 +64,23 @@ fn analyze_json_has_the_case_study_numbers() {
 fn bad_input_exits_nonzero_and_names_the_field() {
     for (args, field) in [
         (vec!["--m2", "-3", "--s2", "1200", "--tau", "0.03"], "m2_kg"),
-        (vec!["--m2", "3", "--s2", "0", "--tau", "0.03"], "s2_n_per_m"),
+        (
+            vec!["--m2", "3", "--s2", "0", "--tau", "0.03"],
+            "s2_n_per_m",
+        ),
         (vec!["--m2", "3", "--s2", "1200", "--tau", "-0.03"], "tau_s"),
         (vec!["--m2", "3", "--s2", "1200", "--tau", "nan"], "tau_s"),
-        (vec!["--m2", "3", "--s2", "1200", "--tau", "0.03", "--kp", "inf"], "kp_s_per_kg"),
+        (
+            vec!["--m2", "3", "--s2", "1200", "--tau", "0.03", "--kp", "inf"],
+            "kp_s_per_kg",
+        ),
     ] {
-        let out = bin().arg("analyze").arg("teaching-in").args(&args).output().unwrap();
+        let out = bin()
+            .arg("analyze")
+            .arg("teaching-in")
+            .args(&args)
+            .output()
+            .unwrap();
         assert!(!out.status.success(), "{args:?}");
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(field), "{args:?}: {err}");
@@ -61,11 +91,23 @@ fn bad_input_exits_nonzero_and_names_the_field() {
 fn chart_writes_csv_and_png() {
     let dir = std::env::temp_dir().join(format!("rehab-chart-{}", std::process::id()));
     let out = bin()
-        .args(["chart", "teaching-in", "--gamma", "0.05:2.5:80", "--p", "-2:3:60", "--out"])
+        .args([
+            "chart",
+            "teaching-in",
+            "--gamma",
+            "0.05:2.5:80",
+            "--p",
+            "-2:3:60",
+            "--out",
+        ])
         .arg(&dir)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let csv = std::fs::read_to_string(dir.join("chart.csv")).unwrap();
     assert!(csv.starts_with("gamma,p,spectral_radius,stable\n"));
     assert_eq!(csv.lines().count(), 1 + 80 * 60);
@@ -74,13 +116,24 @@ fn chart_writes_csv_and_png() {
     // physical axes with the general method and two samples of delay
     let out = bin()
         .args([
-            "chart", "teaching-in", "--tau", "0.005:0.05:20", "--kp", "0:0.04:20",
-            "--delay-samples", "2", "--out",
+            "chart",
+            "teaching-in",
+            "--tau",
+            "0.005:0.05:20",
+            "--kp",
+            "0:0.04:20",
+            "--delay-samples",
+            "2",
+            "--out",
         ])
         .arg(&dir)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let csv = std::fs::read_to_string(dir.join("chart.csv")).unwrap();
     assert!(csv.starts_with("tau_s,kp_s_per_kg,"));
     std::fs::remove_dir_all(&dir).ok();
@@ -91,11 +144,22 @@ fn reversed_or_empty_grid_is_an_error() {
     let dir = std::env::temp_dir().join("rehab-chart-bad");
     for g in ["2:1:10", "0:1:1", "0:1", "a:b:c"] {
         let out = bin()
-            .args(["chart", "teaching-in", "--gamma", g, "--p", "-1:1:10", "--out"])
+            .args([
+                "chart",
+                "teaching-in",
+                "--gamma",
+                g,
+                "--p",
+                "-1:1:10",
+                "--out",
+            ])
             .arg(&dir)
             .output()
             .unwrap();
         assert!(!out.status.success(), "{g}");
-        assert!(String::from_utf8_lossy(&out.stderr).contains("gamma"), "{g}");
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains("gamma"),
+            "{g}"
+        );
     }
 }
