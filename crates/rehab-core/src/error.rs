@@ -36,6 +36,20 @@ pub enum RehabError {
         /// What is wrong with it.
         reason: &'static str,
     },
+    /// A configuration at a singularity of a representation or a mechanism.
+    #[error("singular configuration: {what} (measure {measure})")]
+    Singular {
+        /// Which singularity.
+        what: &'static str,
+        /// The value of its measure there.
+        measure: f64,
+    },
+    /// A target the mechanism cannot reach.
+    #[error("unreachable: {what}")]
+    Unreachable {
+        /// What could not be reached.
+        what: &'static str,
+    },
     /// A numerical routine did not converge or met a singular matrix.
     #[error("numerical failure in {what}")]
     Numerical {

@@ -15,6 +15,9 @@
 #[cfg(feature = "std")]
 pub mod analysis;
 
+/// Robot models: kinematics and allocation-free dynamics of serial arms (UR5 and others).
+pub mod robot;
+
 /// Errors of `rehab-core`.
 pub mod error;
 

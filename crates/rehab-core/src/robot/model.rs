@@ -1,0 +1,541 @@
+//! A fixed-base serial arm with N revolute joints: the model (built once, never changed by an
+//! algorithm) and its data (sized once, holds every intermediate), as in Pinocchio's
+//! Model/Data split. No call after [`Data::new`] allocates.
+//!
+//! Frames: the base frame is the root link's frame (for the UR5, DH frame 0). Body i's frame
+//! is joint i's frame rotated by q_i about the joint axis. All spatial quantities inside the
+//! algorithms are expressed in the base frame at its origin (Featherstone 2008, §2).
+//!
+//! Algorithms and where they come from:
+//! - forward kinematics, T_n^0 = A_1 ⋯ A_n (Blokkum eqs. (4.1)–(4.3));
+//! - geometric Jacobian, columns (z_{i−1} × (o_n − o_{i−1}); z_{i−1}) (Blokkum eqs.
+//!   (4.7)–(4.10)), its time derivative, and the Jacobian of any point on any link (eqs.
+//!   (4.16)–(4.18));
+//! - analytic Jacobian with ZYZ Euler angles (eqs. (4.11)–(4.15));
+//! - inverse dynamics by the recursive Newton–Euler algorithm (Featherstone Table 5.1), the
+//!   mass matrix D(q) by the composite-rigid-body algorithm (Featherstone §6.2), g(q) as the
+//!   gradient of the potential (eqs. (4.26)–(4.28));
+//! - Coriolis matrix C(q, q̇) from the Christoffel symbols (eqs. (4.29)–(4.30)), with the
+//!   partial derivatives ∂D/∂q_i in closed form, so Ṁ − 2C is skew-symmetric
+//!   (Sharifi et al., Property 1);
+//! - forward dynamics by solving D q̈ = τ − C q̇ − g with a fixed-size Cholesky factorisation;
+//! - τ = Jᵀ F for an end-effector wrench (eqs. (3.5), (4.44)).
+
+use nalgebra::{Isometry3, Matrix3, SMatrix, SVector, Translation3, Unit, UnitQuaternion, Vector3};
+
+use super::spatial::{Force, Motion, SpatialInertia};
+use crate::error::RehabError;
+
+/// One revolute joint.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointModel {
+    /// Placement of the joint frame in the parent body frame (for joint 1: in the base).
+    pub parent_from_joint: Isometry3<f64>,
+    /// Unit rotation axis in the joint frame.
+    pub axis: Unit<Vector3<f64>>,
+    /// Lower position limit [rad] (−∞ for continuous joints).
+    pub lower_rad: f64,
+    /// Upper position limit [rad] (+∞ for continuous joints).
+    pub upper_rad: f64,
+    /// Speed limit [rad/s].
+    pub velocity_limit_rad_per_s: f64,
+    /// Torque limit [N·m].
+    pub effort_limit_nm: f64,
+}
+
+/// Mass properties of one body, in its body frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodyInertia {
+    /// Mass [kg].
+    pub mass_kg: f64,
+    /// Centre of mass in the body frame [m].
+    pub com_m: Vector3<f64>,
+    /// Inertia about the centre of mass, body-frame axes [kg·m²].
+    pub inertia_com: Matrix3<f64>,
+}
+
+/// The model of an N-joint serial arm.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Model<const N: usize> {
+    /// The joints, base to tip.
+    pub joints: [JointModel; N],
+    /// The bodies moved by each joint (fixed links folded in).
+    pub bodies: [BodyInertia; N],
+    /// The tip (tool) frame in the last body frame.
+    pub last_from_tip: Isometry3<f64>,
+    /// Gravity in the base frame [m/s²] (default (0, 0, −9.81)).
+    pub gravity_m_per_s2: Vector3<f64>,
+    /// Joint names (from the URDF, or `joint{i}`).
+    #[cfg(feature = "std")]
+    pub joint_names: Vec<String>,
+    /// Named frames fixed to bodies: (name, body index or `None` for the base, body_from_frame).
+    #[cfg(feature = "std")]
+    pub frames: Vec<(String, Option<usize>, Isometry3<f64>)>,
+}
+
+/// Everything the algorithms compute, sized once from the model.
+#[derive(Debug, Clone)]
+pub struct Data<const N: usize> {
+    /// Body frames in the base frame.
+    pub base_from_body: [Isometry3<f64>; N],
+    /// Tip frame in the base frame.
+    pub base_from_tip: Isometry3<f64>,
+    /// Joint axes in the base frame (unit).
+    pub axis: [Vector3<f64>; N],
+    /// Points on the joint axes (joint-frame origins) in the base frame [m].
+    pub origin: [Vector3<f64>; N],
+    /// Motion subspaces S_i in the base frame.
+    pub s: [Motion; N],
+    /// Body inertias in the base frame.
+    pub inertia: [SpatialInertia; N],
+    /// Composite inertias of the subtrees i..N in the base frame.
+    pub composite: [SpatialInertia; N],
+    /// Body velocities (base frame).
+    pub v: [Motion; N],
+    /// Body accelerations (base frame, gravity included as a base acceleration).
+    pub a: [Motion; N],
+    /// Body forces.
+    pub f: [Force; N],
+    /// Mass matrix D(q) [kg·m²].
+    pub mass_matrix: SMatrix<f64, N, N>,
+    /// ∂D/∂q_i, one matrix per joint.
+    pub dmass: [SMatrix<f64, N, N>; N],
+    /// Coriolis matrix C(q, q̇).
+    pub coriolis: SMatrix<f64, N, N>,
+    /// Geometric Jacobian at the tip in the base frame, linear rows first.
+    pub jacobian: SMatrix<f64, 6, N>,
+    /// Its time derivative.
+    pub jacobian_dot: SMatrix<f64, 6, N>,
+}
+
+impl<const N: usize> Data<N> {
+    /// Allocate data for `model` (stack-sized; this is the only constructor).
+    #[must_use]
+    pub fn new(_model: &Model<N>) -> Self {
+        Self {
+            base_from_body: [Isometry3::identity(); N],
+            base_from_tip: Isometry3::identity(),
+            axis: [Vector3::zeros(); N],
+            origin: [Vector3::zeros(); N],
+            s: [Motion::zero(); N],
+            inertia: [SpatialInertia::zero(); N],
+            composite: [SpatialInertia::zero(); N],
+            v: [Motion::zero(); N],
+            a: [Motion::zero(); N],
+            f: [Force::zero(); N],
+            mass_matrix: SMatrix::zeros(),
+            dmass: [SMatrix::zeros(); N],
+            coriolis: SMatrix::zeros(),
+            jacobian: SMatrix::zeros(),
+            jacobian_dot: SMatrix::zeros(),
+        }
+    }
+}
+
+/// Euler angles ZYZ (φ, θ, ψ) of a rotation R = Rz(φ)·Ry(θ)·Rz(ψ), θ ∈ [0, π]
+/// (Blokkum eq. (4.11)).
+#[must_use]
+pub fn euler_zyz(r: &Matrix3<f64>) -> Vector3<f64> {
+    let st = (r[(0, 2)] * r[(0, 2)] + r[(1, 2)] * r[(1, 2)]).sqrt();
+    let theta = st.atan2(r[(2, 2)]);
+    let phi = r[(1, 2)].atan2(r[(0, 2)]);
+    let psi = r[(2, 1)].atan2(-r[(2, 0)]);
+    Vector3::new(phi, theta, psi)
+}
+
+impl<const N: usize> Model<N> {
+    /// Build from joints and bodies with gravity (0, 0, −9.81) m/s².
+    ///
+    /// # Errors
+    /// [`RehabError::OutOfRange`] naming `bodies.mass_kg` for a negative or non-finite mass.
+    pub fn new(
+        joints: [JointModel; N],
+        bodies: [BodyInertia; N],
+        last_from_tip: Isometry3<f64>,
+    ) -> Result<Self, RehabError> {
+        for b in &bodies {
+            if !(b.mass_kg.is_finite() && b.mass_kg >= 0.0) {
+                return Err(RehabError::out_of_range(
+                    "bodies.mass_kg",
+                    b.mass_kg,
+                    "a finite mass >= 0",
+                ));
+            }
+        }
+        Ok(Self {
+            joints,
+            bodies,
+            last_from_tip,
+            gravity_m_per_s2: Vector3::new(0.0, 0.0, -9.81),
+            #[cfg(feature = "std")]
+            joint_names: (0..N).map(|i| format!("joint{}", i + 1)).collect(),
+            #[cfg(feature = "std")]
+            frames: Vec::new(),
+        })
+    }
+
+    /// Forward kinematics of every body frame and the tip (Blokkum eq. (4.2)); fills
+    /// `base_from_body`, `base_from_tip`, `axis`, `origin` and `s`.
+    pub fn forward_kinematics(&self, data: &mut Data<N>, q: &SVector<f64, N>) {
+        let mut parent = Isometry3::identity();
+        for i in 0..N {
+            let j = &self.joints[i];
+            let joint_frame = parent * j.parent_from_joint;
+            let rot = UnitQuaternion::from_axis_angle(&j.axis, q[i]);
+            let body = joint_frame * Isometry3::from_parts(Translation3::identity(), rot);
+            let z = joint_frame.rotation * j.axis.into_inner();
+            let p = joint_frame.translation.vector;
+            data.axis[i] = z;
+            data.origin[i] = p;
+            data.s[i] = Motion::revolute(&z, &p);
+            data.base_from_body[i] = body;
+            parent = body;
+        }
+        data.base_from_tip = parent * self.last_from_tip;
+    }
+
+    /// The tip pose in the base frame.
+    pub fn tip_pose(&self, data: &mut Data<N>, q: &SVector<f64, N>) -> Isometry3<f64> {
+        self.forward_kinematics(data, q);
+        data.base_from_tip
+    }
+
+    fn update_inertias(&self, data: &mut Data<N>) {
+        for i in 0..N {
+            let b = &self.bodies[i];
+            let t = &data.base_from_body[i];
+            let r = t.rotation.to_rotation_matrix();
+            let c = t * nalgebra::Point3::from(b.com_m);
+            let ic = r.matrix() * b.inertia_com * r.matrix().transpose();
+            data.inertia[i] = SpatialInertia::from_com(b.mass_kg, &c.coords, &ic);
+        }
+        let mut acc = SpatialInertia::zero();
+        for i in (0..N).rev() {
+            acc = acc.add(&data.inertia[i]);
+            data.composite[i] = acc;
+        }
+    }
+
+    /// Geometric Jacobian of the tip in the base frame, linear rows first (eqs. (4.7)–(4.10)).
+    pub fn jacobian<'d>(
+        &self,
+        data: &'d mut Data<N>,
+        q: &SVector<f64, N>,
+    ) -> &'d SMatrix<f64, 6, N> {
+        self.forward_kinematics(data, q);
+        let pe = data.base_from_tip.translation.vector;
+        for i in 0..N {
+            let z = data.axis[i];
+            let lin = z.cross(&(pe - data.origin[i]));
+            data.jacobian.fixed_view_mut::<3, 1>(0, i).copy_from(&lin);
+            data.jacobian.fixed_view_mut::<3, 1>(3, i).copy_from(&z);
+        }
+        &data.jacobian
+    }
+
+    /// Jacobian of a point on body `link` (0-based), given in that body's frame, in the base
+    /// frame with linear rows first (Blokkum eqs. (4.16)–(4.18)). Columns of joints after
+    /// `link` are zero. `link ≥ N` is clamped to the last body.
+    pub fn point_jacobian(
+        &self,
+        data: &mut Data<N>,
+        q: &SVector<f64, N>,
+        link: usize,
+        point_in_link_m: &Vector3<f64>,
+    ) -> SMatrix<f64, 6, N> {
+        self.forward_kinematics(data, q);
+        let link = link.min(N - 1);
+        let r = (data.base_from_body[link] * nalgebra::Point3::from(*point_in_link_m)).coords;
+        let mut j = SMatrix::<f64, 6, N>::zeros();
+        for i in 0..=link {
+            let z = data.axis[i];
+            j.fixed_view_mut::<3, 1>(0, i)
+                .copy_from(&z.cross(&(r - data.origin[i])));
+            j.fixed_view_mut::<3, 1>(3, i).copy_from(&z);
+        }
+        j
+    }
+
+    /// Time derivative J̇(q, q̇) of the geometric tip Jacobian. Also leaves J in
+    /// `data.jacobian` and the body velocities in `data.v`.
+    pub fn jacobian_dot<'d>(
+        &self,
+        data: &'d mut Data<N>,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+    ) -> &'d SMatrix<f64, 6, N> {
+        self.jacobian(data, q);
+        let mut v = Motion::zero();
+        for i in 0..N {
+            v = v.add_scaled(&data.s[i], qd[i]);
+            data.v[i] = v;
+        }
+        let pe = data.base_from_tip.translation.vector;
+        let pe_dot = v.point_velocity(&pe);
+        for i in 0..N {
+            let parent_v = if i == 0 {
+                Motion::zero()
+            } else {
+                data.v[i - 1]
+            };
+            let z = data.axis[i];
+            let zdot = parent_v.w.cross(&z);
+            let p_dot = parent_v.point_velocity(&data.origin[i]);
+            let lin = zdot.cross(&(pe - data.origin[i])) + z.cross(&(pe_dot - p_dot));
+            data.jacobian_dot
+                .fixed_view_mut::<3, 1>(0, i)
+                .copy_from(&lin);
+            data.jacobian_dot
+                .fixed_view_mut::<3, 1>(3, i)
+                .copy_from(&zdot);
+        }
+        &data.jacobian_dot
+    }
+
+    /// Analytic Jacobian with ZYZ Euler angles, J_a = diag(I, T(α)⁻¹)·J_g, where
+    /// ω = T(α)·α̇ with T = [[0, −sφ, cφ sθ], [0, cφ, sφ sθ], [1, 0, cθ]] in the base frame
+    /// (Blokkum eqs. (4.11)–(4.15); the thesis prints the body-frame form of T in (4.14)).
+    ///
+    /// # Errors
+    /// [`RehabError::Singular`] at the representation singularity sin θ = 0.
+    pub fn analytic_jacobian(
+        &self,
+        data: &mut Data<N>,
+        q: &SVector<f64, N>,
+    ) -> Result<SMatrix<f64, 6, N>, RehabError> {
+        let jg = *self.jacobian(data, q);
+        let r = data.base_from_tip.rotation.to_rotation_matrix();
+        let e = euler_zyz(r.matrix());
+        let (sp, cp) = e[0].sin_cos();
+        let (st, ct) = e[1].sin_cos();
+        if st.abs() < 1e-9 {
+            return Err(RehabError::Singular {
+                what: "ZYZ Euler angles (sin θ = 0)",
+                measure: st,
+            });
+        }
+        // T⁻¹ in closed form
+        #[rustfmt::skip]
+        let tinv = Matrix3::new(
+            -cp * ct / st, -sp * ct / st, 1.0,
+            -sp,           cp,            0.0,
+            cp / st,       sp / st,       0.0,
+        );
+        let mut ja = jg;
+        for i in 0..N {
+            let w = Vector3::new(jg[(3, i)], jg[(4, i)], jg[(5, i)]);
+            ja.fixed_view_mut::<3, 1>(3, i).copy_from(&(tinv * w));
+        }
+        Ok(ja)
+    }
+
+    /// Inverse dynamics τ = D(q) q̈ + C(q, q̇) q̇ + g(q) by the recursive Newton–Euler
+    /// algorithm (Featherstone 2008, Table 5.1; Blokkum eq. (4.19)) [N·m].
+    pub fn rnea(
+        &self,
+        data: &mut Data<N>,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+        qdd: &SVector<f64, N>,
+    ) -> SVector<f64, N> {
+        self.forward_kinematics(data, q);
+        self.update_inertias(data);
+        let mut v = Motion::zero();
+        let mut a = Motion {
+            w: Vector3::zeros(),
+            v: -self.gravity_m_per_s2,
+        };
+        for i in 0..N {
+            let s = data.s[i];
+            v = v.add_scaled(&s, qd[i]);
+            a = a
+                .add_scaled(&s, qdd[i])
+                .add_scaled(&v.cross_motion(&s), qd[i]);
+            let iv = data.inertia[i].apply(&v);
+            data.f[i] = data.inertia[i].apply(&a).add(&v.cross_force(&iv));
+            data.v[i] = v;
+            data.a[i] = a;
+        }
+        let mut tau = SVector::<f64, N>::zeros();
+        let mut f = Force::zero();
+        for i in (0..N).rev() {
+            f = f.add(&data.f[i]);
+            tau[i] = data.s[i].dot(&f);
+        }
+        tau
+    }
+
+    /// Mass matrix D(q) by the composite-rigid-body algorithm (Featherstone §6.2;
+    /// Blokkum eq. (4.25)).
+    pub fn crba<'d>(&self, data: &'d mut Data<N>, q: &SVector<f64, N>) -> &'d SMatrix<f64, N, N> {
+        self.forward_kinematics(data, q);
+        self.update_inertias(data);
+        self.crba_filled(data);
+        &data.mass_matrix
+    }
+
+    fn crba_filled(&self, data: &mut Data<N>) {
+        for j in 0..N {
+            let fj = data.composite[j].apply(&data.s[j]);
+            for i in 0..=j {
+                let mij = data.s[i].dot(&fj);
+                data.mass_matrix[(i, j)] = mij;
+                data.mass_matrix[(j, i)] = mij;
+            }
+        }
+    }
+
+    /// Gravity vector g(q) = ∂P/∂q (Blokkum eqs. (4.26)–(4.28)) [N·m].
+    pub fn gravity(&self, data: &mut Data<N>, q: &SVector<f64, N>) -> SVector<f64, N> {
+        self.forward_kinematics(data, q);
+        let a = -self.gravity_m_per_s2;
+        let mut m = 0.0;
+        let mut h = Vector3::zeros();
+        let mut g = SVector::<f64, N>::zeros();
+        for i in (0..N).rev() {
+            let b = &self.bodies[i];
+            let c = data.base_from_body[i] * nalgebra::Point3::from(b.com_m);
+            m += b.mass_kg;
+            h += c.coords * b.mass_kg;
+            let f = Force {
+                n: h.cross(&a),
+                f: a * m,
+            };
+            g[i] = data.s[i].dot(&f);
+        }
+        g
+    }
+
+    /// Potential energy P(q) = −Σ m_i g·c_i [J] (Blokkum eq. (4.26)).
+    pub fn potential_energy(&self, data: &mut Data<N>, q: &SVector<f64, N>) -> f64 {
+        self.forward_kinematics(data, q);
+        let mut p = 0.0;
+        for i in 0..N {
+            let b = &self.bodies[i];
+            let c = data.base_from_body[i] * nalgebra::Point3::from(b.com_m);
+            p -= b.mass_kg * self.gravity_m_per_s2.dot(&c.coords);
+        }
+        p
+    }
+
+    /// Kinetic energy ½ q̇ᵀ D(q) q̇ [J] (Blokkum eq. (4.25)).
+    pub fn kinetic_energy(
+        &self,
+        data: &mut Data<N>,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+    ) -> f64 {
+        let m = *self.crba(data, q);
+        0.5 * qd.dot(&(m * qd))
+    }
+
+    /// ∂D/∂q_i for every i, in closed form, into `data.dmass` (also fills D).
+    ///
+    /// For entries a ≤ b of D = S_aᵀ I^c_b S_b: a rotation about joint i moves bodies i..N
+    /// rigidly, so ∂D_ab/∂q_i = 0 for i ≤ a; S_a·(S_i ×* I^c_b S_b) for a < i ≤ b; and
+    /// S_a·(S_i ×* I^c_i S_b) − S_a·I^c_i (S_i × S_b) for b < i.
+    pub fn mass_matrix_derivatives(&self, data: &mut Data<N>, q: &SVector<f64, N>) {
+        self.forward_kinematics(data, q);
+        self.update_inertias(data);
+        self.crba_filled(data);
+        for i in 0..N {
+            let si = data.s[i];
+            let ici = data.composite[i];
+            let mut dm = SMatrix::<f64, N, N>::zeros();
+            for b in 0..N {
+                let sb = data.s[b];
+                // I^c_i S_b and I^c_i (S_i × S_b), used when b < i
+                let (ic_sb, ic_sisb) = if b < i {
+                    (ici.apply(&sb), ici.apply(&si.cross_motion(&sb)))
+                } else {
+                    (Force::zero(), Force::zero())
+                };
+                let fb = data.composite[b].apply(&sb);
+                for a in 0..=b {
+                    if i <= a {
+                        continue;
+                    }
+                    let sa = data.s[a];
+                    let val = if i <= b {
+                        sa.dot(&si.cross_force(&fb))
+                    } else {
+                        sa.dot(&si.cross_force(&ic_sb)) - sa.dot(&ic_sisb)
+                    };
+                    dm[(a, b)] = val;
+                    dm[(b, a)] = val;
+                }
+            }
+            data.dmass[i] = dm;
+        }
+    }
+
+    /// Coriolis matrix in Christoffel form, c_kj = Σ_i c_ijk q̇_i with
+    /// c_ijk = ½(∂d_kj/∂q_i + ∂d_ki/∂q_j − ∂d_ij/∂q_k) (Blokkum eqs. (4.29)–(4.30)).
+    pub fn coriolis<'d>(
+        &self,
+        data: &'d mut Data<N>,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+    ) -> &'d SMatrix<f64, N, N> {
+        self.mass_matrix_derivatives(data, q);
+        let mut c = SMatrix::<f64, N, N>::zeros();
+        for k in 0..N {
+            for j in 0..N {
+                let mut s = 0.0;
+                for i in 0..N {
+                    s += 0.5
+                        * (data.dmass[i][(k, j)] + data.dmass[j][(k, i)] - data.dmass[k][(i, j)])
+                        * qd[i];
+                }
+                c[(k, j)] = s;
+            }
+        }
+        data.coriolis = c;
+        &data.coriolis
+    }
+
+    /// Ṁ(q, q̇) = Σ_i ∂D/∂q_i q̇_i (uses `data.dmass`; call after
+    /// [`Model::mass_matrix_derivatives`] or [`Model::coriolis`]).
+    #[must_use]
+    pub fn mass_matrix_dot(&self, data: &Data<N>, qd: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        let mut m = SMatrix::<f64, N, N>::zeros();
+        for i in 0..N {
+            m += data.dmass[i] * qd[i];
+        }
+        m
+    }
+
+    /// Forward dynamics q̈ = D⁻¹(τ − C q̇ − g) with a fixed-size Cholesky solve [rad/s²].
+    ///
+    /// # Errors
+    /// [`RehabError::Numerical`] when D is not positive definite (massless chain or
+    /// non-finite input).
+    pub fn forward_dynamics(
+        &self,
+        data: &mut Data<N>,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+        tau: &SVector<f64, N>,
+    ) -> Result<SVector<f64, N>, RehabError> {
+        let bias = self.rnea(data, q, qd, &SVector::zeros());
+        // RNEA left the kinematics and inertias of q in `data`
+        self.crba_filled(data);
+        let chol = data.mass_matrix.cholesky().ok_or(RehabError::Numerical {
+            what: "Cholesky factorisation of the mass matrix",
+        })?;
+        let mut qdd = tau - bias;
+        chol.solve_mut(&mut qdd);
+        Ok(qdd)
+    }
+
+    /// Joint torques that balance a wrench F = (force [N]; moment [N·m]) applied at the tip,
+    /// expressed in the base frame: τ = Jᵀ F (Blokkum eqs. (3.5), (4.44)).
+    pub fn wrench_to_torque(
+        &self,
+        data: &mut Data<N>,
+        q: &SVector<f64, N>,
+        wrench_in_base: &SVector<f64, 6>,
+    ) -> SVector<f64, N> {
+        self.jacobian(data, q).transpose() * wrench_in_base
+    }
+}

@@ -1,0 +1,398 @@
+//! The UR5's own geometry: its standard DH table, a [`Model`] built from it, closed-form
+//! singularity measures, damped least squares, and analytic inverse kinematics with all
+//! eight solutions.
+//!
+//! DH convention (Blokkum eq. (4.1)): A_i = Rz(θ_i)·Tz(d_i)·Tx(a_i)·Rx(α_i), θ_i = q_i.
+//! Values: Universal Robots' published "DH parameters for calculations of kinematics and
+//! dynamics" for the UR5 (CB3), see `shared/reference/ur5.md`; the thesis rounds them
+//! (tables 4.1–4.2).
+//!
+//! **Singularities of the UR5.** The UR5 has no spherical wrist, so the PUMA conditions of
+//! Sharifi et al. eqs. (25)–(27) do not apply. Expanding the determinant of the geometric
+//! Jacobian (at the flange, base frame) gives
+//!
+//! ```text
+//! det J = a2·a3·s3·s5·(a2·c2 + a3·c23 + d5·s234)
+//! ```
+//!
+//! (checked numerically in the tests), hence three conditions:
+//! - elbow: s3 = 0, the arm fully stretched or folded (cf. the PUMA's γb, eq. (25));
+//! - wrist: s5 = 0, axes 4 and 6 parallel (cf. γw, eq. (27));
+//! - shoulder: a2·c2 + a3·c23 + d5·s234 = 0 [m], the wrist point (origin of frame 5
+//!   projected along the shoulder offset) on the axis of joint 1 (cf. γi, eq. (26)).
+
+use nalgebra::{
+    Isometry3, Matrix3, Matrix4, SMatrix, SVector, Translation3, UnitQuaternion, Vector3,
+};
+
+use super::model::{BodyInertia, JointModel, Model};
+use crate::error::RehabError;
+
+/// The UR5 DH parameters [m] and link twists [rad].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ur5Dh {
+    /// d_i [m].
+    pub d: [f64; 6],
+    /// a_i [m].
+    pub a: [f64; 6],
+    /// α_i [rad].
+    pub alpha: [f64; 6],
+}
+
+/// The UR5 (CB3) DH table.
+pub const UR5_DH: Ur5Dh = Ur5Dh {
+    d: [0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823],
+    a: [0.0, -0.425, -0.39225, 0.0, 0.0, 0.0],
+    alpha: [
+        core::f64::consts::FRAC_PI_2,
+        0.0,
+        0.0,
+        core::f64::consts::FRAC_PI_2,
+        -core::f64::consts::FRAC_PI_2,
+        0.0,
+    ],
+};
+
+/// UR5 link masses [kg] (reference table "Dynamics — per DH link frame").
+pub const UR5_MASS_KG: [f64; 6] = [3.7, 8.393, 2.275, 1.219, 1.219, 0.1879];
+
+/// UR5 centres of mass in DH frame i [m]. Link 3 uses UR's published 0.15 m (the thesis
+/// has 0.1199 m).
+pub const UR5_COM_DH_M: [[f64; 3]; 6] = [
+    [0.0, -0.02561, 0.00193],
+    [0.2125, 0.0, 0.11336],
+    [0.15, 0.0, 0.0265],
+    [0.0, -0.0018, 0.01634],
+    [0.0, 0.0018, 0.01634],
+    [0.0, 0.0, -0.001159],
+];
+
+/// UR5 inertias about the centre of mass in DH frame i [kg·m²] (thesis appendix C; I5 and
+/// I6 as printed there: I5 = I4, I6 = 0.0001·1).
+pub const UR5_INERTIA_DH: [[[f64; 3]; 3]; 6] = [
+    [[0.0067, 0.0, 0.0], [0.0, 0.0064, 0.0], [0.0, 0.0, 0.0067]],
+    [[0.0149, 0.0, 0.0], [0.0, 0.3564, 0.0], [0.0, 0.0, 0.3553]],
+    [
+        [0.0025, 0.0, 0.0034],
+        [0.0, 0.0551, 0.0],
+        [0.0034, 0.0, 0.0546],
+    ],
+    [[0.0012, 0.0, 0.0], [0.0, 0.0012, 0.0], [0.0, 0.0, 0.0009]],
+    [[0.0012, 0.0, 0.0], [0.0, 0.0012, 0.0], [0.0, 0.0, 0.0009]],
+    [[0.0001, 0.0, 0.0], [0.0, 0.0001, 0.0], [0.0, 0.0, 0.0001]],
+];
+
+/// Joint torque limits [N·m]: size-3 joints 150, wrist joints 28 (UR5 data sheet).
+pub const UR5_EFFORT_NM: [f64; 6] = [150.0, 150.0, 150.0, 28.0, 28.0, 28.0];
+
+/// Joint speed limit [rad/s] (π on every joint).
+pub const UR5_VELOCITY_RAD_PER_S: f64 = core::f64::consts::PI;
+
+/// One DH transform A(θ, d, a, α) (Blokkum eq. (4.1)).
+#[must_use]
+pub fn dh_transform(theta: f64, d: f64, a: f64, alpha: f64) -> Matrix4<f64> {
+    let (st, ct) = theta.sin_cos();
+    let (sa, ca) = alpha.sin_cos();
+    #[rustfmt::skip]
+    let m = Matrix4::new(
+        ct, -st * ca, st * sa, a * ct,
+        st, ct * ca, -ct * sa, a * st,
+        0.0, sa, ca, d,
+        0.0, 0.0, 0.0, 1.0,
+    );
+    m
+}
+
+/// The fixed part F_i = Tz(d_i)·Tx(a_i)·Rx(α_i) of A_i as an isometry.
+#[must_use]
+pub fn dh_fixed(dh: &Ur5Dh, i: usize) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(dh.a[i], 0.0, dh.d[i]),
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), dh.alpha[i]),
+    )
+}
+
+/// Forward kinematics by the DH product T_6^0 = A_1⋯A_6 (Blokkum eq. (4.2)): the flange
+/// (DH frame 6) in the base (DH frame 0).
+#[must_use]
+pub fn fk_dh(dh: &Ur5Dh, q: &[f64; 6]) -> Matrix4<f64> {
+    let mut t = Matrix4::identity();
+    for i in 0..6 {
+        t *= dh_transform(q[i], dh.d[i], dh.a[i], dh.alpha[i]);
+    }
+    t
+}
+
+/// The UR5 [`Model`] built from the DH table and the reference mass properties; the tip is
+/// the flange (DH frame 6). Body i's frame is DH frame i−1 rotated by q_i, so the DH frame i
+/// sits at F_i in it and the reference centres of mass and inertias are mapped through F_i.
+///
+/// # Errors
+/// Never for the built-in values; the signature matches [`Model::new`].
+pub fn ur5_model() -> Result<Model<6>, RehabError> {
+    let dh = UR5_DH;
+    let mut joints = [JointModel {
+        parent_from_joint: Isometry3::identity(),
+        axis: Vector3::z_axis(),
+        lower_rad: -2.0 * core::f64::consts::PI,
+        upper_rad: 2.0 * core::f64::consts::PI,
+        velocity_limit_rad_per_s: UR5_VELOCITY_RAD_PER_S,
+        effort_limit_nm: 0.0,
+    }; 6];
+    let mut bodies = [BodyInertia {
+        mass_kg: 0.0,
+        com_m: Vector3::zeros(),
+        inertia_com: Matrix3::zeros(),
+    }; 6];
+    for i in 0..6 {
+        if i > 0 {
+            joints[i].parent_from_joint = dh_fixed(&dh, i - 1);
+        }
+        joints[i].effort_limit_nm = UR5_EFFORT_NM[i];
+        let f = dh_fixed(&dh, i);
+        let c = f * nalgebra::Point3::from(Vector3::from(UR5_COM_DH_M[i]));
+        let r = f.rotation.to_rotation_matrix();
+        let idh = Matrix3::from_fn(|a, b| UR5_INERTIA_DH[i][a][b]);
+        bodies[i] = BodyInertia {
+            mass_kg: UR5_MASS_KG[i],
+            com_m: c.coords,
+            inertia_com: r.matrix() * idh * r.matrix().transpose(),
+        };
+    }
+    Model::new(joints, bodies, dh_fixed(&dh, 5))
+}
+
+/// Closed-form singularity measures of the UR5 (module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ur5Singularity {
+    /// Shoulder: a2·c2 + a3·c23 + d5·s234 [m]; zero at the shoulder singularity.
+    pub shoulder_m: f64,
+    /// Elbow: sin q3 [1]; zero with the arm stretched or folded.
+    pub elbow: f64,
+    /// Wrist: sin q5 [1]; zero with axes 4 and 6 parallel.
+    pub wrist: f64,
+}
+
+impl Ur5Singularity {
+    /// The measures at q.
+    #[must_use]
+    pub fn at(dh: &Ur5Dh, q: &SVector<f64, 6>) -> Self {
+        let s234 = (q[1] + q[2] + q[3]).sin();
+        Self {
+            shoulder_m: dh.a[1] * q[1].cos() + dh.a[2] * (q[1] + q[2]).cos() + dh.d[4] * s234,
+            elbow: q[2].sin(),
+            wrist: q[4].sin(),
+        }
+    }
+
+    /// det J at the flange from the measures: a2·a3·s3·s5·shoulder.
+    #[must_use]
+    pub fn det_jacobian(&self, dh: &Ur5Dh) -> f64 {
+        dh.a[1] * dh.a[2] * self.elbow * self.wrist * self.shoulder_m
+    }
+
+    /// The smallest of the three measures, each divided by its neighbourhood size ε
+    /// (`eps = [shoulder_m, elbow, wrist]`): below 1 means inside a neighbourhood.
+    #[must_use]
+    pub fn normalized_min(&self, eps: &[f64; 3]) -> f64 {
+        (self.shoulder_m.abs() / eps[0])
+            .min(self.elbow.abs() / eps[1])
+            .min(self.wrist.abs() / eps[2])
+    }
+}
+
+/// Yoshikawa's manipulability index w = √det(J Jᵀ) (for a square J, |det J|).
+#[must_use]
+pub fn manipulability<const N: usize>(j: &SMatrix<f64, 6, N>) -> f64 {
+    if N == 6 {
+        let mut sq = SMatrix::<f64, 6, 6>::zeros();
+        for c in 0..6 {
+            for r in 0..6 {
+                sq[(r, c)] = j[(r, c)];
+            }
+        }
+        sq.determinant().abs()
+    } else {
+        (j * j.transpose()).determinant().max(0.0).sqrt()
+    }
+}
+
+/// The damping λ² of damped least squares from the distance to the singularity:
+/// λ² = λ_max²·(1 − (m/ε)²) inside the neighbourhood m < ε, 0 outside (Nakamura & Hanafusa
+/// 1986; Sharifi et al. eq. (30) with m_s1 = 1 inside Ω1).
+#[must_use]
+pub fn dls_damping(measure: f64, epsilon: f64, lambda_max: f64) -> f64 {
+    let m = measure.abs();
+    if m >= epsilon {
+        0.0
+    } else {
+        let r = m / epsilon;
+        lambda_max * lambda_max * (1.0 - r * r)
+    }
+}
+
+/// Damped least-squares inverse J† = (JᵀJ + λ² I)⁻¹ Jᵀ (Sharifi et al. eq. (30)).
+/// Returns `None` when JᵀJ + λ²I is not positive definite (λ = 0 at a singularity).
+#[must_use]
+pub fn damped_pseudo_inverse<const N: usize>(
+    j: &SMatrix<f64, 6, N>,
+    lambda_sq: f64,
+) -> Option<SMatrix<f64, N, 6>> {
+    let jtj = j.transpose() * j + SMatrix::<f64, N, N>::identity() * lambda_sq;
+    let chol = jtj.cholesky()?;
+    let mut out = j.transpose();
+    chol.solve_mut(&mut out);
+    Some(out)
+}
+
+/// The eight analytic IK solutions of the UR5 for a flange pose in the base frame
+/// (geometric derivation in DH frame 1; cf. Hawkins 2013, "Analytic inverse kinematics for
+/// the Universal Robots UR-5/UR-10 arms"). `valid[k]` is false where branch k does not exist.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IkSolutions {
+    /// Joint angles [rad] per branch (shoulder ±, wrist ±, elbow ±), wrapped to (−π, π].
+    pub q: [SVector<f64, 6>; 8],
+    /// Which branches exist.
+    pub valid: [bool; 8],
+}
+
+fn wrap(a: f64) -> f64 {
+    let pi = core::f64::consts::PI;
+    let mut x = a % (2.0 * pi);
+    if x > pi {
+        x -= 2.0 * pi;
+    } else if x <= -pi {
+        x += 2.0 * pi;
+    }
+    x
+}
+
+/// All IK solutions of `base_from_flange` (DH frame 6 in DH frame 0). At the wrist
+/// singularity (s5 = 0) q6 is not determined; `q6_hint` [rad] is used there.
+#[must_use]
+pub fn inverse_kinematics(
+    dh: &Ur5Dh,
+    base_from_flange: &Matrix4<f64>,
+    q6_hint: f64,
+) -> IkSolutions {
+    let mut out = IkSolutions {
+        q: [SVector::zeros(); 8],
+        valid: [false; 8],
+    };
+    let (d1, a2, a3, d4, d5, d6) = (dh.d[0], dh.a[1], dh.a[2], dh.d[3], dh.d[4], dh.d[5]);
+    let t = base_from_flange;
+    let p06 = Vector3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)]);
+    let z6 = Vector3::new(t[(0, 2)], t[(1, 2)], t[(2, 2)]);
+    let p05 = p06 - z6 * d6;
+    let r = (p05.x * p05.x + p05.y * p05.y).sqrt();
+    if r < d4.abs() {
+        return out;
+    }
+    let phi = p05.y.atan2(p05.x);
+    let asn = (d4 / r).asin();
+    let q1s = [phi + asn, phi + core::f64::consts::PI - asn];
+    let mut k = 0;
+    for q1 in q1s {
+        let a1 = dh_transform(q1, d1, 0.0, dh.alpha[0]);
+        let Some(a1inv) = a1.try_inverse() else {
+            k += 4;
+            continue;
+        };
+        let t16 = a1inv * t;
+        let p16 = Vector3::new(t16[(0, 3)], t16[(1, 3)], t16[(2, 3)]);
+        // c5 from the rotation, R16 = Rz(q234)·Ry(−q5)·Rz(q6): third row (s5 c6, −s5 s6, c5).
+        // atan2 of the row keeps q5 exact near the wrist singularity, where acos would not.
+        let s5_abs = (t16[(2, 0)] * t16[(2, 0)] + t16[(2, 1)] * t16[(2, 1)]).sqrt();
+        let c5 = t16[(2, 2)];
+        // the position fixes the same c5: p16_z = d4 + d6·c5 (a pose from FK satisfies it)
+        if ((p16.z - d4) / d6 - c5).abs() > 1e-6 {
+            k += 4;
+            continue;
+        }
+        let base5 = s5_abs.atan2(c5);
+        for q5 in [base5, -base5] {
+            let s5 = q5.sin();
+            let (q6, q234) = if s5_abs < 1e-12 {
+                // wrist singular: q6 free (hint); R16 = Rz(q234 + q6) for c5 = 1 and
+                // Rz(q234 − q6)·Ry(π) for c5 = −1
+                let q6 = q6_hint;
+                let sum = t16[(1, 0)].atan2(t16[(0, 0)]);
+                let q234 = if c5 > 0.0 {
+                    sum - q6
+                } else {
+                    sum - core::f64::consts::PI + q6
+                };
+                (q6, q234)
+            } else {
+                let q6 = (-t16[(2, 1)] / s5).atan2(t16[(2, 0)] / s5);
+                let q234 = (-t16[(1, 2)] / s5).atan2(-t16[(0, 2)] / s5);
+                (q6, q234)
+            };
+            let z6_1 = Vector3::new(t16[(0, 2)], t16[(1, 2)], t16[(2, 2)]);
+            let o5 = p16 - z6_1 * d6;
+            let z4 = Vector3::new(q234.sin(), -q234.cos(), 0.0);
+            let o4 = o5 - z4 * d5;
+            let (px, py) = (o4.x, o4.y);
+            let c3 = (px * px + py * py - a2 * a2 - a3 * a3) / (2.0 * a2 * a3);
+            if c3.abs() > 1.0 + 1e-12 {
+                k += 2;
+                continue;
+            }
+            let base3 = c3.clamp(-1.0, 1.0).acos();
+            for q3 in [base3, -base3] {
+                let s3 = q3.sin();
+                let q2 = py.atan2(px) - (a3 * s3).atan2(a2 + a3 * c3);
+                let q4 = q234 - q2 - q3;
+                out.q[k] = SVector::<f64, 6>::from([
+                    wrap(q1),
+                    wrap(q2),
+                    wrap(q3),
+                    wrap(q4),
+                    wrap(q5),
+                    wrap(q6),
+                ]);
+                out.valid[k] = true;
+                k += 1;
+            }
+        }
+    }
+    out
+}
+
+/// The IK solution nearest to `q_current` (each angle compared modulo 2π, and returned
+/// as the representative nearest to the current angle).
+///
+/// # Errors
+/// [`RehabError::Unreachable`] when no branch exists.
+pub fn inverse_kinematics_nearest(
+    dh: &Ur5Dh,
+    base_from_flange: &Matrix4<f64>,
+    q_current: &SVector<f64, 6>,
+) -> Result<SVector<f64, 6>, RehabError> {
+    let sols = inverse_kinematics(dh, base_from_flange, q_current[5]);
+    let mut best: Option<(f64, SVector<f64, 6>)> = None;
+    for k in 0..8 {
+        if !sols.valid[k] {
+            continue;
+        }
+        let mut q = sols.q[k];
+        let mut dist = 0.0;
+        for i in 0..6 {
+            let d = wrap(q[i] - q_current[i]);
+            q[i] = q_current[i] + d;
+            dist += d * d;
+        }
+        if best.as_ref().is_none_or(|(b, _)| dist < *b) {
+            best = Some((dist, q));
+        }
+    }
+    best.map(|(_, q)| q).ok_or(RehabError::Unreachable {
+        what: "flange pose outside the UR5 workspace",
+    })
+}
+
+/// The flange pose as a 4×4 matrix from an isometry.
+#[must_use]
+pub fn to_matrix(iso: &Isometry3<f64>) -> Matrix4<f64> {
+    iso.to_homogeneous()
+}
