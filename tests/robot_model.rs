@@ -48,7 +48,7 @@ fn urdf_and_dh_agree_in_forward_kinematics_to_1e9() {
         assert!((a - c).abs().max() < 1e-9);
         // every body frame too
         for i in 0..6 {
-            let e = (d1.base_from_body[i].to_homogeneous() - d2.base_from_body[i].to_homogeneous())
+            let e = (d1.base_from_body(i).to_homogeneous() - d2.base_from_body(i).to_homogeneous())
                 .abs()
                 .max();
             assert!(e < 1e-9);
@@ -66,15 +66,15 @@ fn urdf_and_dh_agree_in_forward_kinematics_to_1e9() {
             < 1e-9
     );
     assert_eq!(m.joint_names[1], "shoulder_lift_joint");
-    assert_eq!(m.joints[3].effort_limit_nm, 28.0);
-    assert!((m.joints[0].velocity_limit_rad_per_s - std::f64::consts::PI).abs() < 1e-12);
+    assert_eq!(m.joints()[3].effort_limit_nm, 28.0);
+    assert!((m.joints()[0].velocity_limit_rad_per_s - std::f64::consts::PI).abs() < 1e-12);
 }
 
 #[test]
 fn tooling_is_folded_when_the_tip_includes_it() {
     let arm = ur5();
     let with = Model::<6>::from_urdf_str(UR5, "base_link", "orthosis").unwrap();
-    let total = |m: &Model<6>| m.bodies.iter().map(|b| b.mass_kg).sum::<f64>();
+    let total = |m: &Model<6>| m.bodies().iter().map(|b| b.mass_kg).sum::<f64>();
     assert!((total(&with) - total(&arm) - 3.3).abs() < 1e-12);
     assert!((total(&arm) - 16.9939).abs() < 1e-9);
     // the sensor frame is known and sits 37.5 mm above the flange
@@ -196,7 +196,7 @@ fn point_jacobian_and_wrench_mapping() {
     let q = rng.q::<6>(3.0);
     // the tip Jacobian equals the point Jacobian of the flange point on the last body
     let j = *m.jacobian(&mut d, &q);
-    let jp = m.point_jacobian(&mut d, &q, 5, &m.last_from_tip.translation.vector);
+    let jp = m.point_jacobian(&mut d, &q, 5, &m.last_from_tip().translation.vector);
     assert!((j - jp).abs().max() < 1e-12);
     // a point on link 2 has zero columns beyond joint 3
     let jl = m.point_jacobian(&mut d, &q, 2, &Vector3::new(0.1, 0.0, 0.0));

@@ -54,15 +54,20 @@ pub struct BodyInertia {
     pub inertia_com: Matrix3<f64>,
 }
 
-/// The model of an N-joint serial arm.
+/// The model of an N-joint serial arm. Built once; the algorithms never change it. Joints
+/// and bodies are read through accessors because the model caches what the hot paths need
+/// (placements as rotation matrices, body inertias about the body origin).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Model<const N: usize> {
-    /// The joints, base to tip.
-    pub joints: [JointModel; N],
-    /// The bodies moved by each joint (fixed links folded in).
-    pub bodies: [BodyInertia; N],
-    /// The tip (tool) frame in the last body frame.
-    pub last_from_tip: Isometry3<f64>,
+    joints: [JointModel; N],
+    bodies: [BodyInertia; N],
+    last_from_tip: Isometry3<f64>,
+    placement_rot: [Matrix3<f64>; N],
+    placement_pos: [Vector3<f64>; N],
+    axis_is_z: [bool; N],
+    local_inertia: [SpatialInertia; N],
+    tip_rot: Matrix3<f64>,
+    tip_pos: Vector3<f64>,
     /// Gravity in the base frame [m/s²] (default (0, 0, −9.81)).
     pub gravity_m_per_s2: Vector3<f64>,
     /// Joint names (from the URDF, or `joint{i}`).
@@ -76,10 +81,16 @@ pub struct Model<const N: usize> {
 /// Everything the algorithms compute, sized once from the model.
 #[derive(Debug, Clone)]
 pub struct Data<const N: usize> {
-    /// Body frames in the base frame.
-    pub base_from_body: [Isometry3<f64>; N],
-    /// Tip frame in the base frame.
-    pub base_from_tip: Isometry3<f64>,
+    /// Body-frame rotations in the base frame (columns: body axes).
+    pub rot: [Matrix3<f64>; N],
+    /// Body-frame origins in the base frame [m].
+    pub pos: [Vector3<f64>; N],
+    /// Rotation of body i relative to its parent (placement · joint rotation); set by RNEA.
+    pub rel_rot: [Matrix3<f64>; N],
+    /// Tip rotation in the base frame.
+    pub tip_rot: Matrix3<f64>,
+    /// Tip position in the base frame [m].
+    pub tip_pos: Vector3<f64>,
     /// Joint axes in the base frame (unit).
     pub axis: [Vector3<f64>; N],
     /// Points on the joint axes (joint-frame origins) in the base frame [m].
@@ -109,12 +120,27 @@ pub struct Data<const N: usize> {
 }
 
 impl<const N: usize> Data<N> {
+    /// Body frame i in the base frame (from the last kinematics call).
+    #[must_use]
+    pub fn base_from_body(&self, i: usize) -> Isometry3<f64> {
+        iso(&self.rot[i], &self.pos[i])
+    }
+
+    /// Tip frame in the base frame (from the last kinematics call).
+    #[must_use]
+    pub fn base_from_tip(&self) -> Isometry3<f64> {
+        iso(&self.tip_rot, &self.tip_pos)
+    }
+
     /// Allocate data for `model` (stack-sized; this is the only constructor).
     #[must_use]
     pub fn new(_model: &Model<N>) -> Self {
         Self {
-            base_from_body: [Isometry3::identity(); N],
-            base_from_tip: Isometry3::identity(),
+            rot: [Matrix3::identity(); N],
+            pos: [Vector3::zeros(); N],
+            rel_rot: [Matrix3::identity(); N],
+            tip_rot: Matrix3::identity(),
+            tip_pos: Vector3::zeros(),
             axis: [Vector3::zeros(); N],
             origin: [Vector3::zeros(); N],
             s: [Motion::zero(); N],
@@ -129,6 +155,35 @@ impl<const N: usize> Data<N> {
             jacobian: SMatrix::zeros(),
             jacobian_dot: SMatrix::zeros(),
         }
+    }
+}
+
+fn iso(r: &Matrix3<f64>, p: &Vector3<f64>) -> Isometry3<f64> {
+    let rot = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(*r));
+    Isometry3::from_parts(Translation3::from(*p), rot)
+}
+
+/// R·Rot(axis, q), with a fast path for the z axis (every UR5 joint).
+#[inline]
+fn rotate_about(
+    r: &Matrix3<f64>,
+    axis: &Unit<Vector3<f64>>,
+    is_z: bool,
+    sc: (f64, f64),
+) -> Matrix3<f64> {
+    let (s, c) = sc;
+    if is_z {
+        let c0 = r.column(0).into_owned();
+        let c1 = r.column(1).into_owned();
+        let mut out = *r;
+        out.set_column(0, &(c0 * c + c1 * s));
+        out.set_column(1, &(c1 * c - c0 * s));
+        out
+    } else {
+        // Rodrigues: I + s·[k]× + (1 − c)·[k]×²
+        let k = axis.into_inner();
+        let kx = k.cross_matrix();
+        r * (Matrix3::identity() + kx * s + kx * kx * (1.0 - c))
     }
 }
 
@@ -162,10 +217,30 @@ impl<const N: usize> Model<N> {
                 ));
             }
         }
+        let placement_rot = core::array::from_fn(|i| {
+            joints[i]
+                .parent_from_joint
+                .rotation
+                .to_rotation_matrix()
+                .into_inner()
+        });
+        let placement_pos =
+            core::array::from_fn(|i| joints[i].parent_from_joint.translation.vector);
+        let axis_is_z =
+            core::array::from_fn(|i| (joints[i].axis.into_inner() - Vector3::z()).norm() < 1e-15);
+        let local_inertia = core::array::from_fn(|i| {
+            SpatialInertia::from_com(bodies[i].mass_kg, &bodies[i].com_m, &bodies[i].inertia_com)
+        });
         Ok(Self {
             joints,
             bodies,
             last_from_tip,
+            placement_rot,
+            placement_pos,
+            axis_is_z,
+            local_inertia,
+            tip_rot: last_from_tip.rotation.to_rotation_matrix().into_inner(),
+            tip_pos: last_from_tip.translation.vector,
             gravity_m_per_s2: Vector3::new(0.0, 0.0, -9.81),
             #[cfg(feature = "std")]
             joint_names: (0..N).map(|i| format!("joint{}", i + 1)).collect(),
@@ -174,40 +249,60 @@ impl<const N: usize> Model<N> {
         })
     }
 
+    /// The joints, base to tip.
+    #[must_use]
+    pub const fn joints(&self) -> &[JointModel; N] {
+        &self.joints
+    }
+
+    /// The bodies moved by each joint (fixed links folded in).
+    #[must_use]
+    pub const fn bodies(&self) -> &[BodyInertia; N] {
+        &self.bodies
+    }
+
+    /// The tip (tool) frame in the last body frame.
+    #[must_use]
+    pub const fn last_from_tip(&self) -> &Isometry3<f64> {
+        &self.last_from_tip
+    }
+
     /// Forward kinematics of every body frame and the tip (Blokkum eq. (4.2)); fills
-    /// `base_from_body`, `base_from_tip`, `axis`, `origin` and `s`.
+    /// `rot`, `pos`, `tip_rot`, `tip_pos`, `axis`, `origin` and `s`.
     pub fn forward_kinematics(&self, data: &mut Data<N>, q: &SVector<f64, N>) {
-        let mut parent = Isometry3::identity();
+        let mut r = Matrix3::identity();
+        let mut p = Vector3::zeros();
         for i in 0..N {
             let j = &self.joints[i];
-            let joint_frame = parent * j.parent_from_joint;
-            let rot = UnitQuaternion::from_axis_angle(&j.axis, q[i]);
-            let body = joint_frame * Isometry3::from_parts(Translation3::identity(), rot);
-            let z = joint_frame.rotation * j.axis.into_inner();
-            let p = joint_frame.translation.vector;
+            // joint frame in the base: (R_parent·R_placement, p_parent + R_parent·p_placement)
+            let pj = p + r * self.placement_pos[i];
+            let rj = r * self.placement_rot[i];
+            let z = rj * j.axis.into_inner();
+            r = rotate_about(&rj, &j.axis, self.axis_is_z[i], q[i].sin_cos());
+            p = pj;
             data.axis[i] = z;
-            data.origin[i] = p;
-            data.s[i] = Motion::revolute(&z, &p);
-            data.base_from_body[i] = body;
-            parent = body;
+            data.origin[i] = pj;
+            data.s[i] = Motion::revolute(&z, &pj);
+            data.rot[i] = r;
+            data.pos[i] = p;
         }
-        data.base_from_tip = parent * self.last_from_tip;
+        data.tip_pos = p + r * self.tip_pos;
+        data.tip_rot = r * self.tip_rot;
     }
 
     /// The tip pose in the base frame.
     pub fn tip_pose(&self, data: &mut Data<N>, q: &SVector<f64, N>) -> Isometry3<f64> {
         self.forward_kinematics(data, q);
-        data.base_from_tip
+        data.base_from_tip()
     }
 
     fn update_inertias(&self, data: &mut Data<N>) {
         for i in 0..N {
             let b = &self.bodies[i];
-            let t = &data.base_from_body[i];
-            let r = t.rotation.to_rotation_matrix();
-            let c = t * nalgebra::Point3::from(b.com_m);
-            let ic = r.matrix() * b.inertia_com * r.matrix().transpose();
-            data.inertia[i] = SpatialInertia::from_com(b.mass_kg, &c.coords, &ic);
+            let r = &data.rot[i];
+            let c = data.pos[i] + r * b.com_m;
+            let ic = r * b.inertia_com * r.transpose();
+            data.inertia[i] = SpatialInertia::from_com(b.mass_kg, &c, &ic);
         }
         let mut acc = SpatialInertia::zero();
         for i in (0..N).rev() {
@@ -223,7 +318,7 @@ impl<const N: usize> Model<N> {
         q: &SVector<f64, N>,
     ) -> &'d SMatrix<f64, 6, N> {
         self.forward_kinematics(data, q);
-        let pe = data.base_from_tip.translation.vector;
+        let pe = data.tip_pos;
         for i in 0..N {
             let z = data.axis[i];
             let lin = z.cross(&(pe - data.origin[i]));
@@ -245,7 +340,7 @@ impl<const N: usize> Model<N> {
     ) -> SMatrix<f64, 6, N> {
         self.forward_kinematics(data, q);
         let link = link.min(N - 1);
-        let r = (data.base_from_body[link] * nalgebra::Point3::from(*point_in_link_m)).coords;
+        let r = data.pos[link] + data.rot[link] * point_in_link_m;
         let mut j = SMatrix::<f64, 6, N>::zeros();
         for i in 0..=link {
             let z = data.axis[i];
@@ -270,7 +365,7 @@ impl<const N: usize> Model<N> {
             v = v.add_scaled(&data.s[i], qd[i]);
             data.v[i] = v;
         }
-        let pe = data.base_from_tip.translation.vector;
+        let pe = data.tip_pos;
         let pe_dot = v.point_velocity(&pe);
         for i in 0..N {
             let parent_v = if i == 0 {
@@ -304,8 +399,7 @@ impl<const N: usize> Model<N> {
         q: &SVector<f64, N>,
     ) -> Result<SMatrix<f64, 6, N>, RehabError> {
         let jg = *self.jacobian(data, q);
-        let r = data.base_from_tip.rotation.to_rotation_matrix();
-        let e = euler_zyz(r.matrix());
+        let e = euler_zyz(&data.tip_rot);
         let (sp, cp) = e[0].sin_cos();
         let (st, ct) = e[1].sin_cos();
         if st.abs() < 1e-9 {
@@ -330,7 +424,9 @@ impl<const N: usize> Model<N> {
     }
 
     /// Inverse dynamics τ = D(q) q̈ + C(q, q̇) q̇ + g(q) by the recursive Newton–Euler
-    /// algorithm (Featherstone 2008, Table 5.1; Blokkum eq. (4.19)) [N·m].
+    /// algorithm in body coordinates (Featherstone 2008, Table 5.1; Blokkum eq. (4.19)) [N·m].
+    /// Gravity enters as a base acceleration −g. Fills `rel_rot`, `v`, `a` and `f` (body
+    /// coordinates) but not the base-frame kinematics.
     pub fn rnea(
         &self,
         data: &mut Data<N>,
@@ -338,21 +434,44 @@ impl<const N: usize> Model<N> {
         qd: &SVector<f64, N>,
         qdd: &SVector<f64, N>,
     ) -> SVector<f64, N> {
-        self.forward_kinematics(data, q);
-        self.update_inertias(data);
         let mut v = Motion::zero();
         let mut a = Motion {
             w: Vector3::zeros(),
             v: -self.gravity_m_per_s2,
         };
         for i in 0..N {
-            let s = data.s[i];
-            v = v.add_scaled(&s, qd[i]);
-            a = a
-                .add_scaled(&s, qdd[i])
-                .add_scaled(&v.cross_motion(&s), qd[i]);
-            let iv = data.inertia[i].apply(&v);
-            data.f[i] = data.inertia[i].apply(&a).add(&v.cross_force(&iv));
+            let j = &self.joints[i];
+            let e = rotate_about(
+                &self.placement_rot[i],
+                &j.axis,
+                self.axis_is_z[i],
+                q[i].sin_cos(),
+            );
+            data.rel_rot[i] = e;
+            let r = self.placement_pos[i];
+            let et = e.transpose();
+            // parent motion in the child frame: (Eᵀ ω, Eᵀ (v − r × ω))
+            let k = j.axis.into_inner();
+            let vw = et * v.w;
+            let vv = et * (v.v - r.cross(&v.w));
+            let aw = et * a.w;
+            let av = et * (a.v - r.cross(&a.w));
+            let s = Motion {
+                w: k,
+                v: Vector3::zeros(),
+            };
+            v = Motion {
+                w: vw + k * qd[i],
+                v: vv,
+            };
+            a = Motion {
+                w: aw + k * qdd[i],
+                v: av,
+            }
+            .add_scaled(&v.cross_motion(&s), qd[i]);
+            let inertia = &self.local_inertia[i];
+            let iv = inertia.apply(&v);
+            data.f[i] = inertia.apply(&a).add(&v.cross_force(&iv));
             data.v[i] = v;
             data.a[i] = a;
         }
@@ -360,7 +479,14 @@ impl<const N: usize> Model<N> {
         let mut f = Force::zero();
         for i in (0..N).rev() {
             f = f.add(&data.f[i]);
-            tau[i] = data.s[i].dot(&f);
+            tau[i] = self.joints[i].axis.dot(&f.n);
+            // to the parent frame: (E n + r × E f, E f)
+            let e = &data.rel_rot[i];
+            let ff = e * f.f;
+            f = Force {
+                n: e * f.n + self.placement_pos[i].cross(&ff),
+                f: ff,
+            };
         }
         tau
     }
@@ -394,9 +520,9 @@ impl<const N: usize> Model<N> {
         let mut g = SVector::<f64, N>::zeros();
         for i in (0..N).rev() {
             let b = &self.bodies[i];
-            let c = data.base_from_body[i] * nalgebra::Point3::from(b.com_m);
+            let c = data.pos[i] + data.rot[i] * b.com_m;
             m += b.mass_kg;
-            h += c.coords * b.mass_kg;
+            h += c * b.mass_kg;
             let f = Force {
                 n: h.cross(&a),
                 f: a * m,
@@ -412,8 +538,8 @@ impl<const N: usize> Model<N> {
         let mut p = 0.0;
         for i in 0..N {
             let b = &self.bodies[i];
-            let c = data.base_from_body[i] * nalgebra::Point3::from(b.com_m);
-            p -= b.mass_kg * self.gravity_m_per_s2.dot(&c.coords);
+            let c = data.pos[i] + data.rot[i] * b.com_m;
+            p -= b.mass_kg * self.gravity_m_per_s2.dot(&c);
         }
         p
     }
@@ -518,8 +644,7 @@ impl<const N: usize> Model<N> {
         tau: &SVector<f64, N>,
     ) -> Result<SVector<f64, N>, RehabError> {
         let bias = self.rnea(data, q, qd, &SVector::zeros());
-        // RNEA left the kinematics and inertias of q in `data`
-        self.crba_filled(data);
+        self.crba(data, q);
         let chol = data.mass_matrix.cholesky().ok_or(RehabError::Numerical {
             what: "Cholesky factorisation of the mass matrix",
         })?;
