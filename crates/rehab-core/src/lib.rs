@@ -15,6 +15,9 @@
 #[cfg(feature = "std")]
 pub mod analysis;
 
+/// Sampled controllers: allocation-free, `no_std`, one `new`/`step` shape.
+pub mod control;
+
 /// Robot models: kinematics and allocation-free dynamics of serial arms (UR5 and others).
 pub mod robot;
 

@@ -21,6 +21,10 @@
 //! - forward dynamics by solving D q̈ = τ − C q̇ − g with a fixed-size Cholesky factorisation;
 //! - τ = Jᵀ F for an end-effector wrench (eqs. (3.5), (4.44)).
 
+#[allow(unused_imports)]
+use nalgebra::ComplexField as _;
+#[allow(unused_imports)]
+use nalgebra::RealField as _;
 use nalgebra::{Isometry3, Matrix3, SMatrix, SVector, Translation3, Unit, UnitQuaternion, Vector3};
 
 use super::spatial::{Force, Motion, SpatialInertia};

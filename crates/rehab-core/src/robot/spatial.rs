@@ -3,6 +3,10 @@
 //! velocity and the linear velocity of the body point that coincides with the frame origin;
 //! a force (n_O, f) holds the moment about the origin and the force.
 
+#[allow(unused_imports)]
+use nalgebra::ComplexField as _;
+#[allow(unused_imports)]
+use nalgebra::RealField as _;
 use nalgebra::{Matrix3, Vector3};
 
 /// A spatial motion vector (ω [rad/s], v_O [m/s]) or acceleration.

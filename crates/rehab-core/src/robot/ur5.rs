@@ -21,6 +21,10 @@
 //! - shoulder: a2·c2 + a3·c23 + d5·s234 = 0 [m], the wrist point (origin of frame 5
 //!   projected along the shoulder offset) on the axis of joint 1 (cf. γi, eq. (26)).
 
+#[allow(unused_imports)]
+use nalgebra::ComplexField as _;
+#[allow(unused_imports)]
+use nalgebra::RealField as _;
 use nalgebra::{
     Isometry3, Matrix3, Matrix4, SMatrix, SVector, Translation3, UnitQuaternion, Vector3,
 };

@@ -1,0 +1,443 @@
+//! Triggered assistance, its anti-chatter fixes, adaptive trigger memory, the gravity-aware
+//! force reference and the therapy mode switch (Blokkum §2.3, §5.1.3, §5.2.2, §7).
+
+use super::Status;
+use crate::error::{non_negative, positive, RehabError};
+#[allow(unused_imports)]
+use nalgebra::ComplexField as _;
+#[allow(unused_imports)]
+use nalgebra::RealField as _;
+
+/// How the trigger decides, against the chatter of a spastic patient near the threshold
+/// (Blokkum §7: the reference chatters between 0 and 5 N).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TriggerConfig {
+    /// Trigger threshold on the patient's force along the path [N] (thesis: 0.5 N).
+    pub threshold_n: f64,
+    /// Force reference once triggered [N] (thesis: 5 N).
+    pub reference_n: f64,
+    /// Trigger on/off. Off: passive training, the reference is always active.
+    pub enabled: bool,
+    /// Moving-mean window [samples] (1: the raw force). ≤ 64.
+    pub mean_window: usize,
+    /// Minimum time in a state before the next switch [s] (0: none).
+    pub dwell_s: f64,
+    /// Hysteresis [N]: on above `threshold_n`, off below `threshold_n − hysteresis_n`.
+    pub hysteresis_n: f64,
+    /// Adaptive memory: the threshold rises toward `adapt_fraction` × the largest force the
+    /// patient has shown (0: off; thesis §5.1.3 suggests 1.0).
+    pub adapt_fraction: f64,
+    /// Cap of the adaptive threshold [N].
+    pub adapt_max_n: f64,
+    /// Sample time [s].
+    pub dt_s: f64,
+}
+
+impl TriggerConfig {
+    /// The thesis's trigger: 0.5 N, 5 N, no chatter fixes.
+    #[must_use]
+    pub const fn thesis(dt_s: f64) -> Self {
+        Self {
+            threshold_n: 0.5,
+            reference_n: 5.0,
+            enabled: true,
+            mean_window: 1,
+            dwell_s: 0.0,
+            hysteresis_n: 0.0,
+            adapt_fraction: 0.0,
+            adapt_max_n: 5.0,
+            dt_s,
+        }
+    }
+}
+
+/// Triggered assistance (Blokkum §5.1.3, Fig. 5.8).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Trigger {
+    cfg: TriggerConfig,
+    window: [f64; 64],
+    idx: usize,
+    filled: usize,
+    sum: f64,
+    active: bool,
+    since_switch_s: f64,
+    threshold_n: f64,
+    peak_n: f64,
+    switches: u32,
+}
+
+/// Output of [`Trigger::step`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TriggerOutput {
+    /// Assistance on.
+    pub active: bool,
+    /// Force reference to track [N] (0 when not triggered).
+    pub reference_n: f64,
+    /// Current (possibly adapted) threshold [N].
+    pub threshold_n: f64,
+    /// Force the decision was made on (after the moving mean) [N].
+    pub decision_force_n: f64,
+    /// Health.
+    pub status: Status,
+}
+
+impl Trigger {
+    /// Configure.
+    ///
+    /// # Errors
+    /// [`RehabError::OutOfRange`] naming the field: `threshold_n` (< 0), `reference_n`
+    /// (not finite), `mean_window` (0 or > 64), `dwell_s` (< 0), `hysteresis_n` (< 0 or
+    /// > threshold), `adapt_fraction` (< 0), `adapt_max_n` (< threshold), `dt_s` (≤ 0).
+    pub fn new(cfg: TriggerConfig) -> Result<Self, RehabError> {
+        non_negative("threshold_n", cfg.threshold_n)?;
+        crate::error::finite("reference_n", cfg.reference_n)?;
+        #[allow(clippy::cast_precision_loss)]
+        if cfg.mean_window == 0 || cfg.mean_window > 64 {
+            return Err(RehabError::out_of_range(
+                "mean_window",
+                cfg.mean_window as f64,
+                "1..=64 samples",
+            ));
+        }
+        non_negative("dwell_s", cfg.dwell_s)?;
+        non_negative("hysteresis_n", cfg.hysteresis_n)?;
+        if cfg.hysteresis_n > cfg.threshold_n {
+            return Err(RehabError::out_of_range(
+                "hysteresis_n",
+                cfg.hysteresis_n,
+                "0 ..= threshold_n",
+            ));
+        }
+        non_negative("adapt_fraction", cfg.adapt_fraction)?;
+        if !(cfg.adapt_max_n >= cfg.threshold_n) {
+            return Err(RehabError::out_of_range(
+                "adapt_max_n",
+                cfg.adapt_max_n,
+                ">= threshold_n",
+            ));
+        }
+        positive("dt_s", cfg.dt_s)?;
+        Ok(Self {
+            cfg,
+            window: [0.0; 64],
+            idx: 0,
+            filled: 0,
+            sum: 0.0,
+            active: !cfg.enabled,
+            since_switch_s: f64::INFINITY,
+            threshold_n: cfg.threshold_n,
+            peak_n: 0.0,
+            switches: 0,
+        })
+    }
+
+    /// Switch the trigger off (passive training) or on, at run time.
+    pub fn set_enabled(&mut self, on: bool) {
+        self.cfg.enabled = on;
+        if !on {
+            self.active = true;
+        }
+    }
+
+    /// Number of on/off switches so far (a chatter measure).
+    #[must_use]
+    pub const fn switches(&self) -> u32 {
+        self.switches
+    }
+
+    /// One sample of the patient's force along the path [N].
+    pub fn step(&mut self, patient_force_n: f64) -> TriggerOutput {
+        let status = if patient_force_n.is_finite() {
+            Status::Ok
+        } else {
+            Status::NonFiniteInput
+        };
+        let f = if patient_force_n.is_finite() {
+            patient_force_n
+        } else {
+            0.0
+        };
+        // moving mean over the window
+        let w = self.cfg.mean_window;
+        self.sum += f - self.window[self.idx];
+        self.window[self.idx] = f;
+        self.idx = (self.idx + 1) % w;
+        self.filled = (self.filled + 1).min(w);
+        #[allow(clippy::cast_precision_loss)]
+        let mean = self.sum / self.filled as f64;
+        // adaptive memory (thesis §5.1.3)
+        if self.cfg.adapt_fraction > 0.0 {
+            self.peak_n = self.peak_n.max(mean);
+            self.threshold_n = (self.cfg.adapt_fraction * self.peak_n)
+                .max(self.cfg.threshold_n)
+                .min(self.cfg.adapt_max_n);
+        }
+        self.since_switch_s += self.cfg.dt_s;
+        if self.cfg.enabled && status == Status::Ok {
+            let on_level = self.threshold_n;
+            let off_level = self.threshold_n - self.cfg.hysteresis_n;
+            let want = if self.active {
+                mean >= off_level && mean > 0.0
+            } else {
+                mean > on_level
+            };
+            if want != self.active && self.since_switch_s >= self.cfg.dwell_s {
+                self.active = want;
+                self.since_switch_s = 0.0;
+                self.switches += 1;
+            }
+        }
+        TriggerOutput {
+            active: self.active,
+            reference_n: if self.active {
+                self.cfg.reference_n
+            } else {
+                0.0
+            },
+            threshold_n: self.threshold_n,
+            decision_force_n: mean,
+            status,
+        }
+    }
+}
+
+/// The gravity-aware force reference along a path (Blokkum eq. (5.9)): gravity on the arm
+/// does work F_g = m_arm·g·cos θ along the path, θ the angle between −z and the path tangent.
+/// The reference the robot controller tracks is F_ref − F_g, so the patient's share is the
+/// same everywhere on the circle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GravityAwareReference {
+    /// Arm mass m_arm [kg] (thesis: 6.5 % of 88 kg = 5.7 kg).
+    pub arm_mass_kg: f64,
+    /// Gravity magnitude g [m/s²].
+    pub g_m_per_s2: f64,
+}
+
+impl GravityAwareReference {
+    /// Configure.
+    ///
+    /// # Errors
+    /// [`RehabError::OutOfRange`] naming `arm_mass_kg` (< 0) or `g_m_per_s2` (< 0).
+    pub fn new(arm_mass_kg: f64, g_m_per_s2: f64) -> Result<Self, RehabError> {
+        non_negative("arm_mass_kg", arm_mass_kg)?;
+        non_negative("g_m_per_s2", g_m_per_s2)?;
+        Ok(Self {
+            arm_mass_kg,
+            g_m_per_s2,
+        })
+    }
+
+    /// F_g [N] for a unit path tangent (base frame, z up): m g cos θ = m g (t · (−z)).
+    #[must_use]
+    pub fn gravity_along_path(&self, tangent: &nalgebra::Vector3<f64>) -> f64 {
+        let n = tangent.norm();
+        if !(n > 0.0) || !n.is_finite() {
+            return 0.0;
+        }
+        self.arm_mass_kg * self.g_m_per_s2 * (-tangent.z / n)
+    }
+
+    /// The reference to track: F_ref − F_g [N].
+    #[must_use]
+    pub fn reference(&self, f_ref_n: f64, tangent: &nalgebra::Vector3<f64>) -> f64 {
+        f_ref_n - self.gravity_along_path(tangent)
+    }
+}
+
+/// Therapy modes (Blokkum §2.3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Mode {
+    /// Passive: the robot moves the arm; no trigger.
+    Passive,
+    /// Active-assisted: triggered assistance toward the force reference.
+    ActiveAssisted,
+    /// Challenge/resistive: the robot resists so that the total force is the reference.
+    Resistive,
+    /// Error amplification: the position gain is negated (§2.3.3).
+    ErrorAmplification,
+    /// Counterbalance: the robot only cancels the arm's weight.
+    Counterbalance,
+}
+
+impl Mode {
+    /// Name for logs.
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Passive => "passive",
+            Self::ActiveAssisted => "active-assisted",
+            Self::Resistive => "resistive",
+            Self::ErrorAmplification => "error-amplification",
+            Self::Counterbalance => "counterbalance",
+        }
+    }
+}
+
+/// A mode change, ready for the log.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ModeEvent {
+    /// Time of the switch [s].
+    pub t_s: f64,
+    /// Previous mode.
+    pub from: Mode,
+    /// New mode.
+    pub to: Mode,
+}
+
+/// The settings a mode implies for the hybrid controller.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ModeSettings {
+    /// Trigger enabled.
+    pub trigger: bool,
+    /// Sign of the position gain (+1, or −1 for error amplification).
+    pub position_gain_sign: f64,
+    /// Scale of the path force reference (0 in counterbalance).
+    pub reference_scale: f64,
+    /// Arm weight compensation on.
+    pub counterbalance: bool,
+}
+
+/// One mode switch over all therapy modes, bumpless: the reference scale ramps over
+/// `ramp_s` seconds after a change, and every change is an event.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ModeSwitch {
+    mode: Mode,
+    ramp_s: f64,
+    scale_from: f64,
+    t_since_s: f64,
+}
+
+impl Mode {
+    /// The settings of a mode.
+    #[must_use]
+    pub const fn settings(self) -> ModeSettings {
+        match self {
+            Self::Passive => ModeSettings {
+                trigger: false,
+                position_gain_sign: 1.0,
+                reference_scale: 1.0,
+                counterbalance: true,
+            },
+            Self::ActiveAssisted | Self::Resistive => ModeSettings {
+                trigger: true,
+                position_gain_sign: 1.0,
+                reference_scale: 1.0,
+                counterbalance: false,
+            },
+            Self::ErrorAmplification => ModeSettings {
+                trigger: true,
+                position_gain_sign: -1.0,
+                reference_scale: 1.0,
+                counterbalance: false,
+            },
+            Self::Counterbalance => ModeSettings {
+                trigger: false,
+                position_gain_sign: 1.0,
+                reference_scale: 0.0,
+                counterbalance: true,
+            },
+        }
+    }
+}
+
+impl ModeSwitch {
+    /// Start in `mode`, ramping references over `ramp_s` [s] at each change.
+    ///
+    /// # Errors
+    /// [`RehabError::OutOfRange`] naming `ramp_s` (< 0).
+    pub fn new(mode: Mode, ramp_s: f64) -> Result<Self, RehabError> {
+        non_negative("ramp_s", ramp_s)?;
+        Ok(Self {
+            mode,
+            ramp_s,
+            scale_from: mode.settings().reference_scale,
+            t_since_s: f64::INFINITY,
+        })
+    }
+
+    /// Current mode.
+    #[must_use]
+    pub const fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// Request a mode at time `t_s`; returns the event when it changed.
+    pub fn set(&mut self, mode: Mode, t_s: f64) -> Option<ModeEvent> {
+        if mode == self.mode {
+            return None;
+        }
+        let ev = ModeEvent {
+            t_s,
+            from: self.mode,
+            to: mode,
+        };
+        self.scale_from = self.reference_scale();
+        self.mode = mode;
+        self.t_since_s = 0.0;
+        Some(ev)
+    }
+
+    /// Advance by `dt_s` and give the settings with the ramped reference scale.
+    pub fn step(&mut self, dt_s: f64) -> ModeSettings {
+        if dt_s.is_finite() && dt_s > 0.0 {
+            self.t_since_s += dt_s;
+        }
+        let mut s = self.mode.settings();
+        s.reference_scale = self.reference_scale();
+        s
+    }
+
+    fn reference_scale(&self) -> f64 {
+        let target = self.mode.settings().reference_scale;
+        if self.ramp_s == 0.0 || self.t_since_s >= self.ramp_s {
+            target
+        } else {
+            let f = self.t_since_s / self.ramp_s;
+            self.scale_from + (target - self.scale_from) * f
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn trigger_below_threshold_never_assists() {
+        let mut t = Trigger::new(TriggerConfig::thesis(0.01)).unwrap();
+        for _ in 0..1000 {
+            let o = t.step(0.4);
+            assert!(!o.active && o.reference_n == 0.0);
+        }
+        assert!(t.step(0.6).active);
+    }
+
+    #[test]
+    fn trigger_off_is_passive() {
+        let mut c = TriggerConfig::thesis(0.01);
+        c.enabled = false;
+        let mut t = Trigger::new(c).unwrap();
+        assert!(t.step(0.0).active);
+    }
+
+    #[test]
+    fn gravity_reference_sign() {
+        let g = GravityAwareReference::new(5.7, 9.81).unwrap();
+        // moving down: gravity helps by m g, the robot tracks 5 − 55.9 N
+        let down = nalgebra::Vector3::new(0.0, 0.0, -1.0);
+        assert!((g.gravity_along_path(&down) - 5.7 * 9.81).abs() < 1e-12);
+        assert!((g.reference(5.0, &nalgebra::Vector3::new(1.0, 0.0, 0.0)) - 5.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn mode_switch_ramps_and_reports() {
+        let mut m = ModeSwitch::new(Mode::ActiveAssisted, 1.0).unwrap();
+        let ev = m.set(Mode::Counterbalance, 3.0).unwrap();
+        assert_eq!(ev.from, Mode::ActiveAssisted);
+        let s = m.step(0.5);
+        assert!((s.reference_scale - 0.5).abs() < 1e-12);
+        let s = m.step(0.6);
+        assert_eq!(s.reference_scale, 0.0);
+        assert!(m.set(Mode::Counterbalance, 4.0).is_none());
+    }
+}

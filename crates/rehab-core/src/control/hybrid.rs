@@ -1,0 +1,565 @@
+//! Hybrid position/force control, all three of Blokkum's:
+//! - Raibert & Craig with a selection matrix S in a constraint frame (eqs. (3.4)–(3.5));
+//! - the Wedel–Saridis simplification τ = τ_F + τ_P + G (eqs. (3.6)–(3.8));
+//! - the thesis's therapy controller on a circle in the xz plane (§5.2, eqs. (5.5)–(5.9)):
+//!   a PD position law with a deadband on the radial error, force control along the
+//!   tangent (PID on e_f = F_ref − (F_p + u_f), eq. (5.7), or the low-pass law (5.8)),
+//!   triggered assistance, a gravity-aware reference and the therapy modes — in 3-D task
+//!   space on the UR5, which the thesis never got to work.
+
+#[allow(unused_imports)]
+use nalgebra::ComplexField as _;
+#[allow(unused_imports)]
+use nalgebra::RealField as _;
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+
+use super::assist::{GravityAwareReference, Mode, ModeEvent, ModeSwitch, Trigger, TriggerConfig};
+use super::blocks::{deadband, LowPass, Pid, PidConfig};
+use super::inverse_dynamics::{gains_from_omega, selection_in_base, task_error, TaskReference};
+use super::{all_finite, Status};
+use crate::error::{finite, non_negative, positive, RehabError};
+use crate::robot::ur5::{damped_pseudo_inverse, dls_damping, manipulability};
+use crate::robot::{Data, Model};
+
+/// Raibert–Craig hybrid control: τ = D J⁻¹ (S a_x − J̇ q̇) + C q̇ + g + Jᵀ (I − S)(F_d + K_F (F_d − F)).
+#[derive(Debug, Clone)]
+pub struct RaibertCraig {
+    model: Model<6>,
+    data: Data<6>,
+    k0: SVector<f64, 6>,
+    k1: SVector<f64, 6>,
+    kf: f64,
+    s: SMatrix<f64, 6, 6>,
+    last: SVector<f64, 6>,
+}
+
+impl RaibertCraig {
+    /// Configure: task-space natural frequencies ω [rad/s], force gain K_F [1], the diagonal
+    /// selection (1 = position-controlled axis) in the constraint frame and its rotation.
+    ///
+    /// # Errors
+    /// As [`gains_from_omega`]; `kf` not finite ≥ 0; `select` entries not 0 or 1.
+    pub fn new(
+        model: Model<6>,
+        omega: SVector<f64, 6>,
+        kf: f64,
+        select: SVector<f64, 6>,
+        base_from_constraint: Matrix3<f64>,
+    ) -> Result<Self, RehabError> {
+        let (k0, k1) = gains_from_omega(&omega)?;
+        non_negative("kf", kf)?;
+        for v in select.iter() {
+            if !(*v == 0.0 || *v == 1.0) {
+                return Err(RehabError::out_of_range(
+                    "select",
+                    *v,
+                    "0 (force) or 1 (position)",
+                ));
+            }
+        }
+        let data = Data::new(&model);
+        Ok(Self {
+            model,
+            data,
+            k0,
+            k1,
+            kf,
+            s: selection_in_base(&select, &base_from_constraint),
+            last: SVector::zeros(),
+        })
+    }
+
+    /// One sample: joint state, motion reference, desired and measured wrench [N; N·m] in the
+    /// base frame (measured = what the environment exerts on the robot, negated).
+    pub fn step(
+        &mut self,
+        q: &SVector<f64, 6>,
+        qd: &SVector<f64, 6>,
+        r: &TaskReference,
+        wrench_desired: &SVector<f64, 6>,
+        wrench_measured: &SVector<f64, 6>,
+    ) -> (SVector<f64, 6>, Status) {
+        if !(all_finite(q.as_slice())
+            && all_finite(qd.as_slice())
+            && all_finite(wrench_desired.as_slice())
+            && all_finite(wrench_measured.as_slice()))
+        {
+            return (self.last, Status::NonFiniteInput);
+        }
+        let jd = *self.model.jacobian_dot(&mut self.data, q, qd);
+        let j = self.data.jacobian;
+        let e = task_error(
+            &self.data.tip_pos,
+            &self.data.tip_rot,
+            &r.position_m,
+            &r.rotation,
+        );
+        let ed = j * qd - r.twist;
+        let a_x = self.s * (r.accel - self.k0.component_mul(&e) - self.k1.component_mul(&ed));
+        let lam = dls_damping(manipulability(&j), 1e-3, 0.05);
+        let Some(jinv) = damped_pseudo_inverse(&j, lam) else {
+            return (self.last, Status::Singular);
+        };
+        let a_q = jinv * (a_x - jd * qd);
+        let tau_motion = self.model.rnea(&mut self.data, q, qd, &a_q);
+        let f_cmd = (SMatrix::<f64, 6, 6>::identity() - self.s)
+            * (wrench_desired + (wrench_desired - wrench_measured) * self.kf);
+        self.last = tau_motion + j.transpose() * f_cmd;
+        (
+            self.last,
+            if lam > 0.0 {
+                Status::Singular
+            } else {
+                Status::Ok
+            },
+        )
+    }
+}
+
+/// Wedel–Saridis hybrid control (Blokkum eqs. (3.6)–(3.8)):
+/// τ = τ_F + τ_P + G, τ_P = D[q̈_D + K_PP (q_d − q) + K_PV (q̇_d − q̇)],
+/// τ_F = Jᵀ[F_D + K_F (F_D − F)]. No Coriolis term and no selection: the simplification.
+#[derive(Debug, Clone)]
+pub struct WedelSaridis {
+    model: Model<6>,
+    data: Data<6>,
+    kpp: SVector<f64, 6>,
+    kpv: SVector<f64, 6>,
+    kf: f64,
+    last: SVector<f64, 6>,
+}
+
+impl WedelSaridis {
+    /// Configure with joint natural frequencies ω [rad/s] (K_PP = ω², K_PV = 2ω) and K_F.
+    ///
+    /// # Errors
+    /// As [`gains_from_omega`]; `kf` not finite ≥ 0.
+    pub fn new(model: Model<6>, omega: SVector<f64, 6>, kf: f64) -> Result<Self, RehabError> {
+        let (kpp, kpv) = gains_from_omega(&omega)?;
+        non_negative("kf", kf)?;
+        let data = Data::new(&model);
+        Ok(Self {
+            model,
+            data,
+            kpp,
+            kpv,
+            kf,
+            last: SVector::zeros(),
+        })
+    }
+
+    /// One sample.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step(
+        &mut self,
+        q: &SVector<f64, 6>,
+        qd: &SVector<f64, 6>,
+        q_ref: &SVector<f64, 6>,
+        qd_ref: &SVector<f64, 6>,
+        qdd_ref: &SVector<f64, 6>,
+        wrench_desired: &SVector<f64, 6>,
+        wrench_measured: &SVector<f64, 6>,
+    ) -> (SVector<f64, 6>, Status) {
+        if !(all_finite(q.as_slice())
+            && all_finite(qd.as_slice())
+            && all_finite(q_ref.as_slice())
+            && all_finite(qd_ref.as_slice())
+            && all_finite(qdd_ref.as_slice())
+            && all_finite(wrench_desired.as_slice())
+            && all_finite(wrench_measured.as_slice()))
+        {
+            return (self.last, Status::NonFiniteInput);
+        }
+        let d = *self.model.crba(&mut self.data, q);
+        let g = self.model.gravity(&mut self.data, q);
+        let j = *self.model.jacobian(&mut self.data, q);
+        let tau_p = d
+            * (qdd_ref
+                + self.kpp.component_mul(&(q_ref - q))
+                + self.kpv.component_mul(&(qd_ref - qd)));
+        let tau_f = j.transpose() * (wrench_desired + (wrench_desired - wrench_measured) * self.kf);
+        self.last = tau_f + tau_p + g;
+        (self.last, Status::Ok)
+    }
+}
+
+/// The therapy circle (Blokkum eq. (5.5)): centre (h, y0, k) [m] in the base frame, radius
+/// [m], in the plane y = y0 (the xz plane), travelled in `direction` (+1: from +x toward +z).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CirclePath {
+    /// Centre [m].
+    pub center_m: Vector3<f64>,
+    /// Radius r_ref [m].
+    pub radius_m: f64,
+    /// +1 or −1.
+    pub direction: f64,
+}
+
+impl CirclePath {
+    /// Validate.
+    ///
+    /// # Errors
+    /// [`RehabError::OutOfRange`] naming `radius_m` or `direction`.
+    pub fn validate(&self) -> Result<(), RehabError> {
+        positive("radius_m", self.radius_m)?;
+        if !(self.direction == 1.0 || self.direction == -1.0) {
+            return Err(RehabError::out_of_range(
+                "direction",
+                self.direction,
+                "+1 or -1",
+            ));
+        }
+        if !all_finite(self.center_m.as_slice()) {
+            return Err(RehabError::out_of_range("center_m", f64::NAN, "finite"));
+        }
+        Ok(())
+    }
+
+    /// Radial unit vector n̂, tangent t̂, radius r [m] and phase θ [rad] of point p.
+    #[must_use]
+    pub fn frame_at(&self, p: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>, f64, f64) {
+        let dx = p.x - self.center_m.x;
+        let dz = p.z - self.center_m.z;
+        let r = (dx * dx + dz * dz).sqrt();
+        let n = if r > 1e-12 {
+            Vector3::new(dx / r, 0.0, dz / r)
+        } else {
+            Vector3::x()
+        };
+        let t = Vector3::new(-n.z, 0.0, n.x) * self.direction;
+        (n, t, r, dz.atan2(dx))
+    }
+
+    /// The point at phase θ [rad].
+    #[must_use]
+    pub fn point(&self, theta: f64) -> Vector3<f64> {
+        self.center_m + Vector3::new(theta.cos(), 0.0, theta.sin()) * self.radius_m
+    }
+}
+
+/// The force law along the path tangent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ForceLaw {
+    /// PID on e_f = F_ref − (F_p + u_f) (Blokkum eq. (5.7)), the algebraic loop solved
+    /// exactly each sample.
+    Pid(PidConfig),
+    /// Low-pass of F_ref − F_p (Blokkum eq. (5.8)): gain K, time constant τ [s].
+    LowPass {
+        /// Gain K.
+        gain: f64,
+        /// Time constant [s].
+        tau_s: f64,
+    },
+}
+
+/// Configuration of [`ThesisHybrid`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ThesisHybridConfig {
+    /// Sample time [s].
+    pub dt_s: f64,
+    /// The circle.
+    pub path: CirclePath,
+    /// Deadband half-width d around the circle [m] (Fig. 5.7).
+    pub deadband_m: f64,
+    /// Radial PD: stiffness [N/m] (negative: error amplification, §2.3.3) and damping [N·s/m].
+    pub radial_kp_n_per_m: f64,
+    /// Radial damping [N·s/m].
+    pub radial_kd_n_s_per_m: f64,
+    /// Out-of-plane PD along y [N/m].
+    pub plane_kp_n_per_m: f64,
+    /// Out-of-plane damping [N·s/m].
+    pub plane_kd_n_s_per_m: f64,
+    /// Orientation hold: stiffness [N·m/rad].
+    pub rot_kp_nm_per_rad: f64,
+    /// Orientation hold: damping [N·m·s/rad].
+    pub rot_kd_nm_s_per_rad: f64,
+    /// Desired tool orientation (base_from_tip).
+    pub rotation_ref: Matrix3<f64>,
+    /// Viscous guide along the tangent [N·s/m]: with a constant total force F the speed
+    /// settles at F/b.
+    pub tangential_damping_n_s_per_m: f64,
+    /// The tangential force law.
+    pub force_law: ForceLaw,
+    /// Triggered assistance (reference, threshold, anti-chatter).
+    pub trigger: TriggerConfig,
+    /// Gravity-aware reference (eq. (5.9)); `None`: off.
+    pub gravity_ref: Option<GravityAwareReference>,
+    /// Initial therapy mode.
+    pub mode: Mode,
+    /// Mode-change ramp [s].
+    pub mode_ramp_s: f64,
+    /// Compensate C(q, q̇) q̇ as well as g(q).
+    pub coriolis_compensation: bool,
+}
+
+/// Everything a step reports, for logs and scoring.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct HybridOutput {
+    /// Joint torques [N·m].
+    pub tau_nm: SVector<f64, 6>,
+    /// Commanded wrench at the tip, base frame [N; N·m] (before gravity compensation).
+    pub wrench_cmd: SVector<f64, 6>,
+    /// Radial position error e_p = r_ref − r [m] (eq. (5.6)).
+    pub radial_error_m: f64,
+    /// Out-of-plane error [m].
+    pub plane_error_m: f64,
+    /// Phase on the circle θ [rad].
+    pub phase_rad: f64,
+    /// Patient force along the tangent F_p [N].
+    pub patient_force_n: f64,
+    /// Controller force along the tangent u_f [N].
+    pub control_force_n: f64,
+    /// Total F_p + u_f [N].
+    pub total_force_n: f64,
+    /// The reference tracked (after trigger, mode and gravity) [N].
+    pub reference_n: f64,
+    /// Trigger state.
+    pub triggered: bool,
+    /// Speed along the tangent [m/s].
+    pub tangential_speed_m_per_s: f64,
+    /// Health.
+    pub status: Status,
+}
+
+/// The thesis's hybrid position/force therapy controller, in 3-D task space on a 6-joint arm.
+#[derive(Debug, Clone)]
+pub struct ThesisHybrid {
+    cfg: ThesisHybridConfig,
+    model: Model<6>,
+    data: Data<6>,
+    pid: Pid,
+    lp: LowPass,
+    trigger: Trigger,
+    modes: ModeSwitch,
+    u_f: f64,
+    last: HybridOutput,
+}
+
+impl ThesisHybrid {
+    /// Configure.
+    ///
+    /// # Errors
+    /// [`RehabError::OutOfRange`] naming the bad field (`dt_s`, `deadband_m`, damping or
+    /// stiffness ≥ 0 except `radial_kp_n_per_m`, which may be negative), or the errors of the
+    /// path, the PID, the low-pass and the trigger.
+    pub fn new(model: Model<6>, cfg: ThesisHybridConfig) -> Result<Self, RehabError> {
+        positive("dt_s", cfg.dt_s)?;
+        cfg.path.validate()?;
+        non_negative("deadband_m", cfg.deadband_m)?;
+        finite("radial_kp_n_per_m", cfg.radial_kp_n_per_m)?;
+        non_negative("radial_kd_n_s_per_m", cfg.radial_kd_n_s_per_m)?;
+        non_negative("plane_kp_n_per_m", cfg.plane_kp_n_per_m)?;
+        non_negative("plane_kd_n_s_per_m", cfg.plane_kd_n_s_per_m)?;
+        non_negative("rot_kp_nm_per_rad", cfg.rot_kp_nm_per_rad)?;
+        non_negative("rot_kd_nm_s_per_rad", cfg.rot_kd_nm_s_per_rad)?;
+        non_negative(
+            "tangential_damping_n_s_per_m",
+            cfg.tangential_damping_n_s_per_m,
+        )?;
+        if !all_finite(cfg.rotation_ref.as_slice()) {
+            return Err(RehabError::out_of_range(
+                "rotation_ref",
+                f64::NAN,
+                "a finite rotation",
+            ));
+        }
+        let (pid_cfg, lp) = match cfg.force_law {
+            ForceLaw::Pid(p) => (p, LowPass::new(1.0, 1.0, cfg.dt_s)?),
+            ForceLaw::LowPass { gain, tau_s } => (
+                PidConfig::parallel(0.0, 0.0, 0.0, 1.0, cfg.dt_s),
+                LowPass::new(gain, tau_s, cfg.dt_s)?,
+            ),
+        };
+        let mut trig = Trigger::new(cfg.trigger)?;
+        let modes = ModeSwitch::new(cfg.mode, cfg.mode_ramp_s)?;
+        trig.set_enabled(cfg.trigger.enabled && cfg.mode.settings().trigger);
+        let data = Data::new(&model);
+        Ok(Self {
+            cfg,
+            model,
+            data,
+            pid: Pid::new(pid_cfg)?,
+            lp,
+            trigger: trig,
+            modes,
+            u_f: 0.0,
+            last: HybridOutput::default(),
+        })
+    }
+
+    /// The configuration.
+    #[must_use]
+    pub const fn config(&self) -> &ThesisHybridConfig {
+        &self.cfg
+    }
+
+    /// Switch the therapy mode at time `t_s` (bumpless, ramped); the event for the log.
+    pub fn set_mode(&mut self, mode: Mode, t_s: f64) -> Option<ModeEvent> {
+        let ev = self.modes.set(mode, t_s);
+        if ev.is_some() {
+            self.trigger
+                .set_enabled(self.cfg.trigger.enabled && mode.settings().trigger);
+        }
+        ev
+    }
+
+    /// Current mode.
+    #[must_use]
+    pub const fn mode(&self) -> Mode {
+        self.modes.mode()
+    }
+
+    /// Trigger switches so far.
+    #[must_use]
+    pub const fn trigger_switches(&self) -> u32 {
+        self.trigger.switches()
+    }
+
+    /// One sample: joint state and the patient's force on the handle, base frame [N].
+    pub fn step(
+        &mut self,
+        q: &SVector<f64, 6>,
+        qd: &SVector<f64, 6>,
+        patient_force_in_base: &Vector3<f64>,
+    ) -> HybridOutput {
+        if !(all_finite(q.as_slice())
+            && all_finite(qd.as_slice())
+            && all_finite(patient_force_in_base.as_slice()))
+        {
+            let mut o = self.last;
+            o.status = Status::NonFiniteInput;
+            return o;
+        }
+        let c = self.cfg;
+        let settings = self.modes.step(c.dt_s);
+        let j = *self.model.jacobian(&mut self.data, q);
+        let p = self.data.tip_pos;
+        let r_now = self.data.tip_rot;
+        let twist = j * qd;
+        let v = Vector3::new(twist[0], twist[1], twist[2]);
+        let w = Vector3::new(twist[3], twist[4], twist[5]);
+        let (n, t, r, phase) = c.path.frame_at(&p);
+        // position law: radial PD with deadband (eqs. (5.5)–(5.6), Fig. 5.7)
+        let e_p = c.path.radius_m - r;
+        let kp_r = c.radial_kp_n_per_m * settings.position_gain_sign;
+        let f_radial = n * (kp_r * deadband(e_p, c.deadband_m) - c.radial_kd_n_s_per_m * v.dot(&n));
+        let e_y = p.y - c.path.center_m.y;
+        let f_plane = Vector3::y() * (-c.plane_kp_n_per_m * e_y - c.plane_kd_n_s_per_m * v.y);
+        // force law along the tangent
+        let f_p = patient_force_in_base.dot(&t);
+        let trig = self.trigger.step(f_p);
+        let f_g = c.gravity_ref.map_or(0.0, |g| g.gravity_along_path(&t));
+        let reference = trig.reference_n * settings.reference_scale - f_g;
+        let u_f = if settings.counterbalance && settings.reference_scale == 0.0 {
+            -f_g
+        } else if !trig.active {
+            // no help below the trigger: hold the force law at rest
+            self.pid.reset();
+            self.lp.set_output(0.0);
+            0.0
+        } else {
+            match c.force_law {
+                ForceLaw::Pid(_) => {
+                    // e = r − (F_p + u), u = α e + β  ⇒  e = (r − F_p − β)/(1 + α)
+                    let (alpha, beta) = self.pid.affine();
+                    let e = (reference - f_p - beta) / (1.0 + alpha);
+                    self.pid.step(e).0
+                }
+                ForceLaw::LowPass { .. } => self.lp.step(reference - f_p).0,
+            }
+        };
+        self.u_f = u_f;
+        let f_tan = t * (u_f - c.tangential_damping_n_s_per_m * v.dot(&t));
+        // orientation hold
+        let e_task = task_error(&p, &r_now, &p, &c.rotation_ref);
+        let e_rot = Vector3::new(e_task[3], e_task[4], e_task[5]);
+        let torque = -e_rot * c.rot_kp_nm_per_rad - w * c.rot_kd_nm_s_per_rad;
+        let f = f_radial + f_plane + f_tan;
+        let wrench = SVector::<f64, 6>::from([f.x, f.y, f.z, torque.x, torque.y, torque.z]);
+        let mut tau = j.transpose() * wrench + self.model.gravity(&mut self.data, q);
+        if c.coriolis_compensation {
+            let cm = *self.model.coriolis(&mut self.data, q, qd);
+            tau += cm * qd;
+        }
+        self.last = HybridOutput {
+            tau_nm: tau,
+            wrench_cmd: wrench,
+            radial_error_m: e_p,
+            plane_error_m: e_y,
+            phase_rad: phase,
+            patient_force_n: f_p,
+            control_force_n: u_f,
+            total_force_n: f_p + u_f,
+            reference_n: reference,
+            triggered: trig.active,
+            tangential_speed_m_per_s: v.dot(&t),
+            status: trig.status,
+        };
+        self.last
+    }
+}
+
+/// The thesis's force law alone on the tangential force (for 1-D studies of §6.1): the same
+/// trigger, reference and PID/low-pass as [`ThesisHybrid`], without the robot.
+#[derive(Debug, Clone, Copy)]
+pub struct TangentialForceLaw {
+    law: ForceLaw,
+    pid: Pid,
+    lp: LowPass,
+    trigger: Trigger,
+}
+
+impl TangentialForceLaw {
+    /// Configure.
+    ///
+    /// # Errors
+    /// As the PID, low-pass and trigger constructors.
+    pub fn new(law: ForceLaw, trigger: TriggerConfig) -> Result<Self, RehabError> {
+        let dt = trigger.dt_s;
+        let (pid_cfg, lp) = match law {
+            ForceLaw::Pid(p) => (p, LowPass::new(1.0, 1.0, dt)?),
+            ForceLaw::LowPass { gain, tau_s } => (
+                PidConfig::parallel(0.0, 0.0, 0.0, 1.0, dt),
+                LowPass::new(gain, tau_s, dt)?,
+            ),
+        };
+        Ok(Self {
+            law,
+            pid: Pid::new(pid_cfg)?,
+            lp,
+            trigger: Trigger::new(trigger)?,
+        })
+    }
+
+    /// One sample: the patient's force F_p [N] along the path; (u_f [N], triggered, status).
+    pub fn step(&mut self, f_p: f64) -> (f64, bool, Status) {
+        let trig = self.trigger.step(f_p);
+        if trig.status != Status::Ok {
+            return (
+                self.pid.output().max(self.lp.output()),
+                trig.active,
+                trig.status,
+            );
+        }
+        if !trig.active {
+            self.pid.reset();
+            self.lp.set_output(0.0);
+            return (0.0, false, Status::Ok);
+        }
+        let u = match self.law {
+            ForceLaw::Pid(_) => {
+                let (alpha, beta) = self.pid.affine();
+                let e = (trig.reference_n - f_p - beta) / (1.0 + alpha);
+                self.pid.step(e).0
+            }
+            ForceLaw::LowPass { .. } => self.lp.step(trig.reference_n - f_p).0,
+        };
+        (u, true, Status::Ok)
+    }
+
+    /// Trigger switches so far.
+    #[must_use]
+    pub const fn switches(&self) -> u32 {
+        self.trigger.switches()
+    }
+}

@@ -1,0 +1,212 @@
+//! Inverse dynamics control in joint space and task space (Blokkum §4.3, eqs. (4.31)–(4.43)).
+//!
+//! Joint space: u = D(q) a_q + C(q, q̇) q̇ + g(q) (4.33), a_q = q̈_d − K0 (q − q_d) − K1 (q̇ − q̇_d)
+//! (4.35), with K0 = diag(ω_i²), K1 = diag(2 ω_i) (4.37): every joint a critically damped
+//! second-order system of natural frequency ω_i.
+//!
+//! Task space: a_x = ẍ_d − K0 (X − X_d) − K1 (Ẋ − Ẋ_d) (4.43), a_q = J⁻¹ (a_x − J̇ q̇) (4.41).
+//! The orientation error is the rotation vector of R_d Rᵀ with the geometric Jacobian, not
+//! ZYZ angles with the analytic one (4.15): the same law without the representation
+//! singularity at sin θ = 0. Near a kinematic singularity J⁻¹ becomes damped least squares.
+
+#[allow(unused_imports)]
+use nalgebra::ComplexField as _;
+#[allow(unused_imports)]
+use nalgebra::RealField as _;
+use nalgebra::{Matrix3, Rotation3, SMatrix, SVector, Vector3};
+
+use super::{all_finite, Status};
+use crate::error::{positive, RehabError};
+use crate::robot::ur5::{damped_pseudo_inverse, dls_damping, manipulability};
+use crate::robot::{Data, Model};
+
+/// Gains from natural frequencies ω_i [rad/s]: (K0, K1) = (ω², 2ω) (Blokkum eq. (4.37)).
+///
+/// # Errors
+/// [`RehabError::OutOfRange`] naming `omega_rad_per_s` for a value ≤ 0 or non-finite.
+pub fn gains_from_omega<const K: usize>(
+    omega: &SVector<f64, K>,
+) -> Result<(SVector<f64, K>, SVector<f64, K>), RehabError> {
+    for w in omega.iter() {
+        positive("omega_rad_per_s", *w)?;
+    }
+    Ok((omega.component_mul(omega), omega * 2.0))
+}
+
+/// Joint-space inverse dynamics control.
+#[derive(Debug, Clone)]
+pub struct JointId<const N: usize> {
+    model: Model<N>,
+    data: Data<N>,
+    k0: SVector<f64, N>,
+    k1: SVector<f64, N>,
+    last: SVector<f64, N>,
+}
+
+impl<const N: usize> JointId<N> {
+    /// Configure with the model and one natural frequency per joint [rad/s].
+    ///
+    /// # Errors
+    /// As [`gains_from_omega`].
+    pub fn new(model: Model<N>, omega_rad_per_s: SVector<f64, N>) -> Result<Self, RehabError> {
+        let (k0, k1) = gains_from_omega(&omega_rad_per_s)?;
+        let data = Data::new(&model);
+        Ok(Self {
+            model,
+            data,
+            k0,
+            k1,
+            last: SVector::zeros(),
+        })
+    }
+
+    /// One sample: state (q [rad], q̇ [rad/s]) and reference (q_d, q̇_d, q̈_d); joint torques
+    /// [N·m] out.
+    pub fn step(
+        &mut self,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+        q_ref: &SVector<f64, N>,
+        qd_ref: &SVector<f64, N>,
+        qdd_ref: &SVector<f64, N>,
+    ) -> (SVector<f64, N>, Status) {
+        if !(all_finite(q.as_slice())
+            && all_finite(qd.as_slice())
+            && all_finite(q_ref.as_slice())
+            && all_finite(qd_ref.as_slice())
+            && all_finite(qdd_ref.as_slice()))
+        {
+            return (self.last, Status::NonFiniteInput);
+        }
+        let a =
+            qdd_ref - self.k0.component_mul(&(q - q_ref)) - self.k1.component_mul(&(qd - qd_ref));
+        self.last = self.model.rnea(&mut self.data, q, qd, &a);
+        (self.last, Status::Ok)
+    }
+}
+
+/// A task-space reference: pose, twist and acceleration of the tip in the base frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaskReference {
+    /// Position [m].
+    pub position_m: Vector3<f64>,
+    /// Orientation (base_from_tip rotation).
+    pub rotation: Matrix3<f64>,
+    /// Twist (linear [m/s]; angular [rad/s]).
+    pub twist: SVector<f64, 6>,
+    /// Acceleration (linear [m/s²]; angular [rad/s²]).
+    pub accel: SVector<f64, 6>,
+}
+
+/// The 6-D task error e = (p − p_d; −log(R_d Rᵀ)) used by the task-space laws.
+#[must_use]
+pub fn task_error(
+    p: &Vector3<f64>,
+    r: &Matrix3<f64>,
+    p_d: &Vector3<f64>,
+    r_d: &Matrix3<f64>,
+) -> SVector<f64, 6> {
+    let rot = Rotation3::from_matrix_unchecked(r_d * r.transpose()).scaled_axis();
+    let e = p - p_d;
+    SVector::from([e.x, e.y, e.z, -rot.x, -rot.y, -rot.z])
+}
+
+/// Task-space inverse dynamics control of a 6-joint arm.
+#[derive(Debug, Clone)]
+pub struct TaskId {
+    model: Model<6>,
+    data: Data<6>,
+    k0: SVector<f64, 6>,
+    k1: SVector<f64, 6>,
+    /// Manipulability below which damped least squares takes over, and its λ_max.
+    dls: (f64, f64),
+    last: SVector<f64, 6>,
+}
+
+impl TaskId {
+    /// Configure with six task-space natural frequencies [rad/s] (x, y, z, rx, ry, rz), the
+    /// manipulability ε below which DLS damps (> 0) and λ_max.
+    ///
+    /// # Errors
+    /// As [`gains_from_omega`]; `dls_epsilon`/`dls_lambda_max` ≤ 0.
+    pub fn new(
+        model: Model<6>,
+        omega: SVector<f64, 6>,
+        dls_epsilon: f64,
+        dls_lambda_max: f64,
+    ) -> Result<Self, RehabError> {
+        let (k0, k1) = gains_from_omega(&omega)?;
+        positive("dls_epsilon", dls_epsilon)?;
+        positive("dls_lambda_max", dls_lambda_max)?;
+        let data = Data::new(&model);
+        Ok(Self {
+            model,
+            data,
+            k0,
+            k1,
+            dls: (dls_epsilon, dls_lambda_max),
+            last: SVector::zeros(),
+        })
+    }
+
+    /// One sample: joint state in, joint torques [N·m] out.
+    pub fn step(
+        &mut self,
+        q: &SVector<f64, 6>,
+        qd: &SVector<f64, 6>,
+        r: &TaskReference,
+    ) -> (SVector<f64, 6>, Status) {
+        if !(all_finite(q.as_slice())
+            && all_finite(qd.as_slice())
+            && all_finite(r.position_m.as_slice())
+            && all_finite(r.rotation.as_slice())
+            && all_finite(r.twist.as_slice())
+            && all_finite(r.accel.as_slice()))
+        {
+            return (self.last, Status::NonFiniteInput);
+        }
+        let jd = *self.model.jacobian_dot(&mut self.data, q, qd);
+        let j = self.data.jacobian;
+        let e = task_error(
+            &self.data.tip_pos,
+            &self.data.tip_rot,
+            &r.position_m,
+            &r.rotation,
+        );
+        let ed = j * qd - r.twist;
+        let a_x = r.accel - self.k0.component_mul(&e) - self.k1.component_mul(&ed);
+        let w = manipulability(&j);
+        let lam = dls_damping(w, self.dls.0, self.dls.1);
+        let (status, a_q) = match damped_pseudo_inverse(&j, lam) {
+            Some(jinv) => (
+                if lam > 0.0 {
+                    Status::Singular
+                } else {
+                    Status::Ok
+                },
+                jinv * (a_x - jd * qd),
+            ),
+            None => (Status::Singular, SVector::zeros()),
+        };
+        self.last = self.model.rnea(&mut self.data, q, qd, &a_q);
+        (self.last, status)
+    }
+}
+
+/// The 6×6 selection matrix S of Raibert & Craig (Blokkum eq. (3.4)) expressed in the base
+/// frame from a diagonal selection in a constraint frame: S_base = R S Rᵀ per 3×3 block.
+#[must_use]
+pub fn selection_in_base(
+    select: &SVector<f64, 6>,
+    base_from_constraint: &Matrix3<f64>,
+) -> SMatrix<f64, 6, 6> {
+    let r = base_from_constraint;
+    let sl = Matrix3::from_diagonal(&Vector3::new(select[0], select[1], select[2]));
+    let sa = Matrix3::from_diagonal(&Vector3::new(select[3], select[4], select[5]));
+    let mut s = SMatrix::<f64, 6, 6>::zeros();
+    s.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(&(r * sl * r.transpose()));
+    s.fixed_view_mut::<3, 3>(3, 3)
+        .copy_from(&(r * sa * r.transpose()));
+    s
+}
