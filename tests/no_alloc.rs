@@ -85,6 +85,182 @@ fn dynamics_calls_allocate_nothing() {
 }
 
 #[test]
+fn controller_steps_allocate_nothing() {
+    use nalgebra::Matrix3;
+    use rehab::core::control::assist::{
+        GravityAwareReference, Mode, ModeSwitch, Trigger, TriggerConfig,
+    };
+    use rehab::core::control::blocks::{DelayLine, LowPass, Pid, PidConfig, RateLimiter};
+    use rehab::core::control::force::{KovacsStepan1, KovacsStepan6};
+    use rehab::core::control::guard::{GuardConfig, StabilityGuard};
+    use rehab::core::control::hybrid::{
+        CirclePath, ForceLaw, RaibertCraig, TangentialForceLaw, ThesisHybrid, ThesisHybridConfig,
+        WedelSaridis,
+    };
+    use rehab::core::control::impedance::{
+        Admittance, Impedance, ImpedanceParams, Moughamir, MoughamirConfig,
+    };
+    use rehab::core::control::inverse_dynamics::{JointId, TaskId, TaskReference};
+    use rehab::core::control::score::{AssistanceRatio, PathScore, Stats};
+    use rehab::core::control::teach::TeachingInRecorder;
+
+    let model =
+        Model::<6>::from_urdf_str(include_str!("../urdf/ur5.urdf"), "base_link", "orthosis")
+            .unwrap();
+    let dt = 0.002;
+    // configure everything first: this may allocate
+    let mut pid = Pid::new(PidConfig::parallel(12.0, 6.0, 6.0, 0.05, dt)).unwrap();
+    let mut lp = LowPass::new(1.0, 1.0, dt).unwrap();
+    let mut rl = RateLimiter::new(10.0, dt).unwrap();
+    let mut dl = DelayLine::<f64, 8>::new(3, 0.0).unwrap();
+    let mut ks1 = KovacsStepan1::new(0.01, 1).unwrap();
+    let mut ks6 = KovacsStepan6::new(SVector::repeat(0.01), 1).unwrap();
+    let mut trig = Trigger::new(TriggerConfig {
+        mean_window: 100,
+        dwell_s: 0.2,
+        hysteresis_n: 0.2,
+        adapt_fraction: 1.0,
+        ..TriggerConfig::thesis(dt)
+    })
+    .unwrap();
+    let grav = GravityAwareReference::new(5.7, 9.81).unwrap();
+    let mut modes = ModeSwitch::new(Mode::ActiveAssisted, 0.5).unwrap();
+    let mut guard = StabilityGuard::new(GuardConfig {
+        m2_kg: 3.0,
+        tau_s: 0.03,
+        kp_nominal_s_per_kg: 0.01,
+        margin: 0.7,
+        forgetting: 0.99,
+        s_initial_n_per_m: 1200.0,
+        max_gain_rate: 0.05,
+    })
+    .unwrap();
+    let mut jid = JointId::new(model.clone(), SVector::repeat(20.0)).unwrap();
+    let mut tid = TaskId::new(model.clone(), SVector::repeat(10.0), 1e-3, 0.05).unwrap();
+    let rot = Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0);
+    let mut rc = RaibertCraig::new(
+        model.clone(),
+        SVector::repeat(10.0),
+        0.5,
+        SVector::from([1.0, 1.0, 0.0, 1.0, 1.0, 1.0]),
+        Matrix3::identity(),
+    )
+    .unwrap();
+    let mut ws = WedelSaridis::new(model.clone(), SVector::repeat(10.0), 0.5).unwrap();
+    let cfg = ThesisHybridConfig {
+        dt_s: dt,
+        path: CirclePath {
+            center_m: Vector3::new(0.0, 0.45, 0.35),
+            radius_m: 0.15,
+            direction: 1.0,
+        },
+        deadband_m: 0.005,
+        radial_kp_n_per_m: 2000.0,
+        radial_kd_n_s_per_m: 80.0,
+        plane_kp_n_per_m: 2000.0,
+        plane_kd_n_s_per_m: 80.0,
+        rot_kp_nm_per_rad: 5.0,
+        rot_kd_nm_s_per_rad: 0.2,
+        rotation_ref: rot,
+        tangential_damping_n_s_per_m: 20.0,
+        force_law: ForceLaw::Pid(PidConfig::parallel(12.0, 6.0, 6.0, 0.05, dt)),
+        trigger: TriggerConfig::thesis(dt),
+        gravity_ref: Some(grav),
+        mode: Mode::ActiveAssisted,
+        mode_ramp_s: 0.5,
+        coriolis_compensation: true,
+    };
+    let mut hyb = ThesisHybrid::new(model.clone(), cfg).unwrap();
+    let mut tfl = TangentialForceLaw::new(
+        ForceLaw::LowPass {
+            gain: 1.0,
+            tau_s: 1.0,
+        },
+        TriggerConfig::thesis(dt),
+    )
+    .unwrap();
+    let ip = ImpedanceParams {
+        mass_kg: Vector3::repeat(1.0),
+        damping_n_s_per_m: Vector3::repeat(20.0),
+        stiffness_n_per_m: Vector3::repeat(100.0),
+    };
+    let mut imp = Impedance::new(ip).unwrap();
+    let mut adm = Admittance::new(ip, dt, Vector3::zeros()).unwrap();
+    let mut mou = Moughamir::new(MoughamirConfig::tuned(1.0, 100.0, 0.1).unwrap()).unwrap();
+    let traj: Vec<Vector3<f64>> = (0..1000)
+        .map(|i| Vector3::new(f64::from(i) * 1e-3, 0.0, 0.0))
+        .collect();
+    let mut score = PathScore::new(0.05).unwrap();
+    let mut stats = Stats::default();
+    let mut ratio = AssistanceRatio::default();
+    let mut rec = TeachingInRecorder::new(20_000, 0.0).unwrap();
+    let q = SVector::<f64, 6>::from([1.2, -1.6, 1.6, 0.0, 1.57, 0.0]);
+    let qd = SVector::<f64, 6>::from([0.1, -0.1, 0.2, 0.0, 0.1, 0.0]);
+    let tref = TaskReference {
+        position_m: Vector3::new(0.1, 0.4, 0.4),
+        rotation: rot,
+        twist: SVector::zeros(),
+        accel: SVector::zeros(),
+    };
+    let w = SVector::<f64, 6>::from([1.0, 2.0, 3.0, 0.1, 0.2, 0.3]);
+    let mut sink = 0.0;
+    let n = allocations(|| {
+        for k in 0..10_000 {
+            let x = f64::from(k) * 1e-3;
+            let e = (x * 3.0).sin();
+            sink += pid.step(e).0 + lp.step(e).0 + rl.step(e).0 + dl.step(e);
+            sink += pid.affine().0;
+            sink += ks1.step(e, 0.1).0;
+            sink += ks6.step(&w, &rot, &SVector::zeros()).0[0];
+            sink += trig.step(0.5 + 0.2 * e).reference_n;
+            sink += grav.reference(5.0, &Vector3::new(e, 0.0, 1.0));
+            if k == 5000 {
+                modes.set(Mode::Resistive, x);
+                hyb.set_mode(Mode::Counterbalance, x);
+            }
+            sink += modes.step(dt).reference_scale;
+            sink += guard.step(100.0 * e, 0.1 * e).kp_s_per_kg;
+            sink += jid
+                .step(&q, &qd, &q, &SVector::zeros(), &SVector::zeros())
+                .0[0];
+            sink += tid.step(&q, &qd, &tref).0[1];
+            sink += rc.step(&q, &qd, &tref, &w, &w).0[2];
+            sink += ws.step(&q, &qd, &q, &qd, &SVector::zeros(), &w, &w).0[3];
+            sink += hyb.step(&q, &qd, &Vector3::new(e, 0.0, 2.0)).tau_nm[4];
+            sink += tfl.step(3.0 + e).0;
+            sink += imp
+                .step(
+                    &Vector3::zeros(),
+                    &Vector3::zeros(),
+                    &Vector3::new(e, 0.0, 0.0),
+                    &Vector3::zeros(),
+                    &Vector3::zeros(),
+                    &Vector3::zeros(),
+                )
+                .0
+                .x;
+            sink += adm.step(&Vector3::new(e, 0.0, 0.0)).0.x;
+            sink += mou
+                .step(
+                    &traj,
+                    &Vector3::new(x * 0.1, 0.0, 0.0),
+                    &Vector3::zeros(),
+                    &Vector3::new(1.0, 0.0, 9.81),
+                )
+                .accel_m_per_s2
+                .x;
+            score.add(x / 10.0, e * 0.01, e > 0.5);
+            stats.add(e);
+            ratio.add(e, 1.0, 0.1, dt);
+            let _ = rec.record(x, &Vector3::new(x, 0.0, 0.0), &w);
+        }
+    });
+    assert!(sink.is_finite());
+    assert_eq!(n, 0, "{n} allocations in controller steps");
+    assert!(score.total() >= 0.0 && stats.count() > 0 && ratio.ratio() >= 0.0);
+}
+
+#[test]
 fn the_counter_counts() {
     let n = allocations(|| {
         let v: Vec<u8> = Vec::with_capacity(16);

@@ -18,7 +18,7 @@ pub struct TriggerConfig {
     pub reference_n: f64,
     /// Trigger on/off. Off: passive training, the reference is always active.
     pub enabled: bool,
-    /// Moving-mean window [samples] (1: the raw force). ≤ 64.
+    /// Moving-mean window [samples] (1: the raw force). ≤ 256.
     pub mean_window: usize,
     /// Minimum time in a state before the next switch [s] (0: none).
     pub dwell_s: f64,
@@ -55,7 +55,7 @@ impl TriggerConfig {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Trigger {
     cfg: TriggerConfig,
-    window: [f64; 64],
+    window: [f64; 256],
     idx: usize,
     filled: usize,
     sum: f64,
@@ -92,11 +92,11 @@ impl Trigger {
         non_negative("threshold_n", cfg.threshold_n)?;
         crate::error::finite("reference_n", cfg.reference_n)?;
         #[allow(clippy::cast_precision_loss)]
-        if cfg.mean_window == 0 || cfg.mean_window > 64 {
+        if cfg.mean_window == 0 || cfg.mean_window > 256 {
             return Err(RehabError::out_of_range(
                 "mean_window",
                 cfg.mean_window as f64,
-                "1..=64 samples",
+                "1..=256 samples",
             ));
         }
         non_negative("dwell_s", cfg.dwell_s)?;
@@ -119,7 +119,7 @@ impl Trigger {
         positive("dt_s", cfg.dt_s)?;
         Ok(Self {
             cfg,
-            window: [0.0; 64],
+            window: [0.0; 256],
             idx: 0,
             filled: 0,
             sum: 0.0,
@@ -331,7 +331,7 @@ impl Mode {
                 counterbalance: false,
             },
             Self::Counterbalance => ModeSettings {
-                trigger: false,
+                trigger: true,
                 position_gain_sign: 1.0,
                 reference_scale: 0.0,
                 counterbalance: true,

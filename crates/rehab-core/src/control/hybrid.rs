@@ -14,7 +14,7 @@ use nalgebra::RealField as _;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 use super::assist::{GravityAwareReference, Mode, ModeEvent, ModeSwitch, Trigger, TriggerConfig};
-use super::blocks::{deadband, LowPass, Pid, PidConfig};
+use super::blocks::{deadband, LowPass, Pid, PidConfig, RateLimiter};
 use super::inverse_dynamics::{gains_from_omega, selection_in_base, task_error, TaskReference};
 use super::{all_finite, Status};
 use crate::error::{finite, non_negative, positive, RehabError};
@@ -331,6 +331,7 @@ pub struct ThesisHybrid {
     lp: LowPass,
     trigger: Trigger,
     modes: ModeSwitch,
+    reference: RateLimiter,
     u_f: f64,
     last: HybridOutput,
 }
@@ -374,6 +375,16 @@ impl ThesisHybrid {
         let modes = ModeSwitch::new(cfg.mode, cfg.mode_ramp_s)?;
         trig.set_enabled(cfg.trigger.enabled && cfg.mode.settings().trigger);
         let data = Data::new(&model);
+        // references change at most |F_ref|/ramp per second: trigger and mode changes are
+        // bumpless for the patient
+        let ramp = if cfg.mode_ramp_s > 0.0 {
+            cfg.mode_ramp_s
+        } else {
+            cfg.dt_s
+        };
+        let rate = (cfg.trigger.reference_n.abs() / ramp).max(1e-6);
+        let mut reference = RateLimiter::new(rate, cfg.dt_s)?;
+        reference.reset_to(0.0);
         Ok(Self {
             cfg,
             model,
@@ -382,6 +393,7 @@ impl ThesisHybrid {
             lp,
             trigger: trig,
             modes,
+            reference,
             u_f: 0.0,
             last: HybridOutput::default(),
         })
@@ -449,10 +461,8 @@ impl ThesisHybrid {
         let f_p = patient_force_in_base.dot(&t);
         let trig = self.trigger.step(f_p);
         let f_g = c.gravity_ref.map_or(0.0, |g| g.gravity_along_path(&t));
-        let reference = trig.reference_n * settings.reference_scale - f_g;
-        let u_f = if settings.counterbalance && settings.reference_scale == 0.0 {
-            -f_g
-        } else if !trig.active {
+        let (reference, _) = self.reference.step(trig.reference_n - f_g);
+        let u_law = if !trig.active && reference.abs() < 1e-12 {
             // no help below the trigger: hold the force law at rest
             self.pid.reset();
             self.lp.set_output(0.0);
@@ -468,6 +478,13 @@ impl ThesisHybrid {
                 ForceLaw::LowPass { .. } => self.lp.step(reference - f_p).0,
             }
         };
+        // counterbalance blends toward u = −F_g (the robot only carries the arm's weight)
+        let s_ref = settings.reference_scale;
+        let u_f = if settings.counterbalance {
+            s_ref * u_law + (1.0 - s_ref) * (-f_g)
+        } else {
+            u_law
+        };
         self.u_f = u_f;
         let f_tan = t * (u_f - c.tangential_damping_n_s_per_m * v.dot(&t));
         // orientation hold
@@ -476,11 +493,13 @@ impl ThesisHybrid {
         let torque = -e_rot * c.rot_kp_nm_per_rad - w * c.rot_kd_nm_s_per_rad;
         let f = f_radial + f_plane + f_tan;
         let wrench = SVector::<f64, 6>::from([f.x, f.y, f.z, torque.x, torque.y, torque.z]);
-        let mut tau = j.transpose() * wrench + self.model.gravity(&mut self.data, q);
-        if c.coriolis_compensation {
-            let cm = *self.model.coriolis(&mut self.data, q, qd);
-            tau += cm * qd;
-        }
+        // g(q), or C(q, q̇) q̇ + g(q) in one RNEA pass with q̈ = 0
+        let bias = if c.coriolis_compensation {
+            self.model.rnea(&mut self.data, q, qd, &SVector::zeros())
+        } else {
+            self.model.gravity(&mut self.data, q)
+        };
+        let tau = j.transpose() * wrench + bias;
         self.last = HybridOutput {
             tau_nm: tau,
             wrench_cmd: wrench,

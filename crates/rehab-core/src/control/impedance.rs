@@ -202,6 +202,9 @@ pub struct MoughamirOutput {
     pub accel_m_per_s2: Vector3<f64>,
     /// Weights α_i ∈ [0, 1] (eq. (7)).
     pub alpha: Vector3<f64>,
+    /// The scalar α index of the spherical workspace, 1 − ‖x̃‖/x̃max (x̃max the smallest
+    /// per-axis limit), clamped to [0, 1]: the "mean α" Moughamir et al. report is its mean.
+    pub alpha_index: f64,
     /// Current desired point x_d [m].
     pub x_desired_m: Vector3<f64>,
     /// Its index n in the trajectory.
@@ -252,6 +255,7 @@ impl Moughamir {
             last: MoughamirOutput {
                 accel_m_per_s2: Vector3::zeros(),
                 alpha: Vector3::repeat(1.0),
+                alpha_index: 1.0,
                 x_desired_m: Vector3::zeros(),
                 index: 0,
                 status: Status::Ok,
@@ -299,9 +303,11 @@ impl Moughamir {
             - c.damping_n_s_per_m.component_mul(xd)
             + f;
         let a_i = (Vector3::repeat(1.0) - alpha).component_mul(&(imp / c.mass_kg));
+        let xmax = c.max_error_m.x.min(c.max_error_m.y).min(c.max_error_m.z);
         self.last = MoughamirOutput {
             accel_m_per_s2: a_f + a_i,
             alpha,
+            alpha_index: (1.0 - err.norm() / xmax).clamp(0.0, 1.0),
             x_desired_m: x_d,
             index: self.n,
             status: Status::Ok,

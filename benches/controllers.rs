@@ -1,0 +1,133 @@
+//! Step time of every controller (issue: the sampled controllers).
+//! Run: `cargo bench --bench controllers`.
+#![allow(missing_docs, clippy::unwrap_used)]
+
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use nalgebra::{Matrix3, SVector, Vector3};
+use rehab::core::control::assist::{Mode, Trigger, TriggerConfig};
+use rehab::core::control::blocks::{Pid, PidConfig};
+use rehab::core::control::force::{KovacsStepan1, KovacsStepan6};
+use rehab::core::control::guard::{GuardConfig, StabilityGuard};
+use rehab::core::control::hybrid::{
+    CirclePath, ForceLaw, RaibertCraig, ThesisHybrid, ThesisHybridConfig, WedelSaridis,
+};
+use rehab::core::control::impedance::{Moughamir, MoughamirConfig};
+use rehab::core::control::inverse_dynamics::{JointId, TaskId, TaskReference};
+use rehab::core::robot::Model;
+
+fn bench(c: &mut Criterion) {
+    let model =
+        Model::<6>::from_urdf_str(include_str!("../urdf/ur5.urdf"), "base_link", "orthosis")
+            .unwrap();
+    let dt = 0.002;
+    let q = SVector::<f64, 6>::from([1.21, -1.63, 1.58, 0.03, 1.57, 0.02]);
+    let qd = SVector::<f64, 6>::from([0.1, -0.1, 0.2, 0.05, 0.1, 0.03]);
+    let rot = Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0);
+    let w = SVector::<f64, 6>::from([1.0, 2.0, 3.0, 0.1, 0.2, 0.3]);
+    let tref = TaskReference {
+        position_m: Vector3::new(0.1, 0.4, 0.4),
+        rotation: rot,
+        twist: SVector::zeros(),
+        accel: SVector::zeros(),
+    };
+    let mut g = c.benchmark_group("controller_step");
+    let mut pid = Pid::new(PidConfig::parallel(12.0, 6.0, 6.0, 0.05, dt)).unwrap();
+    g.bench_function("pid", |b| b.iter(|| pid.step(black_box(0.3))));
+    let mut ks = KovacsStepan1::new(0.01, 1).unwrap();
+    g.bench_function("kovacs_stepan_1d", |b| {
+        b.iter(|| ks.step(black_box(3.0), black_box(0.1)))
+    });
+    let mut ks6 = KovacsStepan6::new(SVector::repeat(0.01), 1).unwrap();
+    g.bench_function("kovacs_stepan_6d", |b| {
+        b.iter(|| ks6.step(black_box(&w), &rot, &SVector::zeros()))
+    });
+    let mut trig = Trigger::new(TriggerConfig {
+        mean_window: 100,
+        ..TriggerConfig::thesis(dt)
+    })
+    .unwrap();
+    g.bench_function("trigger_moving_mean", |b| {
+        b.iter(|| trig.step(black_box(0.6)))
+    });
+    let mut guard = StabilityGuard::new(GuardConfig {
+        m2_kg: 3.0,
+        tau_s: 0.03,
+        kp_nominal_s_per_kg: 0.01,
+        margin: 0.7,
+        forgetting: 0.99,
+        s_initial_n_per_m: 1200.0,
+        max_gain_rate: 0.05,
+    })
+    .unwrap();
+    g.bench_function("stability_guard", |b| {
+        b.iter(|| guard.step(black_box(3.0), black_box(0.0025)))
+    });
+    let mut mou = Moughamir::new(MoughamirConfig::tuned(1.0, 100.0, 0.1).unwrap()).unwrap();
+    let traj: Vec<Vector3<f64>> = (0..1000)
+        .map(|i| Vector3::new(f64::from(i) * 1e-3, 0.0, 0.0))
+        .collect();
+    g.bench_function("moughamir", |b| {
+        b.iter(|| {
+            mou.step(
+                &traj,
+                black_box(&Vector3::new(0.5, 0.0, 0.01)),
+                &Vector3::zeros(),
+                &Vector3::new(1.0, 0.0, 9.81),
+            )
+        })
+    });
+    let mut jid = JointId::new(model.clone(), SVector::repeat(20.0)).unwrap();
+    g.bench_function("ur5_joint_inverse_dynamics", |b| {
+        b.iter(|| jid.step(black_box(&q), &qd, &q, &SVector::zeros(), &SVector::zeros()))
+    });
+    let mut tid = TaskId::new(model.clone(), SVector::repeat(10.0), 1e-3, 0.05).unwrap();
+    g.bench_function("ur5_task_inverse_dynamics", |b| {
+        b.iter(|| tid.step(black_box(&q), &qd, &tref))
+    });
+    let mut rc = RaibertCraig::new(
+        model.clone(),
+        SVector::repeat(10.0),
+        0.5,
+        SVector::from([1.0, 1.0, 0.0, 1.0, 1.0, 1.0]),
+        Matrix3::identity(),
+    )
+    .unwrap();
+    g.bench_function("ur5_raibert_craig", |b| {
+        b.iter(|| rc.step(black_box(&q), &qd, &tref, &w, &w))
+    });
+    let mut ws = WedelSaridis::new(model.clone(), SVector::repeat(10.0), 0.5).unwrap();
+    g.bench_function("ur5_wedel_saridis", |b| {
+        b.iter(|| ws.step(black_box(&q), &qd, &q, &qd, &SVector::zeros(), &w, &w))
+    });
+    let cfg = ThesisHybridConfig {
+        dt_s: dt,
+        path: CirclePath {
+            center_m: Vector3::new(0.0, 0.45, 0.35),
+            radius_m: 0.15,
+            direction: 1.0,
+        },
+        deadband_m: 0.005,
+        radial_kp_n_per_m: 2000.0,
+        radial_kd_n_s_per_m: 80.0,
+        plane_kp_n_per_m: 2000.0,
+        plane_kd_n_s_per_m: 80.0,
+        rot_kp_nm_per_rad: 5.0,
+        rot_kd_nm_s_per_rad: 0.2,
+        rotation_ref: rot,
+        tangential_damping_n_s_per_m: 20.0,
+        force_law: ForceLaw::Pid(PidConfig::parallel(12.0, 6.0, 6.0, 0.05, dt)),
+        trigger: TriggerConfig::thesis(dt),
+        gravity_ref: None,
+        mode: Mode::ActiveAssisted,
+        mode_ramp_s: 0.5,
+        coriolis_compensation: true,
+    };
+    let mut hyb = ThesisHybrid::new(model, cfg).unwrap();
+    g.bench_function("ur5_task_space_hybrid_full_dynamics", |b| {
+        b.iter(|| hyb.step(black_box(&q), &qd, &Vector3::new(0.5, 0.0, 2.0)))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
