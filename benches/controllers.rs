@@ -122,9 +122,47 @@ fn bench(c: &mut Criterion) {
         mode_ramp_s: 0.5,
         coriolis_compensation: true,
     };
-    let mut hyb = ThesisHybrid::new(model, cfg).unwrap();
+    let mut hyb = ThesisHybrid::new(model.clone(), cfg).unwrap();
     g.bench_function("ur5_task_space_hybrid_full_dynamics", |b| {
         b.iter(|| hyb.step(black_box(&q), &qd, &Vector3::new(0.5, 0.0, 2.0)))
+    });
+    let mut sup = rehab::core::safety::supervisor::Supervisor::new(
+        model.clone(),
+        rehab::core::safety::supervisor::SupervisorConfig::ur5(dt),
+    )
+    .unwrap();
+    let inp = rehab::core::safety::supervisor::SafetyInput {
+        t_s: 0.0,
+        q,
+        qd,
+        tau_cmd: SVector::repeat(10.0),
+        wrench: w,
+        sensor_seq: 0,
+        path_point_m: Vector3::zeros(),
+        overrun: false,
+        estop: false,
+        power_ok: true,
+    };
+    let mut seq = 0u64;
+    g.bench_function("ur5_safety_supervisor", |b| {
+        b.iter(|| {
+            seq += 1;
+            let mut i = inp;
+            i.sensor_seq = seq;
+            sup.step(black_box(&i))
+        })
+    });
+    let mut sr = rehab::core::safety::singularity::SingularityRobust::new(
+        model.clone(),
+        rehab::core::robot::ur5::UR5_DH,
+        rehab::core::safety::singularity::RegionConfig::ur5(),
+        SVector::repeat(10.0),
+        SVector::repeat(20.0),
+        dt,
+    )
+    .unwrap();
+    g.bench_function("ur5_singularity_robust", |b| {
+        b.iter(|| sr.step(black_box(&q), &qd, &tref))
     });
     g.finish();
 }

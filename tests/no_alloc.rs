@@ -261,6 +261,89 @@ fn controller_steps_allocate_nothing() {
 }
 
 #[test]
+fn safety_steps_allocate_nothing() {
+    use nalgebra::Matrix3;
+    use rehab::core::control::inverse_dynamics::TaskReference;
+    use rehab::core::safety::singularity::{
+        RegionConfig, SingularityRobust, SingularityRobustRate, SlidingImpedance,
+        SlidingImpedanceConfig,
+    };
+    use rehab::core::safety::supervisor::{SafetyInput, Supervisor, SupervisorConfig};
+    let model =
+        Model::<6>::from_urdf_str(include_str!("../urdf/ur5.urdf"), "base_link", "orthosis")
+            .unwrap();
+    let mut sup = Supervisor::new(model.clone(), SupervisorConfig::ur5(0.002)).unwrap();
+    let mut rate =
+        SingularityRobustRate::new(model.clone(), UR5_DH, RegionConfig::ur5(), 5.0, 20.0, 0.002)
+            .unwrap();
+    let mut tq = SingularityRobust::new(
+        model.clone(),
+        UR5_DH,
+        RegionConfig::ur5(),
+        SVector::repeat(10.0),
+        SVector::repeat(20.0),
+        0.002,
+    )
+    .unwrap();
+    let mut sl = SlidingImpedance::new(SlidingImpedanceConfig {
+        kd: SVector::repeat(30.0),
+        kp: SVector::repeat(100.0),
+        kf: SVector::repeat(1.0),
+        k1: SVector::repeat(1.0),
+        k2: SVector::repeat(1.0),
+        k3: SVector::repeat(1.0),
+        k: SVector::repeat(1.0),
+        boundary_layer: SVector::repeat(0.1),
+        dt_s: 0.002,
+    })
+    .unwrap();
+    let r = TaskReference {
+        position_m: Vector3::new(0.1, 0.4, 0.4),
+        rotation: Matrix3::identity(),
+        twist: SVector::zeros(),
+        accel: SVector::zeros(),
+    };
+    let mut sink = 0.0;
+    let n = allocations(|| {
+        for k in 0..5000u64 {
+            #[allow(clippy::cast_precision_loss)]
+            let x = k as f64 * 1e-3;
+            let q = SVector::<f64, 6>::from([1.2, -1.6, 1.6, 0.0, 0.3 - x * 0.1, 0.0]);
+            let inp = SafetyInput {
+                t_s: x,
+                q,
+                qd: SVector::repeat(0.1),
+                tau_cmd: SVector::repeat(200.0 * (x * 3.0).sin()),
+                wrench: SVector::from([200.0 * (x * 2.0).sin(), 0.0, 0.0, 0.0, 0.0, 0.0]),
+                sensor_seq: k / 2,
+                path_point_m: Vector3::zeros(),
+                overrun: k % 777 == 0,
+                estop: k % 1999 == 0,
+                power_ok: k % 2999 != 0,
+            };
+            if k % 500 == 0 {
+                sup.request_reset();
+            }
+            sink += sup.step(&inp).tau_nm[0];
+            sink += rate.step(&q, &r).command[0];
+            sink += tq.step(&q, &SVector::repeat(0.1), &r).command[1];
+            sink += sl
+                .step(
+                    &q,
+                    &SVector::zeros(),
+                    &q,
+                    &SVector::zeros(),
+                    &SVector::repeat(0.5),
+                )
+                .0[2];
+        }
+    });
+    assert!(sink.is_finite());
+    assert!(sup.event_count() > 0);
+    assert_eq!(n, 0, "{n} allocations in safety steps");
+}
+
+#[test]
 fn the_counter_counts() {
     let n = allocations(|| {
         let v: Vec<u8> = Vec::with_capacity(16);

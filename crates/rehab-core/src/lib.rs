@@ -18,6 +18,9 @@ pub mod analysis;
 /// Sampled controllers: allocation-free, `no_std`, one `new`/`step` shape.
 pub mod control;
 
+/// Safety supervisor and singularity-robust control.
+pub mod safety;
+
 /// Robot models: kinematics and allocation-free dynamics of serial arms (UR5 and others).
 pub mod robot;
 

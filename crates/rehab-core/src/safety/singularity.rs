@@ -1,0 +1,616 @@
+//! Singularity-robust control on the UR5 after Sharifi et al. (§§4–5, eqs. (2), (4),
+//! (28)–(32)), and their model-free sliding impedance controller (eqs. (6)–(23)).
+//!
+//! **Regions.** From the UR5's own singularity measures ([`Ur5Singularity`]), normalised by
+//! their neighbourhood sizes ε, γ = min(|shoulder|/ε_s, |elbow|/ε_e, |wrist|/ε_w):
+//! - Ω0, regular (γ ≥ β): task-level control with J⁻¹ (eq. (4));
+//! - Ω1, near singular (α ≤ γ < β): damped least squares J† = (JᵀJ + λ I)⁻¹Jᵀ (eqs. (30)–(31)),
+//!   λ = λ_max(1 − (γ/β)²);
+//! - Ω2, singular (γ < α): joint-level control (eq. (2)) on a joint reference.
+//!
+//! **Switching** follows the max-plus switching functions (28)–(29) with hysteresis δ:
+//! m_s1 turns on when γ < β and off only when γ > β + δ; m_s2 turns on when γ < α and off
+//! only when γ > α + δ. Each crossing of a boundary therefore switches once.
+//!
+//! **Continuity.** On entering Ω2 the joint reference q_r restarts from the current
+//! configuration (the path is re-parameterised, Sharifi §5) and is then integrated by
+//! closed-loop inverse kinematics with the damped inverse, q̇_r = J†(q_r)(ẋ_d + K e(q_r));
+//! the joint-level law tracks it; on leaving Ω2 the task law resumes from the pose reached.
+//! The commanded velocities stay continuous across a switch: both sides use the damped
+//! inverse at (nearly) the same configuration. Task commands are saturated in speed, so an
+//! unreachable target cannot demand unbounded joint speeds.
+
+#[allow(unused_imports)]
+use nalgebra::ComplexField as _;
+#[allow(unused_imports)]
+use nalgebra::RealField as _;
+use nalgebra::{SMatrix, SVector};
+
+use crate::control::inverse_dynamics::{gains_from_omega, task_error, TaskReference};
+use crate::control::{all_finite, Status};
+use crate::error::{non_negative, positive, RehabError};
+use crate::robot::ur5::{damped_pseudo_inverse, Ur5Dh, Ur5Singularity};
+use crate::robot::{Data, Model};
+
+/// The region a configuration is in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Region {
+    /// Regular: task-level control.
+    Omega0,
+    /// Near singular: damped least squares.
+    Omega1,
+    /// Singular: joint-level control.
+    Omega2,
+}
+
+/// Region thresholds (normalised measures) and hysteresis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RegionConfig {
+    /// Neighbourhood sizes ε: shoulder [m], elbow [1], wrist [1].
+    pub eps: [f64; 3],
+    /// Ω2 boundary α (γ < α: joint level).
+    pub alpha: f64,
+    /// Ω1 boundary β > α (γ < β: damped least squares).
+    pub beta: f64,
+    /// Hysteresis δ ≥ 0.
+    pub delta: f64,
+    /// Largest damping λ_max (of JᵀJ + λ I).
+    pub lambda_max: f64,
+    /// Largest commanded TCP speed of the task law (feedforward plus error correction)
+    /// [m/s]; an unreachable target then cannot ask for unbounded speeds.
+    pub max_linear_m_per_s: f64,
+    /// Largest commanded angular speed of the task law [rad/s].
+    pub max_angular_rad_per_s: f64,
+    /// Joint speed limit [rad/s]: a joint command above it is scaled down as a whole
+    /// (direction kept, the path is slowed: a time re-parameterisation).
+    pub joint_speed_limit_rad_per_s: f64,
+}
+
+impl RegionConfig {
+    /// Defaults for the UR5: ε = (0.05 m, 0.2, 0.2), α = 0.15, β = 1, δ = 0.1, λ_max = 0.02,
+    /// task speed at most 0.5 m/s and 1 rad/s, joint commands at most 0.9π rad/s (the UR5
+    /// limit is π).
+    #[must_use]
+    pub const fn ur5() -> Self {
+        Self {
+            eps: [0.05, 0.2, 0.2],
+            alpha: 0.15,
+            beta: 1.0,
+            delta: 0.1,
+            lambda_max: 0.02,
+            max_linear_m_per_s: 0.5,
+            max_angular_rad_per_s: 1.0,
+            joint_speed_limit_rad_per_s: 0.9 * core::f64::consts::PI,
+        }
+    }
+
+    fn validate(&self) -> Result<(), RehabError> {
+        for e in self.eps {
+            positive("eps", e)?;
+        }
+        positive("alpha", self.alpha)?;
+        if !(self.beta > self.alpha) {
+            return Err(RehabError::out_of_range("beta", self.beta, "beta > alpha"));
+        }
+        non_negative("delta", self.delta)?;
+        positive("lambda_max", self.lambda_max)?;
+        positive("max_linear_m_per_s", self.max_linear_m_per_s)?;
+        positive("max_angular_rad_per_s", self.max_angular_rad_per_s)?;
+        positive(
+            "joint_speed_limit_rad_per_s",
+            self.joint_speed_limit_rad_per_s,
+        )?;
+        Ok(())
+    }
+}
+
+/// The switching functions m_s1, m_s2 of Sharifi et al. eqs. (28)–(29) with hysteresis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Switching {
+    cfg: RegionConfig,
+    ms1: bool,
+    ms2: bool,
+    switches: u32,
+}
+
+impl Switching {
+    /// Start in Ω0.
+    #[must_use]
+    pub const fn new(cfg: RegionConfig) -> Self {
+        Self {
+            cfg,
+            ms1: false,
+            ms2: false,
+            switches: 0,
+        }
+    }
+
+    /// Update with the normalised measure γ; returns the region.
+    pub fn update(&mut self, gamma: f64) -> Region {
+        let c = self.cfg;
+        let g = gamma.abs();
+        // m_s1 = sgn(β − |γ|) ⊕ 0, held until |γ| > β + δ
+        let ms1 = if self.ms1 {
+            g <= c.beta + c.delta
+        } else {
+            g < c.beta
+        };
+        // m_s2 = m_s2(t⁻)^{sgn(α+δ−|γ|)⊕0} ⊕ sgn(α − |γ|) ⊕ 0
+        let ms2 = if self.ms2 {
+            g <= c.alpha + c.delta
+        } else {
+            g < c.alpha
+        };
+        if ms1 != self.ms1 || ms2 != self.ms2 {
+            self.switches += 1;
+        }
+        self.ms1 = ms1 || ms2;
+        self.ms2 = ms2;
+        self.region()
+    }
+
+    /// Current region.
+    #[must_use]
+    pub const fn region(&self) -> Region {
+        if self.ms2 {
+            Region::Omega2
+        } else if self.ms1 {
+            Region::Omega1
+        } else {
+            Region::Omega0
+        }
+    }
+
+    /// Number of region changes so far.
+    #[must_use]
+    pub const fn switches(&self) -> u32 {
+        self.switches
+    }
+
+    /// The damping λ of the current region at γ.
+    #[must_use]
+    pub fn lambda(&self, gamma: f64) -> f64 {
+        if self.ms1 || self.ms2 {
+            let r = (gamma.abs() / self.cfg.beta).min(1.0);
+            self.cfg.lambda_max * (1.0 - r * r).max(0.05)
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Scale the linear and angular parts of a twist to at most `v_max` [m/s] and `w_max`
+/// [rad/s].
+#[must_use]
+pub fn saturate_twist(t: &SVector<f64, 6>, v_max: f64, w_max: f64) -> SVector<f64, 6> {
+    let v = SVector::<f64, 3>::from([t[0], t[1], t[2]]);
+    let w = SVector::<f64, 3>::from([t[3], t[4], t[5]]);
+    let sv = if v.norm() > v_max {
+        v_max / v.norm()
+    } else {
+        1.0
+    };
+    let sw = if w.norm() > w_max {
+        w_max / w.norm()
+    } else {
+        1.0
+    };
+    SVector::from([
+        t[0] * sv,
+        t[1] * sv,
+        t[2] * sv,
+        t[3] * sw,
+        t[4] * sw,
+        t[5] * sw,
+    ])
+}
+
+/// The normalised measure γ of the UR5 at q.
+#[must_use]
+pub fn normalized_measure(dh: &Ur5Dh, q: &SVector<f64, 6>, eps: &[f64; 3]) -> f64 {
+    Ur5Singularity::at(dh, q).normalized_min(eps)
+}
+
+/// Output of the singularity-robust laws.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobustOutput {
+    /// Joint command: velocities [rad/s] ([`SingularityRobustRate`]) or torques [N·m]
+    /// ([`SingularityRobust`]).
+    pub command: SVector<f64, 6>,
+    /// Region.
+    pub region: Region,
+    /// Normalised singularity measure γ.
+    pub gamma: f64,
+    /// Task error norm, position part [m].
+    pub position_error_m: f64,
+    /// Task error norm, orientation part [rad].
+    pub orientation_error_rad: f64,
+    /// Health.
+    pub status: Status,
+}
+
+/// Velocity-level (resolved-rate) singularity-robust control: the command for a robot with a
+/// joint velocity interface, q̇ = J⁻¹(ẋ_d + K e) in Ω0, J†(ẋ_d + K e) in Ω1, and joint-level
+/// tracking of the CLIK reference q̇ = q̇_r + K_q (q_r − q) in Ω2.
+#[derive(Debug, Clone)]
+pub struct SingularityRobustRate {
+    dh: Ur5Dh,
+    model: Model<6>,
+    data: Data<6>,
+    sw: Switching,
+    k_task: f64,
+    k_joint: f64,
+    dt_s: f64,
+    q_ref: SVector<f64, 6>,
+    started: bool,
+    last: SVector<f64, 6>,
+}
+
+impl SingularityRobustRate {
+    /// Configure: task gain K [1/s], joint gain K_q [1/s], period [s].
+    ///
+    /// # Errors
+    /// [`RehabError::OutOfRange`] naming the field.
+    pub fn new(
+        model: Model<6>,
+        dh: Ur5Dh,
+        regions: RegionConfig,
+        k_task: f64,
+        k_joint: f64,
+        dt_s: f64,
+    ) -> Result<Self, RehabError> {
+        regions.validate()?;
+        positive("k_task", k_task)?;
+        positive("k_joint", k_joint)?;
+        positive("dt_s", dt_s)?;
+        let data = Data::new(&model);
+        Ok(Self {
+            dh,
+            model,
+            data,
+            sw: Switching::new(regions),
+            k_task,
+            k_joint,
+            dt_s,
+            q_ref: SVector::zeros(),
+            started: false,
+            last: SVector::zeros(),
+        })
+    }
+
+    /// Region switches so far.
+    #[must_use]
+    pub const fn switches(&self) -> u32 {
+        self.sw.switches()
+    }
+
+    /// One period.
+    pub fn step(&mut self, q: &SVector<f64, 6>, r: &TaskReference) -> RobustOutput {
+        if !(all_finite(q.as_slice())
+            && all_finite(r.position_m.as_slice())
+            && all_finite(r.rotation.as_slice())
+            && all_finite(r.twist.as_slice()))
+        {
+            return RobustOutput {
+                command: self.last,
+                region: self.sw.region(),
+                gamma: 0.0,
+                position_error_m: 0.0,
+                orientation_error_rad: 0.0,
+                status: Status::NonFiniteInput,
+            };
+        }
+        // Re-parameterise: outside Ω2 the joint reference is the current configuration, so
+        // on entering Ω2 the joint-level law starts from where the robot is (Sharifi §5).
+        if !self.started || self.sw.region() != Region::Omega2 {
+            self.q_ref = *q;
+            self.started = true;
+        }
+        let lam_max = self.sw.cfg.lambda_max;
+        // CLIK joint reference with the damped inverse, always integrated (continuity)
+        let jr = *self.model.jacobian(&mut self.data, &self.q_ref);
+        let er = task_error(
+            &self.data.tip_pos,
+            &self.data.tip_rot,
+            &r.position_m,
+            &r.rotation,
+        );
+        let gr = normalized_measure(&self.dh, &self.q_ref, &self.sw.cfg.eps);
+        let lam_r = lam_max * (1.0 - (gr / self.sw.cfg.beta).min(1.0).powi(2)).max(0.05);
+        let (vmax, wmax) = (
+            self.sw.cfg.max_linear_m_per_s,
+            self.sw.cfg.max_angular_rad_per_s,
+        );
+        let xdot_r = saturate_twist(&(r.twist - er * self.k_task), vmax, wmax);
+        let qd_ref = damped_pseudo_inverse(&jr, lam_r).map_or(SVector::zeros(), |ji| ji * xdot_r);
+        self.q_ref += qd_ref * self.dt_s;
+        // the actual configuration
+        let j = *self.model.jacobian(&mut self.data, q);
+        let e = task_error(
+            &self.data.tip_pos,
+            &self.data.tip_rot,
+            &r.position_m,
+            &r.rotation,
+        );
+        let gamma = normalized_measure(&self.dh, q, &self.sw.cfg.eps);
+        let region = self.sw.update(gamma);
+        let xdot = saturate_twist(&(r.twist - e * self.k_task), vmax, wmax);
+        let (cmd, status) = match region {
+            Region::Omega0 => match j.try_inverse() {
+                Some(ji) => (ji * xdot, Status::Ok),
+                None => (qd_ref, Status::Singular),
+            },
+            Region::Omega1 => {
+                let lam = self.sw.lambda(gamma);
+                (
+                    damped_pseudo_inverse(&j, lam).map_or(qd_ref, |ji| ji * xdot),
+                    Status::Singular,
+                )
+            }
+            Region::Omega2 => (qd_ref + (self.q_ref - q) * self.k_joint, Status::Singular),
+        };
+        let peak = cmd.abs().max();
+        let lim = self.sw.cfg.joint_speed_limit_rad_per_s;
+        let cmd = if peak > lim { cmd * (lim / peak) } else { cmd };
+        self.last = cmd;
+        RobustOutput {
+            command: cmd,
+            region,
+            gamma,
+            position_error_m: SVector::<f64, 3>::from([e[0], e[1], e[2]]).norm(),
+            orientation_error_rad: SVector::<f64, 3>::from([e[3], e[4], e[5]]).norm(),
+            status,
+        }
+    }
+}
+
+/// Torque-level singularity-robust control (Sharifi et al. eq. (32)):
+/// u = (1 − m_s2) u_d + m_s2 u_j, u_d = M J†(ẍ_d − J̇q̇ + K_V ė + K_P e) + C q̇ + g (eqs. (4),
+/// (30)) with J† = J⁻¹ in Ω0, u_j = M(q̈_r + K_V ė_q + K_P e_q) + C q̇ + g (eq. (2)) on the CLIK
+/// joint reference.
+#[derive(Debug, Clone)]
+pub struct SingularityRobust {
+    rate: SingularityRobustRate,
+    kp_x: SVector<f64, 6>,
+    kv_x: SVector<f64, 6>,
+    kp_q: SVector<f64, 6>,
+    kv_q: SVector<f64, 6>,
+    qd_ref_prev: SVector<f64, 6>,
+    last: SVector<f64, 6>,
+}
+
+impl SingularityRobust {
+    /// Configure with task and joint natural frequencies [rad/s] (K_P = ω², K_V = 2ω).
+    ///
+    /// # Errors
+    /// As [`SingularityRobustRate::new`] and [`gains_from_omega`].
+    pub fn new(
+        model: Model<6>,
+        dh: Ur5Dh,
+        regions: RegionConfig,
+        omega_task: SVector<f64, 6>,
+        omega_joint: SVector<f64, 6>,
+        dt_s: f64,
+    ) -> Result<Self, RehabError> {
+        let (kp_x, kv_x) = gains_from_omega(&omega_task)?;
+        let (kp_q, kv_q) = gains_from_omega(&omega_joint)?;
+        let rate =
+            SingularityRobustRate::new(model, dh, regions, omega_task[0], omega_joint[0], dt_s)?;
+        Ok(Self {
+            rate,
+            kp_x,
+            kv_x,
+            kp_q,
+            kv_q,
+            qd_ref_prev: SVector::zeros(),
+            last: SVector::zeros(),
+        })
+    }
+
+    /// Region switches so far.
+    #[must_use]
+    pub const fn switches(&self) -> u32 {
+        self.rate.switches()
+    }
+
+    /// One period: joint state and task reference in, torques out.
+    pub fn step(
+        &mut self,
+        q: &SVector<f64, 6>,
+        qd: &SVector<f64, 6>,
+        r: &TaskReference,
+    ) -> RobustOutput {
+        let mut o = self.rate.step(q, r);
+        if o.status == Status::NonFiniteInput || !all_finite(qd.as_slice()) {
+            o.command = self.last;
+            o.status = Status::NonFiniteInput;
+            return o;
+        }
+        let rr = &mut self.rate;
+        let m = *rr.model.crba(&mut rr.data, q);
+        let bias = rr.model.rnea(&mut rr.data, q, qd, &SVector::zeros());
+        let jd = *rr.model.jacobian_dot(&mut rr.data, q, qd);
+        let j = rr.data.jacobian;
+        let e = task_error(
+            &rr.data.tip_pos,
+            &rr.data.tip_rot,
+            &r.position_m,
+            &r.rotation,
+        );
+        let ed = j * qd - r.twist;
+        let tau = match o.region {
+            Region::Omega0 | Region::Omega1 => {
+                let lam = if o.region == Region::Omega0 {
+                    0.0
+                } else {
+                    rr.sw.lambda(o.gamma)
+                };
+                let a_x = r.accel - self.kv_x.component_mul(&ed) - self.kp_x.component_mul(&e);
+                let jinv: SMatrix<f64, 6, 6> = if lam == 0.0 {
+                    j.try_inverse().unwrap_or_else(|| {
+                        damped_pseudo_inverse(&j, rr.sw.cfg.lambda_max)
+                            .unwrap_or_else(SMatrix::zeros)
+                    })
+                } else {
+                    damped_pseudo_inverse(&j, lam).unwrap_or_else(SMatrix::zeros)
+                };
+                m * (jinv * (a_x - jd * qd)) + bias
+            }
+            Region::Omega2 => {
+                // joint reference velocity and acceleration from the CLIK integrator
+                // the rate law's joint-level command is the reference velocity
+                let qdr = rr.last;
+                let qddr = (qdr - self.qd_ref_prev) / rr.dt_s;
+                let a_q = qddr
+                    + self.kv_q.component_mul(&(qdr - qd))
+                    + self.kp_q.component_mul(&(rr.q_ref - q));
+                m * a_q + bias
+            }
+        };
+        self.qd_ref_prev = rr.last;
+        self.last = tau;
+        o.command = tau;
+        o
+    }
+}
+
+/// Configuration of [`SlidingImpedance`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SlidingImpedanceConfig {
+    /// Desired impedance per joint, as K_d = M_d⁻¹C_d [1/s] and K_p = M_d⁻¹G_d [1/s²] (eq. (9)).
+    pub kd: SVector<f64, 6>,
+    /// K_p [1/s²].
+    pub kp: SVector<f64, 6>,
+    /// K_f = M_d⁻¹ [1/(kg·m²)].
+    pub kf: SVector<f64, 6>,
+    /// Switching gains K1 ≥ k_M [kg·m²], K2 ≥ k_C, K3 ≥ k_G + k_d [N·m] (eq. (22)).
+    pub k1: SVector<f64, 6>,
+    /// K2.
+    pub k2: SVector<f64, 6>,
+    /// K3 [N·m].
+    pub k3: SVector<f64, 6>,
+    /// Feedback gain K [N·m·s/rad] (eq. (23)).
+    pub k: SVector<f64, 6>,
+    /// Boundary layer φ [rad/s]: sgn(z̄) is replaced by sat(z̄/φ).
+    pub boundary_layer: SVector<f64, 6>,
+    /// Period [s].
+    pub dt_s: f64,
+}
+
+/// The model-free sliding impedance controller of Sharifi et al. eqs. (16)–(23):
+/// τ = τ_s + τ_f + τ̂_d, with Υ, E from Υ + E = K_d, EΥ = K_p (eq. (10), constant), the
+/// filter τ̂_l' + E τ̂_l = K_f τ̂_d (18), q̇_r = q̇_d − Υ e − τ̂_l (17), z̄ = q̇ − q̇_r (20),
+/// τ_s = −(K1‖q̈_r‖ + K2‖q̇‖‖q̇_r‖ + K3) sat(z̄/φ) (21, boundary-layer smoothing) and
+/// τ_f = −K z̄ (23). It needs only the bounds k_M, k_C, k_G of the model, not the model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SlidingImpedance {
+    cfg: SlidingImpedanceConfig,
+    upsilon: SVector<f64, 6>,
+    e_gain: SVector<f64, 6>,
+    tau_l: SVector<f64, 6>,
+    qd_r_prev: SVector<f64, 6>,
+    started: bool,
+    last: SVector<f64, 6>,
+}
+
+impl SlidingImpedance {
+    /// Configure. Υ and E are the roots of λ² − K_d λ + K_p = 0 (real and positive: needs
+    /// K_d² ≥ 4 K_p, an overdamped or critically damped impedance).
+    ///
+    /// # Errors
+    /// [`RehabError::OutOfRange`] naming the field (`kd` when K_d² < 4 K_p).
+    pub fn new(cfg: SlidingImpedanceConfig) -> Result<Self, RehabError> {
+        positive("dt_s", cfg.dt_s)?;
+        let mut upsilon = SVector::zeros();
+        let mut e_gain = SVector::zeros();
+        for i in 0..6 {
+            positive("kd", cfg.kd[i])?;
+            positive("kp", cfg.kp[i])?;
+            positive("kf", cfg.kf[i])?;
+            for (n, v) in [
+                ("k1", cfg.k1[i]),
+                ("k2", cfg.k2[i]),
+                ("k3", cfg.k3[i]),
+                ("k", cfg.k[i]),
+            ] {
+                non_negative(n, v)?;
+            }
+            positive("boundary_layer", cfg.boundary_layer[i])?;
+            let disc = cfg.kd[i] * cfg.kd[i] - 4.0 * cfg.kp[i];
+            if disc < 0.0 {
+                return Err(RehabError::out_of_range(
+                    "kd",
+                    cfg.kd[i],
+                    "kd^2 >= 4 kp (real Upsilon, E)",
+                ));
+            }
+            let s = disc.sqrt();
+            upsilon[i] = 0.5 * (cfg.kd[i] + s);
+            e_gain[i] = 0.5 * (cfg.kd[i] - s);
+        }
+        Ok(Self {
+            cfg,
+            upsilon,
+            e_gain,
+            tau_l: SVector::zeros(),
+            qd_r_prev: SVector::zeros(),
+            started: false,
+            last: SVector::zeros(),
+        })
+    }
+
+    /// One period: joint state, the rest trajectory (q_d, q̇_d) and the estimated interaction
+    /// torque τ̂_d [N·m] (e.g. Jᵀ F from the F/T sensor).
+    pub fn step(
+        &mut self,
+        q: &SVector<f64, 6>,
+        qd: &SVector<f64, 6>,
+        q_d: &SVector<f64, 6>,
+        qd_d: &SVector<f64, 6>,
+        tau_d_hat: &SVector<f64, 6>,
+    ) -> (SVector<f64, 6>, Status) {
+        if !(all_finite(q.as_slice())
+            && all_finite(qd.as_slice())
+            && all_finite(q_d.as_slice())
+            && all_finite(qd_d.as_slice())
+            && all_finite(tau_d_hat.as_slice()))
+        {
+            return (self.last, Status::NonFiniteInput);
+        }
+        let c = &self.cfg;
+        let dt = c.dt_s;
+        // (18): τ̂_l' = K_f τ̂_d − E τ̂_l, exact for a held input
+        for i in 0..6 {
+            let a = libm::exp(-self.e_gain[i] * dt);
+            let target = if self.e_gain[i] > 0.0 {
+                c.kf[i] * tau_d_hat[i] / self.e_gain[i]
+            } else {
+                0.0
+            };
+            self.tau_l[i] = if self.e_gain[i] > 0.0 {
+                target + (self.tau_l[i] - target) * a
+            } else {
+                self.tau_l[i] + c.kf[i] * tau_d_hat[i] * dt
+            };
+        }
+        let e = q - q_d;
+        let qd_r = qd_d - self.upsilon.component_mul(&e) - self.tau_l;
+        let qdd_r = if self.started {
+            (qd_r - self.qd_r_prev) / dt
+        } else {
+            SVector::zeros()
+        };
+        self.qd_r_prev = qd_r;
+        self.started = true;
+        let z = qd - qd_r;
+        let mut tau = *tau_d_hat;
+        let (nqdd, nqd, nqdr) = (qdd_r.norm(), qd.norm(), qd_r.norm());
+        for i in 0..6 {
+            let gain = c.k1[i] * nqdd + c.k2[i] * nqd * nqdr + c.k3[i];
+            let sat = (z[i] / c.boundary_layer[i]).clamp(-1.0, 1.0);
+            tau[i] += -gain * sat - c.k[i] * z[i];
+        }
+        self.last = tau;
+        (tau, Status::Ok)
+    }
+}

@@ -1,0 +1,904 @@
+//! The safety supervisor. It sits between every controller and the robot:
+//! - force limits: thresholds recorded during teaching-in (Kovács & Stépán §1: transducer #1
+//!   records the reference forces that later trigger the emergency stop), per axis and as a
+//!   norm, plus a margin; and body-region contact limits with ISO/TS 15066 Annex A defaults
+//!   (quasi-static; the transient limit, twice as high, for a configurable short time);
+//! - robot limits: joint torque, joint speed, TCP speed and a workspace (box, or a sphere of
+//!   radius x̃max around the current path point as in Moughamir et al.), each clipped or
+//!   stopped as configured, never passed on;
+//! - faults: non-finite, stale or saturated sensor samples, a controller overrun flag, the
+//!   e-stop input and power loss (hold position: brake), each with a stop category;
+//! - recovery only after an explicit reset, and only into a safe mode: hold, then passive;
+//! - every transition an event with reason, time and the offending values, kept in a
+//!   fixed ring buffer for the log.
+//!
+//! Stop categories follow IEC 60204-1: category 0 removes power and brakes at once;
+//! category 1 stops under control (hold position) and then brakes; category 2 stops under
+//! control and keeps holding with power on.
+//!
+//! The output torque is always finite and inside the configured torque limits.
+
+#[allow(unused_imports)]
+use nalgebra::ComplexField as _;
+#[allow(unused_imports)]
+use nalgebra::RealField as _;
+use nalgebra::{SVector, Vector3};
+
+use crate::control::all_finite;
+use crate::error::{non_negative, positive, RehabError};
+use crate::robot::{Data, Model};
+
+/// Body regions with ISO/TS 15066 Annex A quasi-static contact force limits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum BodyRegion {
+    /// Upper arm and elbow: 150 N.
+    UpperArm,
+    /// Lower arm and wrist: 160 N.
+    LowerArm,
+    /// Hand and fingers: 140 N.
+    Hand,
+}
+
+impl BodyRegion {
+    /// Quasi-static limit [N] (ISO/TS 15066 Annex A; `shared/reference/ur5.md`).
+    #[must_use]
+    pub const fn quasi_static_n(self) -> f64 {
+        match self {
+            Self::UpperArm => 150.0,
+            Self::LowerArm => 160.0,
+            Self::Hand => 140.0,
+        }
+    }
+
+    /// Transient limit [N]: twice the quasi-static one.
+    #[must_use]
+    pub const fn transient_n(self) -> f64 {
+        2.0 * self.quasi_static_n()
+    }
+}
+
+/// What to do when a limit is exceeded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum LimitAction {
+    /// Clip the command to the limit (torques), or brake the excess (speeds), or push back
+    /// (workspace), and go on.
+    Clip,
+    /// Protective stop.
+    Stop,
+}
+
+/// Stop categories (IEC 60204-1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum StopCategory {
+    /// Power off and brakes at once.
+    Cat0,
+    /// Controlled stop (hold), then brakes.
+    Cat1,
+    /// Controlled stop, then hold with power on.
+    Cat2,
+}
+
+/// A workspace limit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Workspace {
+    /// No workspace limit.
+    None,
+    /// An axis-aligned box in the base frame [m].
+    Box {
+        /// Lower corner.
+        min_m: Vector3<f64>,
+        /// Upper corner.
+        max_m: Vector3<f64>,
+    },
+    /// A sphere of radius x̃max around the current path point (given each step).
+    AroundPath {
+        /// Radius [m].
+        radius_m: f64,
+    },
+}
+
+/// Configuration of [`Supervisor`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SupervisorConfig {
+    /// Controller period [s].
+    pub dt_s: f64,
+    /// Teaching-in thresholds per axis (force [N]; moment [N·m]), `None`: not used.
+    pub taught_thresholds: Option<SVector<f64, 6>>,
+    /// Teaching-in threshold on the force norm [N], `None`: not used.
+    pub taught_norm_n: Option<f64>,
+    /// Margin on the taught thresholds (0.2 = +20 %).
+    pub taught_margin: f64,
+    /// Body region in contact (ISO/TS 15066 limits).
+    pub region: BodyRegion,
+    /// How long the transient limit may apply [s] before the quasi-static one does.
+    pub transient_s: f64,
+    /// Joint torque limits [N·m] (UR5: 150, 150, 150, 28, 28, 28).
+    pub torque_limit_nm: SVector<f64, 6>,
+    /// Action on a torque command beyond its limit.
+    pub torque_action: LimitAction,
+    /// Joint speed limits [rad/s].
+    pub speed_limit_rad_per_s: SVector<f64, 6>,
+    /// Action on excess joint speed.
+    pub speed_action: LimitAction,
+    /// TCP speed limit [m/s].
+    pub tcp_speed_limit_m_per_s: f64,
+    /// Action on excess TCP speed.
+    pub tcp_speed_action: LimitAction,
+    /// Workspace.
+    pub workspace: Workspace,
+    /// Action on leaving the workspace.
+    pub workspace_action: LimitAction,
+    /// Stiffness of the virtual wall when clipping the workspace [N/m].
+    pub wall_stiffness_n_per_m: f64,
+    /// Damping used to brake excess speed when clipping [N·m·s/rad].
+    pub brake_damping_nm_s_per_rad: SVector<f64, 6>,
+    /// Sensor range: a sample at or beyond it is saturated [N] (UR5e: 50 N).
+    pub sensor_range_n: f64,
+    /// A sample older than this many periods is stale.
+    pub stale_periods: u32,
+    /// Hold gains (joint PD about the held pose) [N·m/rad] and [N·m·s/rad].
+    pub hold_kp: SVector<f64, 6>,
+    /// Hold damping.
+    pub hold_kd: SVector<f64, 6>,
+    /// Stop category of a force-limit violation.
+    pub force_stop: StopCategory,
+    /// Stop category of a sensor fault or overrun.
+    pub fault_stop: StopCategory,
+    /// Stop category of the e-stop.
+    pub estop_stop: StopCategory,
+    /// Stop category of a robot-limit stop.
+    pub limit_stop: StopCategory,
+    /// Time in `Hold` after a reset before `Passive` [s].
+    pub hold_before_passive_s: f64,
+}
+
+impl SupervisorConfig {
+    /// Defaults for the UR5 holding a forearm: UR5 torque and speed limits, 0.25 m/s TCP,
+    /// ISO/TS 15066 lower-arm limits, 0.5 s transient window, UR5e sensor range 50 N.
+    #[must_use]
+    pub fn ur5(dt_s: f64) -> Self {
+        Self {
+            dt_s,
+            taught_thresholds: None,
+            taught_norm_n: None,
+            taught_margin: 0.2,
+            region: BodyRegion::LowerArm,
+            transient_s: 0.5,
+            torque_limit_nm: SVector::from([150.0, 150.0, 150.0, 28.0, 28.0, 28.0]),
+            torque_action: LimitAction::Clip,
+            speed_limit_rad_per_s: SVector::repeat(core::f64::consts::PI),
+            speed_action: LimitAction::Clip,
+            tcp_speed_limit_m_per_s: 0.25,
+            tcp_speed_action: LimitAction::Stop,
+            workspace: Workspace::None,
+            workspace_action: LimitAction::Stop,
+            wall_stiffness_n_per_m: 2000.0,
+            brake_damping_nm_s_per_rad: SVector::from([40.0, 40.0, 40.0, 5.0, 5.0, 5.0]),
+            sensor_range_n: 50.0,
+            stale_periods: 3,
+            hold_kp: SVector::from([800.0, 800.0, 800.0, 100.0, 100.0, 100.0]),
+            hold_kd: SVector::from([60.0, 60.0, 60.0, 5.0, 5.0, 5.0]),
+            force_stop: StopCategory::Cat1,
+            fault_stop: StopCategory::Cat1,
+            estop_stop: StopCategory::Cat0,
+            limit_stop: StopCategory::Cat2,
+            hold_before_passive_s: 1.0,
+        }
+    }
+
+    fn validate(&self) -> Result<(), RehabError> {
+        positive("dt_s", self.dt_s)?;
+        non_negative("taught_margin", self.taught_margin)?;
+        non_negative("transient_s", self.transient_s)?;
+        for (name, v) in [
+            ("torque_limit_nm", &self.torque_limit_nm),
+            ("speed_limit_rad_per_s", &self.speed_limit_rad_per_s),
+        ] {
+            for x in v.iter() {
+                positive(name, *x)?;
+            }
+        }
+        for (name, v) in [
+            (
+                "brake_damping_nm_s_per_rad",
+                &self.brake_damping_nm_s_per_rad,
+            ),
+            ("hold_kp", &self.hold_kp),
+            ("hold_kd", &self.hold_kd),
+        ] {
+            for x in v.iter() {
+                non_negative(name, *x)?;
+            }
+        }
+        positive("tcp_speed_limit_m_per_s", self.tcp_speed_limit_m_per_s)?;
+        non_negative("wall_stiffness_n_per_m", self.wall_stiffness_n_per_m)?;
+        positive("sensor_range_n", self.sensor_range_n)?;
+        non_negative("hold_before_passive_s", self.hold_before_passive_s)?;
+        if let Some(t) = self.taught_thresholds {
+            for x in t.iter() {
+                positive("taught_thresholds", *x)?;
+            }
+        }
+        if let Some(n) = self.taught_norm_n {
+            positive("taught_norm_n", n)?;
+        }
+        match self.workspace {
+            Workspace::Box { min_m, max_m } => {
+                for i in 0..3 {
+                    if !(min_m[i] < max_m[i]) {
+                        return Err(RehabError::out_of_range(
+                            "workspace.min_m",
+                            min_m[i],
+                            "min < max on every axis",
+                        ));
+                    }
+                }
+            }
+            Workspace::AroundPath { radius_m } => {
+                positive("workspace.radius_m", radius_m)?;
+            }
+            Workspace::None => {}
+        }
+        if self.stale_periods == 0 {
+            return Err(RehabError::out_of_range(
+                "stale_periods",
+                0.0,
+                "at least 1 period",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The supervisor's state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum SafetyState {
+    /// Commands pass (clipped where configured).
+    Normal,
+    /// Stopped under control: holding the pose with power on.
+    ProtectiveStop(StopCategory),
+    /// Power off, brakes on (category 0, or category 1 once stopped, or power loss).
+    Braked,
+    /// After a reset: holding the pose before passive.
+    Hold,
+    /// Safe mode after hold: gravity compensation only, the person may move the arm.
+    Passive,
+}
+
+impl SafetyState {
+    /// Name for logs.
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Normal => "normal",
+            Self::ProtectiveStop(_) => "protective-stop",
+            Self::Braked => "braked",
+            Self::Hold => "hold",
+            Self::Passive => "passive",
+        }
+    }
+}
+
+/// Why an event happened.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum EventKind {
+    /// Taught force threshold exceeded.
+    TaughtForce,
+    /// Body-region contact limit exceeded.
+    ContactForce,
+    /// Joint torque beyond limit.
+    TorqueLimit,
+    /// Joint speed beyond limit.
+    SpeedLimit,
+    /// TCP speed beyond limit.
+    TcpSpeed,
+    /// Outside the workspace.
+    Workspace,
+    /// Non-finite sensor sample.
+    SensorNonFinite,
+    /// Stale sensor.
+    SensorStale,
+    /// Saturated sensor.
+    SensorSaturated,
+    /// Controller overrun.
+    Overrun,
+    /// E-stop pressed.
+    EStop,
+    /// Power lost.
+    PowerLoss,
+    /// Explicit reset.
+    Reset,
+    /// Hold finished: passive.
+    EnterPassive,
+    /// A non-finite command was replaced.
+    NonFiniteCommand,
+}
+
+impl EventKind {
+    /// Name for logs.
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::TaughtForce => "taught-force",
+            Self::ContactForce => "contact-force",
+            Self::TorqueLimit => "torque-limit",
+            Self::SpeedLimit => "speed-limit",
+            Self::TcpSpeed => "tcp-speed",
+            Self::Workspace => "workspace",
+            Self::SensorNonFinite => "sensor-non-finite",
+            Self::SensorStale => "sensor-stale",
+            Self::SensorSaturated => "sensor-saturated",
+            Self::Overrun => "overrun",
+            Self::EStop => "e-stop",
+            Self::PowerLoss => "power-loss",
+            Self::Reset => "reset",
+            Self::EnterPassive => "enter-passive",
+            Self::NonFiniteCommand => "non-finite-command",
+        }
+    }
+}
+
+/// One safety event.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SafetyEvent {
+    /// Time [s].
+    pub t_s: f64,
+    /// What.
+    pub kind: EventKind,
+    /// Human-readable reason.
+    pub reason: &'static str,
+    /// Offending value, its limit, and an index (axis/joint) if any (else −1).
+    pub value: f64,
+    /// The limit it broke.
+    pub limit: f64,
+    /// Axis or joint index, −1 if none.
+    pub index: i32,
+    /// State before.
+    pub from: SafetyState,
+    /// State after.
+    pub to: SafetyState,
+}
+
+/// Everything the supervisor needs each period.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SafetyInput {
+    /// Time [s].
+    pub t_s: f64,
+    /// Joint positions [rad].
+    pub q: SVector<f64, 6>,
+    /// Joint velocities [rad/s].
+    pub qd: SVector<f64, 6>,
+    /// The controller's torque command [N·m].
+    pub tau_cmd: SVector<f64, 6>,
+    /// Wrench from the F/T sensor in the base frame (force [N]; moment [N·m]).
+    pub wrench: SVector<f64, 6>,
+    /// Sequence number of the sensor sample (a stale sensor repeats it).
+    pub sensor_seq: u64,
+    /// Current path point for the workspace sphere [m] (ignored otherwise).
+    pub path_point_m: Vector3<f64>,
+    /// The controller missed its deadline.
+    pub overrun: bool,
+    /// E-stop pressed.
+    pub estop: bool,
+    /// Power present.
+    pub power_ok: bool,
+}
+
+/// The supervisor's output.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SafetyOutput {
+    /// Torque to apply [N·m]: always finite and within the torque limits.
+    pub tau_nm: SVector<f64, 6>,
+    /// Engage the brakes.
+    pub brake: bool,
+    /// State after this period.
+    pub state: SafetyState,
+    /// A limit clipped the command this period.
+    pub clipped: bool,
+    /// Events raised this period (their count; read them with [`Supervisor::events`]).
+    pub new_events: u32,
+}
+
+const EVENTS: usize = 64;
+
+/// The safety supervisor.
+#[derive(Debug, Clone)]
+pub struct Supervisor {
+    cfg: SupervisorConfig,
+    model: Model<6>,
+    data: Data<6>,
+    state: SafetyState,
+    q_hold: SVector<f64, 6>,
+    last_seq: u64,
+    stale_count: u32,
+    over_quasi_s: f64,
+    hold_s: f64,
+    reset_requested: bool,
+    events: [Option<SafetyEvent>; EVENTS],
+    n_events: usize,
+    stopped_s: f64,
+}
+
+impl Supervisor {
+    /// Configure with the robot model (for gravity, TCP speed and the workspace wall).
+    ///
+    /// # Errors
+    /// [`RehabError::OutOfRange`] naming the bad field.
+    pub fn new(model: Model<6>, cfg: SupervisorConfig) -> Result<Self, RehabError> {
+        cfg.validate()?;
+        let data = Data::new(&model);
+        Ok(Self {
+            cfg,
+            model,
+            data,
+            state: SafetyState::Normal,
+            q_hold: SVector::zeros(),
+            last_seq: u64::MAX,
+            stale_count: 0,
+            over_quasi_s: 0.0,
+            hold_s: 0.0,
+            reset_requested: false,
+            events: [None; EVENTS],
+            n_events: 0,
+            stopped_s: 0.0,
+        })
+    }
+
+    /// Current state.
+    #[must_use]
+    pub const fn state(&self) -> SafetyState {
+        self.state
+    }
+
+    /// Request a reset; it takes effect at the next step (into `Hold`, then `Passive`).
+    pub fn request_reset(&mut self) {
+        self.reset_requested = true;
+    }
+
+    /// Events so far, oldest first (the last 64 are kept).
+    pub fn events(&self) -> impl Iterator<Item = &SafetyEvent> {
+        let start = self.n_events.saturating_sub(EVENTS);
+        (start..self.n_events).filter_map(move |i| self.events[i % EVENTS].as_ref())
+    }
+
+    /// Number of events raised so far.
+    #[must_use]
+    pub const fn event_count(&self) -> usize {
+        self.n_events
+    }
+
+    fn push(&mut self, ev: SafetyEvent) {
+        self.events[self.n_events % EVENTS] = Some(ev);
+        self.n_events += 1;
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn stop(
+        &mut self,
+        t: f64,
+        kind: EventKind,
+        reason: &'static str,
+        value: f64,
+        limit: f64,
+        index: i32,
+        cat: StopCategory,
+        q: &SVector<f64, 6>,
+    ) -> u32 {
+        let from = self.state;
+        let to = match cat {
+            StopCategory::Cat0 => SafetyState::Braked,
+            c => SafetyState::ProtectiveStop(c),
+        };
+        // a stop never weakens an existing stop
+        let stronger = matches!(
+            (from, to),
+            (
+                SafetyState::Normal | SafetyState::Hold | SafetyState::Passive,
+                _
+            ) | (SafetyState::ProtectiveStop(_), SafetyState::Braked)
+        );
+        if !stronger {
+            return 0;
+        }
+        if !matches!(from, SafetyState::ProtectiveStop(_) | SafetyState::Braked) {
+            self.q_hold = *q;
+        }
+        self.state = to;
+        self.stopped_s = 0.0;
+        self.push(SafetyEvent {
+            t_s: t,
+            kind,
+            reason,
+            value,
+            limit,
+            index,
+            from,
+            to,
+        });
+        1
+    }
+
+    /// One period: checks, state machine, and the command to apply.
+    #[allow(clippy::too_many_lines)]
+    pub fn step(&mut self, inp: &SafetyInput) -> SafetyOutput {
+        let c = self.cfg;
+        let t = inp.t_s;
+        let mut new_events = 0;
+        let q_ok = all_finite(inp.q.as_slice()) && all_finite(inp.qd.as_slice());
+        let q = if q_ok { inp.q } else { self.q_hold };
+        let qd = if q_ok { inp.qd } else { SVector::zeros() };
+        // a category-1 stop from an earlier period brakes once the arm is still (or after 1 s)
+        if let SafetyState::ProtectiveStop(StopCategory::Cat1) = self.state {
+            self.stopped_s += c.dt_s;
+            if qd.norm() < 1e-3 || self.stopped_s > 1.0 {
+                self.state = SafetyState::Braked;
+            }
+        }
+        // --- faults
+        if !inp.power_ok {
+            let from = self.state;
+            if from != SafetyState::Braked {
+                if !matches!(from, SafetyState::ProtectiveStop(_)) {
+                    self.q_hold = q;
+                }
+                self.state = SafetyState::Braked;
+                self.push(SafetyEvent {
+                    t_s: t,
+                    kind: EventKind::PowerLoss,
+                    reason: "power lost: holding position on the brakes",
+                    value: 0.0,
+                    limit: 0.0,
+                    index: -1,
+                    from,
+                    to: SafetyState::Braked,
+                });
+                new_events += 1;
+            }
+        }
+        if inp.estop {
+            new_events += self.stop(
+                t,
+                EventKind::EStop,
+                "e-stop pressed",
+                1.0,
+                0.0,
+                -1,
+                c.estop_stop,
+                &q,
+            );
+        }
+        if inp.overrun {
+            new_events += self.stop(
+                t,
+                EventKind::Overrun,
+                "controller missed its deadline",
+                1.0,
+                0.0,
+                -1,
+                c.fault_stop,
+                &q,
+            );
+        }
+        if !q_ok {
+            new_events += self.stop(
+                t,
+                EventKind::SensorNonFinite,
+                "non-finite joint state",
+                f64::NAN,
+                0.0,
+                -1,
+                c.fault_stop,
+                &q,
+            );
+        }
+        let w_ok = all_finite(inp.wrench.as_slice());
+        if !w_ok {
+            new_events += self.stop(
+                t,
+                EventKind::SensorNonFinite,
+                "non-finite F/T sample",
+                f64::NAN,
+                0.0,
+                -1,
+                c.fault_stop,
+                &q,
+            );
+        }
+        if inp.sensor_seq == self.last_seq {
+            self.stale_count += 1;
+            if self.stale_count >= c.stale_periods {
+                #[allow(clippy::cast_precision_loss)]
+                let periods = f64::from(self.stale_count);
+                new_events += self.stop(
+                    t,
+                    EventKind::SensorStale,
+                    "no new F/T sample",
+                    periods,
+                    f64::from(c.stale_periods),
+                    -1,
+                    c.fault_stop,
+                    &q,
+                );
+            }
+        } else {
+            self.stale_count = 0;
+            self.last_seq = inp.sensor_seq;
+        }
+        // --- force limits
+        if w_ok {
+            let f = Vector3::new(inp.wrench[0], inp.wrench[1], inp.wrench[2]);
+            let fnorm = f.norm();
+            for i in 0..3 {
+                if inp.wrench[i].abs() >= c.sensor_range_n {
+                    #[allow(clippy::cast_possible_wrap, clippy::cast_possible_truncation)]
+                    let idx = i as i32;
+                    new_events += self.stop(
+                        t,
+                        EventKind::SensorSaturated,
+                        "F/T sample at the end of its range",
+                        inp.wrench[i],
+                        c.sensor_range_n,
+                        idx,
+                        c.fault_stop,
+                        &q,
+                    );
+                }
+            }
+            if let Some(th) = c.taught_thresholds {
+                for i in 0..6 {
+                    let lim = th[i] * (1.0 + c.taught_margin);
+                    if inp.wrench[i].abs() > lim {
+                        #[allow(clippy::cast_possible_wrap, clippy::cast_possible_truncation)]
+                        let idx = i as i32;
+                        new_events += self.stop(
+                            t,
+                            EventKind::TaughtForce,
+                            "force above the teaching-in threshold",
+                            inp.wrench[i],
+                            lim,
+                            idx,
+                            c.force_stop,
+                            &q,
+                        );
+                    }
+                }
+            }
+            if let Some(n) = c.taught_norm_n {
+                let lim = n * (1.0 + c.taught_margin);
+                if fnorm > lim {
+                    new_events += self.stop(
+                        t,
+                        EventKind::TaughtForce,
+                        "force norm above the teaching-in threshold",
+                        fnorm,
+                        lim,
+                        -1,
+                        c.force_stop,
+                        &q,
+                    );
+                }
+            }
+            let (qs, tr) = (c.region.quasi_static_n(), c.region.transient_n());
+            if fnorm > qs {
+                self.over_quasi_s += c.dt_s;
+            } else {
+                self.over_quasi_s = 0.0;
+            }
+            if fnorm > tr {
+                new_events += self.stop(
+                    t,
+                    EventKind::ContactForce,
+                    "contact force above the transient limit (ISO/TS 15066)",
+                    fnorm,
+                    tr,
+                    -1,
+                    c.force_stop,
+                    &q,
+                );
+            } else if self.over_quasi_s > c.transient_s {
+                new_events += self.stop(t, EventKind::ContactForce, "contact force above the quasi-static limit for longer than the transient window (ISO/TS 15066)", fnorm, qs, -1, c.force_stop, &q);
+            }
+        }
+        // --- robot limits on the state
+        let mut tau = if all_finite(inp.tau_cmd.as_slice()) {
+            inp.tau_cmd
+        } else {
+            if self.state == SafetyState::Normal {
+                new_events += self.stop(
+                    t,
+                    EventKind::NonFiniteCommand,
+                    "non-finite torque command",
+                    f64::NAN,
+                    0.0,
+                    -1,
+                    c.fault_stop,
+                    &q,
+                );
+            }
+            SVector::zeros()
+        };
+        let mut clipped = false;
+        for i in 0..6 {
+            let lim = c.speed_limit_rad_per_s[i];
+            if qd[i].abs() > lim {
+                #[allow(clippy::cast_possible_wrap, clippy::cast_possible_truncation)]
+                let idx = i as i32;
+                match c.speed_action {
+                    LimitAction::Clip => {
+                        tau[i] -=
+                            c.brake_damping_nm_s_per_rad[i] * (qd[i] - qd[i].clamp(-lim, lim));
+                        clipped = true;
+                    }
+                    LimitAction::Stop => {
+                        new_events += self.stop(
+                            t,
+                            EventKind::SpeedLimit,
+                            "joint speed above its limit",
+                            qd[i],
+                            lim,
+                            idx,
+                            c.limit_stop,
+                            &q,
+                        )
+                    }
+                }
+            }
+        }
+        let j = *self.model.jacobian(&mut self.data, &q);
+        let p = self.data.tip_pos;
+        let twist = j * qd;
+        let v = Vector3::new(twist[0], twist[1], twist[2]);
+        if v.norm() > c.tcp_speed_limit_m_per_s {
+            match c.tcp_speed_action {
+                LimitAction::Clip => {
+                    let excess = v * (1.0 - c.tcp_speed_limit_m_per_s / v.norm());
+                    let f = -excess * (c.brake_damping_nm_s_per_rad[0] * 5.0);
+                    tau += j.transpose() * SVector::<f64, 6>::from([f.x, f.y, f.z, 0.0, 0.0, 0.0]);
+                    clipped = true;
+                }
+                LimitAction::Stop => {
+                    new_events += self.stop(
+                        t,
+                        EventKind::TcpSpeed,
+                        "TCP speed above its limit",
+                        v.norm(),
+                        c.tcp_speed_limit_m_per_s,
+                        -1,
+                        c.limit_stop,
+                        &q,
+                    )
+                }
+            }
+        }
+        let outside = match c.workspace {
+            Workspace::None => None,
+            Workspace::Box { min_m, max_m } => {
+                let clamped = Vector3::new(
+                    p.x.clamp(min_m.x, max_m.x),
+                    p.y.clamp(min_m.y, max_m.y),
+                    p.z.clamp(min_m.z, max_m.z),
+                );
+                let d = clamped - p;
+                if d.norm() > 0.0 {
+                    Some(d)
+                } else {
+                    None
+                }
+            }
+            Workspace::AroundPath { radius_m } => {
+                let e = p - inp.path_point_m;
+                let n = e.norm();
+                if n > radius_m {
+                    Some(-e * ((n - radius_m) / n))
+                } else {
+                    None
+                }
+            }
+        };
+        if let Some(push) = outside {
+            match c.workspace_action {
+                LimitAction::Clip => {
+                    let f = push * c.wall_stiffness_n_per_m;
+                    tau += j.transpose() * SVector::<f64, 6>::from([f.x, f.y, f.z, 0.0, 0.0, 0.0]);
+                    clipped = true;
+                }
+                LimitAction::Stop => {
+                    new_events += self.stop(
+                        t,
+                        EventKind::Workspace,
+                        "TCP left the workspace",
+                        push.norm(),
+                        0.0,
+                        -1,
+                        c.limit_stop,
+                        &q,
+                    )
+                }
+            }
+        }
+        // --- reset and recovery
+        if self.reset_requested {
+            self.reset_requested = false;
+            if matches!(
+                self.state,
+                SafetyState::ProtectiveStop(_) | SafetyState::Braked
+            ) && inp.power_ok
+                && !inp.estop
+            {
+                let from = self.state;
+                self.state = SafetyState::Hold;
+                self.hold_s = 0.0;
+                self.q_hold = q;
+                self.push(SafetyEvent {
+                    t_s: t,
+                    kind: EventKind::Reset,
+                    reason: "explicit reset: holding",
+                    value: 0.0,
+                    limit: 0.0,
+                    index: -1,
+                    from,
+                    to: SafetyState::Hold,
+                });
+                new_events += 1;
+            }
+        }
+        if self.state == SafetyState::Hold {
+            self.hold_s += c.dt_s;
+            if self.hold_s >= c.hold_before_passive_s {
+                self.state = SafetyState::Passive;
+                self.push(SafetyEvent {
+                    t_s: t,
+                    kind: EventKind::EnterPassive,
+                    reason: "hold done: passive (gravity compensation)",
+                    value: 0.0,
+                    limit: 0.0,
+                    index: -1,
+                    from: SafetyState::Hold,
+                    to: SafetyState::Passive,
+                });
+                new_events += 1;
+            }
+        }
+        // --- the command for the state
+        let g = self.model.gravity(&mut self.data, &q);
+        let hold = g + c.hold_kp.component_mul(&(self.q_hold - q)) - c.hold_kd.component_mul(&qd);
+        let (mut out, brake) = match self.state {
+            SafetyState::Normal => (tau, false),
+            SafetyState::ProtectiveStop(_) | SafetyState::Hold => (hold, false),
+            SafetyState::Braked => (SVector::zeros(), true),
+            SafetyState::Passive => (g, false),
+        };
+        // torque limits: always enforced at the very end
+        for i in 0..6 {
+            let lim = c.torque_limit_nm[i];
+            if !out[i].is_finite() {
+                out[i] = 0.0;
+            }
+            if out[i].abs() > lim {
+                if self.state == SafetyState::Normal && c.torque_action == LimitAction::Stop {
+                    #[allow(clippy::cast_possible_wrap, clippy::cast_possible_truncation)]
+                    let idx = i as i32;
+                    new_events += self.stop(
+                        t,
+                        EventKind::TorqueLimit,
+                        "torque command above the joint limit",
+                        out[i],
+                        lim,
+                        idx,
+                        c.limit_stop,
+                        &q,
+                    );
+                }
+                out[i] = out[i].clamp(-lim, lim);
+                clipped = true;
+            }
+        }
+        SafetyOutput {
+            tau_nm: out,
+            brake,
+            state: self.state,
+            clipped,
+            new_events,
+        }
+    }
+}

@@ -1,0 +1,558 @@
+//! The safety supervisor (every fault and limit, recovery, property tests) and
+//! singularity-robust control on the UR5 (Sharifi et al.).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use nalgebra::{Matrix3, SVector, UnitQuaternion, Vector3};
+use proptest::prelude::*;
+use rehab::core::control::inverse_dynamics::TaskReference;
+use rehab::core::robot::ur5::UR5_DH;
+use rehab::core::robot::{Data, Model};
+use rehab::core::safety::singularity::{
+    Region, RegionConfig, SingularityRobust, SingularityRobustRate, SlidingImpedance,
+    SlidingImpedanceConfig,
+};
+use rehab::core::safety::supervisor::{
+    BodyRegion, EventKind, LimitAction, SafetyInput, SafetyState, StopCategory, Supervisor,
+    SupervisorConfig, Workspace,
+};
+
+const DT: f64 = 0.002;
+
+fn ur5() -> Model<6> {
+    Model::from_urdf_str(include_str!("../urdf/ur5.urdf"), "base_link", "orthosis").unwrap()
+}
+
+fn q0() -> SVector<f64, 6> {
+    SVector::from([1.2, -1.6, 1.6, 0.0, 1.57, 0.0])
+}
+
+fn input(k: u64) -> SafetyInput {
+    SafetyInput {
+        #[allow(clippy::cast_precision_loss)]
+        t_s: k as f64 * DT,
+        q: q0(),
+        qd: SVector::zeros(),
+        tau_cmd: SVector::from([1.0, 30.0, 10.0, 1.0, 0.5, 0.1]),
+        wrench: SVector::from([2.0, 1.0, -3.0, 0.1, 0.0, 0.0]),
+        sensor_seq: k,
+        path_point_m: Vector3::zeros(),
+        overrun: false,
+        estop: false,
+        power_ok: true,
+    }
+}
+
+fn sup(cfg: SupervisorConfig) -> Supervisor {
+    Supervisor::new(ur5(), cfg).unwrap()
+}
+
+#[test]
+fn normal_commands_pass_unchanged() {
+    let mut s = sup(SupervisorConfig::ur5(DT));
+    let o = s.step(&input(0));
+    assert_eq!(o.state, SafetyState::Normal);
+    assert_eq!(o.tau_nm, input(0).tau_cmd);
+    assert_eq!(o.new_events, 0);
+}
+
+#[test]
+fn a_300_n_spike_on_the_forearm_is_a_protective_stop() {
+    let mut s = sup(SupervisorConfig::ur5(DT));
+    s.step(&input(0));
+    let mut i = input(1);
+    i.wrench = SVector::from([0.0, 300.0, 0.0, 0.0, 0.0, 0.0]);
+    i.q[0] += 0.01;
+    let o = s.step(&i);
+    assert_eq!(o.state, SafetyState::ProtectiveStop(StopCategory::Cat1));
+    let ev = s.events().last().unwrap();
+    // 300 N > 2 × 160 N is not above the transient limit, but the sensor saturates first
+    assert!(
+        matches!(
+            ev.kind,
+            EventKind::SensorSaturated | EventKind::ContactForce
+        ),
+        "{ev:?}"
+    );
+    // the command is now the hold torque (gravity + PD on the pose at the stop), not the controller's
+    assert_ne!(o.tau_nm, i.tau_cmd);
+    // with a sensor range that allows it, 300 N is held for more than 0.5 s → contact stop
+    let mut cfg = SupervisorConfig::ur5(DT);
+    cfg.sensor_range_n = 1000.0;
+    let mut s = sup(cfg);
+    let mut stopped_at = None;
+    for k in 0..400 {
+        let mut i = input(k);
+        i.wrench = SVector::from([0.0, 300.0, 0.0, 0.0, 0.0, 0.0]);
+        let o = s.step(&i);
+        if o.state != SafetyState::Normal && stopped_at.is_none() {
+            stopped_at = Some(k);
+        }
+    }
+    let k = stopped_at.unwrap();
+    // 300 N is under the 320 N transient limit of the lower arm, above the 160 N quasi-static
+    // limit: the stop comes after the 0.5 s transient window
+    assert!((248..=252).contains(&k), "{k}");
+    let ev = s.events().next().unwrap();
+    assert_eq!(ev.kind, EventKind::ContactForce);
+    assert_eq!(ev.value, 300.0);
+    assert_eq!(ev.limit, BodyRegion::LowerArm.quasi_static_n());
+    // above the transient limit it stops at once
+    let mut s = sup(cfg);
+    let mut i = input(0);
+    i.wrench = SVector::from([0.0, 330.0, 0.0, 0.0, 0.0, 0.0]);
+    assert_ne!(s.step(&i).state, SafetyState::Normal);
+}
+
+#[test]
+fn taught_thresholds_with_margin() {
+    let mut cfg = SupervisorConfig::ur5(DT);
+    cfg.taught_thresholds = Some(SVector::from([5.0, 5.0, 5.0, 1.0, 1.0, 1.0]));
+    cfg.taught_margin = 0.2;
+    let mut s = sup(cfg);
+    let mut i = input(0);
+    i.wrench = SVector::from([5.9, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    assert_eq!(s.step(&i).state, SafetyState::Normal);
+    let mut i = input(1);
+    i.wrench = SVector::from([6.1, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    assert_ne!(s.step(&i).state, SafetyState::Normal);
+    let ev = s.events().last().unwrap();
+    assert_eq!(ev.kind, EventKind::TaughtForce);
+    assert_eq!(ev.index, 0);
+    assert!((ev.limit - 6.0).abs() < 1e-12);
+}
+
+#[test]
+fn nan_and_stale_samples_stop() {
+    let mut s = sup(SupervisorConfig::ur5(DT));
+    let mut i = input(0);
+    i.wrench[2] = f64::NAN;
+    let o = s.step(&i);
+    assert_ne!(o.state, SafetyState::Normal);
+    assert!(o.tau_nm.iter().all(|x| x.is_finite()));
+    assert_eq!(s.events().next().unwrap().kind, EventKind::SensorNonFinite);
+    // stale: the same sequence number for 3 periods
+    let mut s = sup(SupervisorConfig::ur5(DT));
+    s.step(&input(0));
+    for k in 1..=3 {
+        let mut i = input(k);
+        i.sensor_seq = 0;
+        let o = s.step(&i);
+        assert_eq!(o.state == SafetyState::Normal, k < 3, "{k}");
+    }
+    assert_eq!(s.events().next().unwrap().kind, EventKind::SensorStale);
+}
+
+#[test]
+fn torque_and_speed_beyond_the_ur5_limits() {
+    // clip: the wrist torque of 100 N·m leaves at 28
+    let mut s = sup(SupervisorConfig::ur5(DT));
+    let mut i = input(0);
+    i.tau_cmd[4] = 100.0;
+    let o = s.step(&i);
+    assert_eq!(o.state, SafetyState::Normal);
+    assert!(o.clipped && o.tau_nm[4] == 28.0);
+    // stop instead
+    let mut cfg = SupervisorConfig::ur5(DT);
+    cfg.torque_action = LimitAction::Stop;
+    let mut s = sup(cfg);
+    let o = s.step(&i);
+    assert!(o.tau_nm[4].abs() <= 28.0);
+    assert_eq!(s.events().next().unwrap().kind, EventKind::TorqueLimit);
+    // joint speed 4 rad/s > π: braking torque opposes the excess
+    let mut s = sup(SupervisorConfig::ur5(DT));
+    let mut i = input(0);
+    i.qd[0] = 4.0;
+    let o = s.step(&i);
+    assert!(o.tau_nm[0] < i.tau_cmd[0]);
+    let mut cfg = SupervisorConfig::ur5(DT);
+    cfg.speed_action = LimitAction::Stop;
+    let mut s = sup(cfg);
+    assert_ne!(s.step(&i).state, SafetyState::Normal);
+    assert_eq!(s.events().next().unwrap().kind, EventKind::SpeedLimit);
+}
+
+#[test]
+fn leaving_the_workspace() {
+    let m = ur5();
+    let mut d = Data::new(&m);
+    let p = m.tip_pose(&mut d, &q0()).translation.vector;
+    let mut cfg = SupervisorConfig::ur5(DT);
+    cfg.workspace = Workspace::AroundPath { radius_m: 0.05 };
+    let mut s = sup(cfg);
+    let mut i = input(0);
+    i.path_point_m = p + Vector3::new(0.0, 0.0, 0.04);
+    assert_eq!(s.step(&i).state, SafetyState::Normal);
+    let mut i = input(1);
+    i.path_point_m = p + Vector3::new(0.0, 0.0, 0.06);
+    assert_ne!(s.step(&i).state, SafetyState::Normal);
+    assert_eq!(s.events().next().unwrap().kind, EventKind::Workspace);
+    // a box, clipped: a wall pushes back
+    let mut cfg = SupervisorConfig::ur5(DT);
+    cfg.workspace = Workspace::Box {
+        min_m: p + Vector3::new(0.01, -1.0, -1.0),
+        max_m: p + Vector3::repeat(1.0),
+    };
+    cfg.workspace_action = LimitAction::Clip;
+    let mut s = sup(cfg);
+    let o = s.step(&input(0));
+    assert!(o.clipped && o.state == SafetyState::Normal);
+}
+
+#[test]
+fn estop_power_loss_and_recovery() {
+    let mut s = sup(SupervisorConfig::ur5(DT));
+    let mut i = input(0);
+    i.estop = true;
+    let o = s.step(&i);
+    assert_eq!(o.state, SafetyState::Braked);
+    assert!(o.brake && o.tau_nm == SVector::<f64, 6>::zeros());
+    // reset refused while the e-stop is pressed
+    s.request_reset();
+    assert_eq!(s.step(&i).state, SafetyState::Braked);
+    // released + reset: hold, then passive after 1 s
+    s.request_reset();
+    let o = s.step(&input(2));
+    assert_eq!(o.state, SafetyState::Hold);
+    let mut last = o;
+    for k in 3..600 {
+        last = s.step(&input(k));
+    }
+    assert_eq!(last.state, SafetyState::Passive);
+    let kinds: Vec<_> = s.events().map(|e| e.kind).collect();
+    assert_eq!(
+        kinds,
+        vec![EventKind::EStop, EventKind::Reset, EventKind::EnterPassive]
+    );
+    // never back to normal without a new session: passive gives gravity compensation only
+    let mut s = sup(SupervisorConfig::ur5(DT));
+    let mut i = input(0);
+    i.power_ok = false;
+    let o = s.step(&i);
+    assert_eq!(o.state, SafetyState::Braked);
+    assert!(o.brake);
+    assert_eq!(s.events().next().unwrap().kind, EventKind::PowerLoss);
+    // overrun: a category-1 stop that brakes once the arm is still
+    let mut s = sup(SupervisorConfig::ur5(DT));
+    let mut i = input(0);
+    i.overrun = true;
+    assert_eq!(
+        s.step(&i).state,
+        SafetyState::ProtectiveStop(StopCategory::Cat1)
+    );
+    assert_eq!(s.step(&input(1)).state, SafetyState::Braked);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(300))]
+    #[test]
+    fn output_never_exceeds_limits_nor_is_non_finite(
+        tau in proptest::array::uniform6(prop_oneof![-1e4f64..1e4, Just(f64::NAN), Just(f64::INFINITY)]),
+        wr in proptest::array::uniform6(prop_oneof![-400.0f64..400.0, Just(f64::NAN)]),
+        qd in proptest::array::uniform6(-6.0f64..6.0),
+        estop in any::<bool>(),
+        power in any::<bool>(),
+    ) {
+        let mut s = sup(SupervisorConfig::ur5(DT));
+        let lim = SupervisorConfig::ur5(DT).torque_limit_nm;
+        for k in 0..3u64 {
+            let mut i = input(k);
+            i.tau_cmd = SVector::from(tau);
+            i.wrench = SVector::from(wr);
+            i.qd = SVector::from(qd);
+            i.estop = estop && k == 1;
+            i.power_ok = power || k != 2;
+            let o = s.step(&i);
+            for j in 0..6 {
+                prop_assert!(o.tau_nm[j].is_finite());
+                prop_assert!(o.tau_nm[j].abs() <= lim[j]);
+            }
+        }
+    }
+}
+
+fn slerp_path(
+    m: &Model<6>,
+    qa: &SVector<f64, 6>,
+    qb: &SVector<f64, 6>,
+    s: f64,
+    ds: f64,
+) -> TaskReference {
+    let mut d = Data::new(m);
+    let ta = m.tip_pose(&mut d, qa);
+    let tb = m.tip_pose(&mut d, qb);
+    let p = ta.translation.vector.lerp(&tb.translation.vector, s);
+    let r = ta.rotation.slerp(&tb.rotation, s);
+    let v = (tb.translation.vector - ta.translation.vector) * ds;
+    let w = (tb.rotation * ta.rotation.inverse()).scaled_axis() * ds;
+    TaskReference {
+        position_m: p,
+        rotation: *r.to_rotation_matrix().matrix(),
+        twist: SVector::from([v.x, v.y, v.z, w.x, w.y, w.z]),
+        accel: SVector::zeros(),
+    }
+}
+
+/// Track `path(s)` for 2 s with plain J⁻¹ resolved rate, and with ours; kinematic robot.
+fn pass(
+    path: &dyn Fn(f64, f64) -> TaskReference,
+    q_start: SVector<f64, 6>,
+) -> (f64, f64, u32, f64, f64) {
+    let m = ur5();
+    let mut d = Data::new(&m);
+    let n = 1000;
+    let ds = 1.0 / (f64::from(n) * DT);
+    // plain inverse
+    let mut q = q_start;
+    let mut plain_peak: f64 = 0.0;
+    for k in 0..n {
+        let r = path(f64::from(k) / f64::from(n), ds);
+        let j = *m.jacobian(&mut d, &q);
+        let e = rehab::core::control::inverse_dynamics::task_error(
+            &d.tip_pos,
+            &d.tip_rot,
+            &r.position_m,
+            &r.rotation,
+        );
+        let qd = j
+            .try_inverse()
+            .map_or(SVector::repeat(1e9), |ji| ji * (r.twist - e * 5.0));
+        plain_peak = plain_peak.max(qd.abs().max());
+        q += qd * DT;
+    }
+    // ours
+    let mut ctrl =
+        SingularityRobustRate::new(m.clone(), UR5_DH, RegionConfig::ur5(), 5.0, 20.0, DT).unwrap();
+    let mut q = q_start;
+    let mut peak: f64 = 0.0;
+    let (mut err_in, mut err_out) = (0.0f64, 0.0f64);
+    let mut last_cmd = SVector::<f64, 6>::zeros();
+    let mut max_jump: f64 = 0.0;
+    for k in 0..n {
+        let r = path(f64::from(k) / f64::from(n), ds);
+        let o = ctrl.step(&q, &r);
+        peak = peak.max(o.command.abs().max());
+        if k > 0 {
+            max_jump = max_jump.max((o.command - last_cmd).abs().max());
+        }
+        last_cmd = o.command;
+        match o.region {
+            Region::Omega0 => err_out = err_out.max(o.position_error_m),
+            _ => err_in = err_in.max(o.position_error_m),
+        }
+        q += o.command * DT;
+    }
+    let _ = max_jump;
+    (plain_peak, peak, ctrl.switches(), err_in, err_out)
+}
+
+#[test]
+fn wrist_singularity_pass_keeps_joint_speeds_within_limits() {
+    let m = ur5();
+    let qa = SVector::<f64, 6>::from([0.3, -1.4, 1.5, -1.6, 0.25, 0.2]);
+    let qb = SVector::<f64, 6>::from([0.3, -1.4, 1.5, -1.6, -0.25, 0.2]);
+    let path = |s: f64, ds: f64| slerp_path(&m, &qa, &qb, s, ds);
+    let (plain, ours, switches, err_in, err_out) = pass(&path, qa);
+    println!("wrist pass (q5 0.25 → −0.25): peak joint speed plain J⁻¹ {plain:.1} rad/s, ours {ours:.3} rad/s; {switches} region switches; tracking error inside Ω1/Ω2 {:.2} mm, outside {:.2} mm", err_in * 1e3, err_out * 1e3);
+    assert!(
+        plain > 10.0,
+        "plain inverse must blow up near the wrist singularity: {plain}"
+    );
+    assert!(ours < std::f64::consts::PI, "{ours}");
+    assert!(
+        switches <= 4,
+        "at most one switch per boundary crossing: {switches}"
+    );
+}
+
+#[test]
+fn elbow_singularity_pass_keeps_joint_speeds_within_limits() {
+    let m = ur5();
+    let mut d = Data::new(&m);
+    let qa = SVector::<f64, 6>::from([0.0, -0.8, 0.6, -1.2, 1.57, 0.0]);
+    let t0 = m.tip_pose(&mut d, &qa);
+    // out along the arm's reach direction to well beyond full stretch (30 cm further) and back
+    let shoulder = Vector3::new(0.0, 0.0, UR5_DH.d[0]);
+    let dir = (t0.translation.vector - shoulder).normalize();
+    let extra = 0.3;
+    let rot = *t0.rotation.to_rotation_matrix().matrix();
+    let path = move |s: f64, ds: f64| {
+        let (f, df) = if s < 0.5 {
+            (2.0 * s, 2.0)
+        } else {
+            (2.0 - 2.0 * s, -2.0)
+        };
+        let p = t0.translation.vector + dir * (extra * f);
+        let v = dir * (extra * df * ds);
+        TaskReference {
+            position_m: p,
+            rotation: rot,
+            twist: SVector::from([v.x, v.y, v.z, 0.0, 0.0, 0.0]),
+            accel: SVector::zeros(),
+        }
+    };
+    let (plain, ours, switches, err_in, err_out) = pass(&path, qa);
+    println!("elbow pass (to 30 cm further, beyond reach, and back): peak joint speed plain J⁻¹ {plain:.1} rad/s, ours {ours:.3} rad/s; {switches} region switches; tracking error inside {:.1} mm, outside {:.2} mm", err_in * 1e3, err_out * 1e3);
+    assert!(plain > 10.0, "{plain}");
+    assert!(ours < std::f64::consts::PI, "{ours}");
+    assert!(switches <= 4, "{switches}");
+}
+
+#[test]
+fn torque_level_singularity_robust_runs_through_the_wrist() {
+    let m = ur5();
+    let mut d = Data::new(&m);
+    let qa = SVector::<f64, 6>::from([0.3, -1.4, 1.5, -1.6, 0.25, 0.2]);
+    let qb = SVector::<f64, 6>::from([0.3, -1.4, 1.5, -1.6, -0.25, 0.2]);
+    let mut ctrl = SingularityRobust::new(
+        m.clone(),
+        UR5_DH,
+        RegionConfig::ur5(),
+        SVector::repeat(10.0),
+        SVector::repeat(20.0),
+        DT,
+    )
+    .unwrap();
+    let (mut q, mut qd) = (qa, SVector::<f64, 6>::zeros());
+    let mut peak: f64 = 0.0;
+    let n = 1500;
+    for k in 0..n {
+        let s = (f64::from(k) / 1000.0).min(1.0);
+        let r = slerp_path(
+            &m,
+            &qa,
+            &qb,
+            s,
+            if k < 1000 { 1.0 / (1000.0 * DT) } else { 0.0 },
+        );
+        let o = ctrl.step(&q, &qd, &r);
+        assert!(o.command.iter().all(|x| x.is_finite()));
+        // semi-implicit Euler at 1 kHz (two substeps)
+        for _ in 0..2 {
+            let qdd = m.forward_dynamics(&mut d, &q, &qd, &o.command).unwrap();
+            qd += qdd * (DT / 2.0);
+            q += qd * (DT / 2.0);
+        }
+        peak = peak.max(qd.abs().max());
+    }
+    let r = slerp_path(&m, &qa, &qb, 1.0, 0.0);
+    let p = m.tip_pose(&mut d, &q).translation.vector;
+    println!("torque-level wrist pass: peak joint speed {peak:.3} rad/s, final position error {:.2} mm, switches {}", (p - r.position_m).norm() * 1e3, ctrl.switches());
+    assert!(peak < std::f64::consts::PI);
+    assert!((p - r.position_m).norm() < 0.005);
+}
+
+#[test]
+fn sliding_impedance_against_model_based_with_20_percent_mass_error() {
+    // Hold a rest pose against a 10 N push at the orthosis; compare the impedance error
+    // of the model-free sliding controller with a model-based impedance controller whose
+    // masses are wrong by ±20 %.
+    let m = ur5();
+    let q_rest = SVector::<f64, 6>::from([1.2, -1.6, 1.6, -1.5, -1.57, 0.0]);
+    let (kd, kp) = (SVector::repeat(30.0), SVector::repeat(100.0));
+    let kf = SVector::repeat(1.0);
+    let push = |t: f64| {
+        if (0.5..1.5).contains(&t) {
+            Vector3::new(0.0, 0.0, 10.0)
+        } else {
+            Vector3::zeros()
+        }
+    };
+    let run = |mode: i32| -> f64 {
+        let mut d = Data::new(&m);
+        // the controller's model: masses scaled (model-based), or none (model-free)
+        let scale = match mode {
+            1 => 1.2,
+            2 => 0.8,
+            _ => 1.0,
+        };
+        let mut bodies = *m.bodies();
+        for b in &mut bodies {
+            b.mass_kg *= scale;
+            b.inertia_com *= scale;
+        }
+        let wrong = Model::new(*m.joints(), bodies, *m.last_from_tip()).unwrap();
+        let mut dw = Data::new(&wrong);
+        let mut sl = SlidingImpedance::new(SlidingImpedanceConfig {
+            kd,
+            kp,
+            kf,
+            // bounds: k_M ≈ 3 kg·m² (shoulder), k_G ≈ 60 N·m; wrist gains kept low for the
+            // small wrist inertias at 2 ms sampling
+            k1: SVector::from([2.0, 2.0, 1.0, 0.05, 0.05, 0.01]),
+            k2: SVector::from([1.0, 1.0, 0.5, 0.02, 0.02, 0.005]),
+            k3: SVector::from([5.0, 60.0, 30.0, 2.0, 1.0, 0.3]),
+            k: SVector::from([60.0, 60.0, 40.0, 2.0, 1.0, 0.3]),
+            boundary_layer: SVector::from([0.05, 0.05, 0.05, 0.3, 0.3, 0.5]),
+            dt_s: DT,
+        })
+        .unwrap();
+        let (mut q, mut qd) = (q_rest, SVector::<f64, 6>::zeros());
+        // the desired impedance, integrated alongside: M_d ë + C_d ė + G_d e = −τ_d (Sharifi eq. (6))
+        let (mut e_ref, mut ed_ref) = (SVector::<f64, 6>::zeros(), SVector::<f64, 6>::zeros());
+        let mut err = 0.0f64;
+        for k in 0..1500 {
+            let t = f64::from(k) * DT;
+            let f = push(t);
+            let j = *m.jacobian(&mut d, &q);
+            let tau_ext = j.transpose() * SVector::<f64, 6>::from([f.x, f.y, f.z, 0.0, 0.0, 0.0]);
+            let tau_d = -tau_ext; // the environment's torque as the impedance model counts it
+            let tau = if mode == 0 {
+                sl.step(&q, &qd, &q_rest, &SVector::zeros(), &tau_d).0
+            } else {
+                // model-based impedance: τ = M(q)(−K_d ė − K_p e − K_f τ_d) + C q̇ + g + τ_d
+                let mm = *wrong.crba(&mut dw, &q);
+                let bias = wrong.rnea(&mut dw, &q, &qd, &SVector::zeros());
+                let e = q - q_rest;
+                mm * (-kd.component_mul(&qd) - kp.component_mul(&e) - kf.component_mul(&tau_d))
+                    + bias
+                    + tau_d
+            };
+            for _ in 0..2 {
+                let qdd = m
+                    .forward_dynamics(&mut d, &q, &qd, &(tau + tau_ext))
+                    .unwrap();
+                qd += qdd * (DT / 2.0);
+                q += qd * (DT / 2.0);
+                let edd = -kd.component_mul(&ed_ref)
+                    - kp.component_mul(&e_ref)
+                    - kf.component_mul(&tau_d);
+                ed_ref += edd * (DT / 2.0);
+                e_ref += ed_ref * (DT / 2.0);
+            }
+            err = err.max(((q - q_rest) - e_ref).abs().max());
+        }
+        err
+    };
+    let (free, heavy, light, exact) = (run(0), run(1), run(2), run(3));
+    println!("impedance tracking error (max |q − q_rest − e_ref|): model-free sliding {free:.4} rad; model-based with masses ×1.2 {heavy:.4} rad, ×0.8 {light:.4} rad, exact {exact:.2e} rad");
+    // the exact model realises the impedance up to the 2 ms ZOH
+    assert!(exact < 1e-3, "{exact}");
+    assert!(heavy > 10.0 * exact && light > 10.0 * exact);
+    assert!(free < 0.05, "{free}");
+}
+
+#[test]
+fn bad_supervisor_and_region_configs() {
+    let mut c = SupervisorConfig::ur5(DT);
+    c.torque_limit_nm[2] = 0.0;
+    assert!(matches!(
+        Supervisor::new(ur5(), c),
+        Err(rehab::core::RehabError::OutOfRange {
+            field: "torque_limit_nm",
+            ..
+        })
+    ));
+    let mut c = SupervisorConfig::ur5(DT);
+    c.stale_periods = 0;
+    assert!(Supervisor::new(ur5(), c).is_err());
+    let mut r = RegionConfig::ur5();
+    r.beta = 0.1;
+    assert!(matches!(
+        SingularityRobustRate::new(ur5(), UR5_DH, r, 1.0, 1.0, DT),
+        Err(rehab::core::RehabError::OutOfRange { field: "beta", .. })
+    ));
+    let _ = (
+        Matrix3::<f64>::identity(),
+        UnitQuaternion::<f64>::identity(),
+    );
+}
