@@ -1,0 +1,458 @@
+//! The UR5 as a Rapier multibody (reduced coordinates), with the orthosis hanging on the
+//! flange through the F/T sensor (stiffness s1) and the compliant safety relaxer (s2) as
+//! bodies and compliant joints (Kovács & Stépán Fig. 3; Blokkum Fig. 1).
+//!
+//! - Every arm joint is driven only by the torque the controller commands: an equal and
+//!   opposite torque pair about the joint axis on child (+τ) and parent (−τ), in the world
+//!   frame, reset every step. There is no motor in the loop. Rapier's default joint damping
+//!   (0.1 N·m·s/rad) is set to the configured value (default 0).
+//! - The sensor body (mass of the sensor) hangs on the flange by a 3-DOF translational joint
+//!   with Rapier's implicit joint springs s1 [N/m]; the handle m2 hangs on the sensor by a
+//!   second one with s2. The sensed force is s1 times the sensor joint's deflection, i.e. it
+//!   comes from the compliance, not from a formula.
+//! - Frames: every Rapier body frame of the arm coincides with the `rehab-core` body frame,
+//!   so the joint coordinate read from Rapier is q of the model.
+
+use nalgebra::{Matrix3, SVector, Vector3};
+use rapier3d_f64::prelude::*;
+use rehab_core::robot::{Data, Model};
+
+/// Parameters of the compliant orthosis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OrthosisParams {
+    /// F/T sensor stiffness s1 [N/m].
+    pub s1_n_per_m: f64,
+    /// Sensor damping [N·s/m].
+    pub d1_n_s_per_m: f64,
+    /// Sensor body mass [kg].
+    pub sensor_mass_kg: f64,
+    /// Safety-relaxer stiffness s2 [N/m].
+    pub s2_n_per_m: f64,
+    /// Relaxer damping [N·s/m].
+    pub d2_n_s_per_m: f64,
+    /// Handle (orthosis shell) mass m2 [kg].
+    pub m2_kg: f64,
+    /// Sensor height: flange to the sensor's measuring face [m].
+    pub sensor_height_m: f64,
+    /// Attach the sensor and orthosis at all (false: the bare arm, for fidelity checks).
+    pub attached: bool,
+}
+
+impl Default for OrthosisParams {
+    /// The case study of Kovács & Stépán (s1 = 3.7e6 N/m, s2 = 1200 N/m, m2 = 3 kg) with the
+    /// 0.3 kg sensor of `urdf/ur5.urdf`.
+    fn default() -> Self {
+        Self {
+            s1_n_per_m: 3.7e6,
+            d1_n_s_per_m: 200.0,
+            sensor_mass_kg: 0.3,
+            s2_n_per_m: 1200.0,
+            d2_n_s_per_m: 2.0,
+            m2_kg: 3.0,
+            sensor_height_m: 0.0375,
+            attached: true,
+        }
+    }
+}
+
+/// Conversion helpers between nalgebra and Rapier's glam types.
+fn v(x: &Vector3<f64>) -> Vector {
+    Vector::new(x.x, x.y, x.z)
+}
+
+fn nv(x: Vector) -> Vector3<f64> {
+    Vector3::new(x.x, x.y, x.z)
+}
+
+fn rot_from_matrix(m: &Matrix3<f64>) -> Rotation {
+    let q = nalgebra::UnitQuaternion::from_matrix(m);
+    Rotation::from_xyzw(q.i, q.j, q.k, q.w)
+}
+
+fn matrix_from_rot(r: &Rotation) -> Matrix3<f64> {
+    let q =
+        nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(r.w, r.x, r.y, r.z));
+    *q.to_rotation_matrix().matrix()
+}
+
+fn pose(r: &Matrix3<f64>, p: &Vector3<f64>) -> Pose {
+    Pose::from_parts(v(p), rot_from_matrix(r))
+}
+
+fn mass_props(mass: f64, com: &Vector3<f64>, inertia: &Matrix3<f64>) -> MassProperties {
+    let eig = inertia.symmetric_eigen();
+    let mut frame = eig.eigenvectors;
+    if frame.determinant() < 0.0 {
+        frame.set_column(2, &(-frame.column(2)));
+    }
+    MassProperties::with_principal_inertia_frame(
+        v(com),
+        mass,
+        v(&eig.eigenvalues),
+        rot_from_matrix(&frame),
+    )
+}
+
+/// The simulated world.
+pub struct Ur5World {
+    /// Rapier's world.
+    pub world: PhysicsWorld,
+    base: RigidBodyHandle,
+    links: [RigidBodyHandle; 6],
+    sensor: RigidBodyHandle,
+    handle: RigidBodyHandle,
+    model: Model<6>,
+    data: Data<6>,
+    tau: SVector<f64, 6>,
+    f_patient: Vector3<f64>,
+    orthosis: OrthosisParams,
+    mb_link_of_sensor: usize,
+}
+
+impl Ur5World {
+    /// Build at configuration `q0` [rad] from the arm model (chain base_link → tool0) with
+    /// physics step `dt_s`, `substeps` solver iterations and per-joint viscous damping.
+    ///
+    /// # Errors
+    /// When Rapier refuses a joint (it never does for a serial chain).
+    pub fn new(
+        model: &Model<6>,
+        orthosis: OrthosisParams,
+        q0: &SVector<f64, 6>,
+        dt_s: f64,
+        substeps: usize,
+        joint_damping: f64,
+    ) -> anyhow::Result<Self> {
+        let mut world = PhysicsWorld::new();
+        world.gravity = v(&model.gravity_m_per_s2);
+        world.integration_parameters.dt = dt_s;
+        world.integration_parameters.num_solver_iterations = substeps.max(1);
+        let mut data = Data::new(model);
+        model.forward_kinematics(&mut data, q0);
+        let base = world.bodies.insert(RigidBodyBuilder::fixed().build());
+        let r_zx = Matrix3::new(0.0, 0.0, -1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0); // Ry(−π/2): maps x to z
+        let mut links = [base; 6];
+        let mut parent = base;
+        for i in 0..6 {
+            let b = &model.bodies()[i];
+            let rb = RigidBodyBuilder::dynamic()
+                .pose(pose(&data.rot[i], &data.pos[i]))
+                .additional_mass_properties(mass_props(b.mass_kg, &b.com_m, &b.inertia_com))
+                .build();
+            let h = world.bodies.insert(rb);
+            let j = &model.joints()[i];
+            let place_r = *j.parent_from_joint.rotation.to_rotation_matrix().matrix();
+            let place_p = j.parent_from_joint.translation.vector;
+            // the joint's free axis is Rapier's local X: rotate both frames so that X is z
+            let axis_frame = rotation_between_z_and(&j.axis.into_inner()) * r_zx;
+            let joint = GenericJointBuilder::new(JointAxesMask::LOCKED_REVOLUTE_AXES)
+                .local_frame1(pose(&(place_r * axis_frame), &place_p))
+                .local_frame2(pose(&axis_frame, &Vector3::zeros()))
+                .build();
+            world
+                .multibody_joints
+                .insert(parent, h, joint, true)
+                .ok_or_else(|| anyhow::anyhow!("Rapier refused joint {}", i + 1))?;
+            links[i] = h;
+            parent = h;
+        }
+        // the sensor body on the flange, the handle on the sensor: 3-DOF translational joints
+        let anchor = if orthosis.attached { links[5] } else { base };
+        let flange = model.last_from_tip();
+        let tip_r = *flange.rotation.to_rotation_matrix().matrix();
+        let tip_p = flange.translation.vector;
+        let small = Matrix3::identity() * 1e-4;
+        let sensor = world.bodies.insert(
+            RigidBodyBuilder::dynamic()
+                .additional_mass_properties(mass_props(
+                    orthosis.sensor_mass_kg,
+                    &Vector3::new(0.0, 0.0, orthosis.sensor_height_m / 2.0),
+                    &small,
+                ))
+                .build(),
+        );
+        let trans = JointAxesMask::ANG_AXES;
+        let j_sensor = GenericJointBuilder::new(trans)
+            .local_frame1(pose(&tip_r, &tip_p))
+            .local_frame2(Pose::IDENTITY)
+            .build();
+        world
+            .multibody_joints
+            .insert(anchor, sensor, j_sensor, true)
+            .ok_or_else(|| anyhow::anyhow!("sensor joint"))?;
+        let m2 = orthosis.m2_kg;
+        let handle_inertia = Matrix3::from_diagonal(&Vector3::new(
+            m2 * (3.0 * 0.05f64.powi(2) + 0.04) / 12.0,
+            m2 * (3.0 * 0.05f64.powi(2) + 0.04) / 12.0,
+            m2 * 0.05f64.powi(2) / 2.0,
+        ));
+        let handle = world.bodies.insert(
+            RigidBodyBuilder::dynamic()
+                .additional_mass_properties(mass_props(
+                    m2,
+                    &Vector3::new(0.0, 0.0, 0.1),
+                    &handle_inertia,
+                ))
+                .build(),
+        );
+        let j_handle = GenericJointBuilder::new(trans)
+            .local_frame1(pose(
+                &Matrix3::identity(),
+                &Vector3::new(0.0, 0.0, orthosis.sensor_height_m),
+            ))
+            .local_frame2(Pose::IDENTITY)
+            .build();
+        world
+            .multibody_joints
+            .insert(sensor, handle, j_handle, true)
+            .ok_or_else(|| anyhow::anyhow!("handle joint"))?;
+        let mut me = Self {
+            world,
+            base,
+            links,
+            sensor,
+            handle,
+            model: model.clone(),
+            data,
+            tau: SVector::zeros(),
+            f_patient: Vector3::zeros(),
+            orthosis,
+            mb_link_of_sensor: 0,
+        };
+        me.configure(q0, joint_damping)?;
+        Ok(me)
+    }
+
+    fn configure(&mut self, q0: &SVector<f64, 6>, joint_damping: f64) -> anyhow::Result<()> {
+        let o = self.orthosis;
+        if !o.attached {
+            // the detached payload hangs on the base: keep it out of the arm's multibody
+            let arm = *self
+                .world
+                .multibody_joints
+                .rigid_body_link(self.links[0])
+                .ok_or_else(|| anyhow::anyhow!("no multibody"))?;
+            let mb = self
+                .world
+                .multibody_joints
+                .get_multibody_mut(arm.multibody)
+                .ok_or_else(|| anyhow::anyhow!("no multibody"))?;
+            mb.forward_kinematics(&self.world.bodies, true);
+            let n = mb.ndofs();
+            for k in 0..n {
+                mb.damping_mut()[k] = joint_damping;
+            }
+            let mut disp = vec![0.0; n];
+            let arm_ids: Vec<usize> = self
+                .links
+                .iter()
+                .filter_map(|h| {
+                    self.world
+                        .multibody_joints
+                        .rigid_body_link(*h)
+                        .map(|l| l.id)
+                })
+                .collect();
+            let mb = self
+                .world
+                .multibody_joints
+                .get_multibody_mut(arm.multibody)
+                .ok_or_else(|| anyhow::anyhow!("no multibody"))?;
+            for (i, lid) in arm_ids.iter().enumerate() {
+                if let Some(l) = mb.link(*lid) {
+                    disp[l.assembly_id()] = q0[i];
+                }
+            }
+            mb.apply_displacements(&disp);
+            mb.forward_kinematics(&self.world.bodies, true);
+            mb.update_rigid_bodies(&mut self.world.bodies, true);
+            return Ok(());
+        }
+        let link_id = *self
+            .world
+            .multibody_joints
+            .rigid_body_link(self.sensor)
+            .ok_or_else(|| anyhow::anyhow!("no multibody"))?;
+        let handle_link = self
+            .world
+            .multibody_joints
+            .rigid_body_link(self.handle)
+            .ok_or_else(|| anyhow::anyhow!("no multibody"))?
+            .id;
+        self.mb_link_of_sensor = link_id.id;
+        let mb = self
+            .world
+            .multibody_joints
+            .get_multibody_mut(link_id.multibody)
+            .ok_or_else(|| anyhow::anyhow!("no multibody"))?;
+        // springs of the sensor and relaxer, on the three linear axes
+        for (lid, s) in [(link_id.id, o.s1_n_per_m), (handle_link, o.s2_n_per_m)] {
+            if let Some(l) = mb.link_mut(lid) {
+                for axis in 0..3 {
+                    l.joint.set_spring(axis, s, 0.0);
+                }
+            }
+        }
+        mb.forward_kinematics(&self.world.bodies, true);
+        // damping per DOF: arm joints as configured, sensor d1, relaxer d2
+        let n = mb.ndofs();
+        let mut damping = vec![joint_damping; n];
+        let sensor_dof = mb.link(link_id.id).map_or(6, |l| l.assembly_id());
+        let handle_dof = mb.link(handle_link).map_or(9, |l| l.assembly_id());
+        for k in 0..3 {
+            damping[sensor_dof + k] = o.d1_n_s_per_m;
+            damping[handle_dof + k] = o.d2_n_s_per_m;
+        }
+        for (k, d) in damping.iter().enumerate() {
+            mb.damping_mut()[k] = *d;
+        }
+        // initial configuration: displace the arm joints to q0 from their zero coordinates
+        let mut disp = vec![0.0; n];
+        for i in 0..6 {
+            disp[i] = q0[i];
+        }
+        mb.apply_displacements(&disp);
+        mb.forward_kinematics(&self.world.bodies, true);
+        mb.update_rigid_bodies(&mut self.world.bodies, true);
+        Ok(())
+    }
+
+    /// Joint positions [rad] and velocities [rad/s] of the arm, read from Rapier.
+    #[must_use]
+    pub fn joint_state(&self) -> (SVector<f64, 6>, SVector<f64, 6>) {
+        let mut q = SVector::zeros();
+        let mut qd = SVector::zeros();
+        if let Some(id) = self.world.multibody_joints.rigid_body_link(self.links[0]) {
+            if let Some(mb) = self.world.multibody_joints.get_multibody(id.multibody) {
+                for i in 0..6 {
+                    if let Some(l) = self
+                        .world
+                        .multibody_joints
+                        .rigid_body_link(self.links[i])
+                        .and_then(|lid| mb.link(lid.id))
+                    {
+                        q[i] = l.joint().coords()[3];
+                        qd[i] = mb.joint_velocity(l)[0];
+                    }
+                }
+            }
+        }
+        (q, qd)
+    }
+
+    /// The F/T sensor reading: the force the payload exerts on the flange, s1 × the sensor
+    /// joint deflection, in the flange (sensor) frame [N].
+    #[must_use]
+    pub fn sensor_force_in_sensor(&self) -> Vector3<f64> {
+        let Some(id) = self.world.multibody_joints.rigid_body_link(self.sensor) else {
+            return Vector3::zeros();
+        };
+        let Some(mb) = self.world.multibody_joints.get_multibody(id.multibody) else {
+            return Vector3::zeros();
+        };
+        mb.link(id.id).map_or(Vector3::zeros(), |l| {
+            let c = l.joint().coords();
+            Vector3::new(c[0], c[1], c[2]) * self.orthosis.s1_n_per_m
+        })
+    }
+
+    /// Rotation base_from_flange (of Rapier's last arm body times the flange offset).
+    #[must_use]
+    pub fn flange_rotation(&self) -> Matrix3<f64> {
+        let r = self
+            .world
+            .bodies
+            .get(self.links[5])
+            .map_or(Matrix3::identity(), |b| {
+                matrix_from_rot(&b.position().rotation)
+            });
+        r * self
+            .model
+            .last_from_tip()
+            .rotation
+            .to_rotation_matrix()
+            .matrix()
+    }
+
+    /// Handle (orthosis) position [m] and velocity [m/s] in the base frame.
+    #[must_use]
+    pub fn handle_state(&self) -> (Vector3<f64>, Vector3<f64>) {
+        self.world
+            .bodies
+            .get(self.handle)
+            .map_or((Vector3::zeros(), Vector3::zeros()), |b| {
+                (nv(b.position().translation), nv(b.linvel()))
+            })
+    }
+
+    /// Pose (rotation, position) of arm body i in the base frame, from Rapier.
+    #[must_use]
+    pub fn body_pose(&self, i: usize) -> (Matrix3<f64>, Vector3<f64>) {
+        self.world.bodies.get(self.links[i.min(5)]).map_or(
+            (Matrix3::identity(), Vector3::zeros()),
+            |b| {
+                (
+                    matrix_from_rot(&b.position().rotation),
+                    nv(b.position().translation),
+                )
+            },
+        )
+    }
+
+    /// Set the joint torques for the next steps [N·m].
+    pub fn set_joint_torques(&mut self, tau: &SVector<f64, 6>) {
+        self.tau = *tau;
+    }
+
+    /// Set the patient's force on the handle, base frame [N].
+    pub fn set_patient_force(&mut self, f: &Vector3<f64>) {
+        self.f_patient = *f;
+    }
+
+    /// One physics step: apply the torque pairs and the patient force, then step Rapier.
+    pub fn step(&mut self) {
+        for h in self
+            .links
+            .iter()
+            .chain([&self.base, &self.sensor, &self.handle])
+        {
+            if let Some(b) = self.world.bodies.get_mut(*h) {
+                b.reset_forces(false);
+                b.reset_torques(false);
+            }
+        }
+        for i in 0..6 {
+            let (r, _) = self.body_pose(i);
+            let axis = r * self.model.joints()[i].axis.into_inner();
+            let t = axis * self.tau[i];
+            if let Some(b) = self.world.bodies.get_mut(self.links[i]) {
+                b.add_torque(v(&t), true);
+            }
+            let parent = if i == 0 { self.base } else { self.links[i - 1] };
+            if let Some(b) = self.world.bodies.get_mut(parent) {
+                b.add_torque(v(&(-t)), true);
+            }
+        }
+        if let Some(b) = self.world.bodies.get_mut(self.handle) {
+            b.add_force(v(&self.f_patient), true);
+        }
+        self.world.step();
+    }
+
+    /// The model used to build the world (arm only).
+    #[must_use]
+    pub const fn model(&self) -> &Model<6> {
+        &self.model
+    }
+
+    /// Scratch data for FK on the model.
+    pub fn data_mut(&mut self) -> &mut Data<6> {
+        &mut self.data
+    }
+}
+
+/// A rotation taking z to `a` (unit), shortest arc.
+fn rotation_between_z_and(a: &Vector3<f64>) -> Matrix3<f64> {
+    nalgebra::Rotation3::rotation_between(&Vector3::z(), a)
+        .map_or(Matrix3::identity(), |r| *r.matrix())
+}
