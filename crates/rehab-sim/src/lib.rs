@@ -2,9 +2,18 @@
 //! the headless `rehab-sim` binary.
 //!
 //! - [`world`]: the Rapier multibody UR5 with the compliant orthosis;
+//! - [`patient`]: force-profile patients;
+//! - [`scenario`]: TOML scenarios, validated;
+//! - [`session`]: the sampled session loop (physics at dt, controller at τ with ZOH and delay);
+//! - [`log`] and [`cdr`]: MCAP logs with the ROS 2 profile;
 //! - [`plot`]: stability charts drawn as PNG in the style of Kovács & Stépán Fig. 7;
 //! - [`report`]: JSON reports of the analysis for the command line.
 
+pub mod cdr;
+pub mod log;
+pub mod patient;
 pub mod plot;
 pub mod report;
+pub mod scenario;
+pub mod session;
 pub mod world;

@@ -29,6 +29,118 @@ enum Cmd {
         #[command(subcommand)]
         what: ChartWhat,
     },
+    /// Run a therapy session headless and write its MCAP log.
+    Run(RunArgs),
+    /// Print the resolved scenario.
+    ShowConfig {
+        /// Scenario file.
+        scenario: PathBuf,
+        /// Overrides path.to.field=value.
+        #[arg(long = "set", value_name = "PATH=VALUE")]
+        set: Vec<String>,
+    },
+    /// Validate a scenario without running it.
+    Check {
+        /// Scenario file.
+        scenario: PathBuf,
+    },
+}
+
+#[derive(Args, Debug)]
+struct RunArgs {
+    /// Scenario file (default: the embedded spastic patient on the circle).
+    scenario: Option<PathBuf>,
+    /// Overrides path.to.field=value (TOML values).
+    #[arg(long = "set", value_name = "PATH=VALUE")]
+    set: Vec<String>,
+    /// MCAP output file.
+    #[arg(long, default_value = "session.mcap")]
+    out: PathBuf,
+    /// Also write the summary as JSON.
+    #[arg(long)]
+    summary_json: Option<PathBuf>,
+    /// Quiet: no progress bar.
+    #[arg(short, long)]
+    quiet: bool,
+}
+
+fn load_scenario(path: Option<&PathBuf>, set: &[String]) -> Result<rehab_sim::scenario::Scenario> {
+    use rehab_sim::scenario::{Scenario, DEFAULT_SCENARIO};
+    let (text, name) = match path {
+        Some(p) => (
+            std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read scenario {}", p.display()))?,
+            p.display().to_string(),
+        ),
+        None => (
+            DEFAULT_SCENARIO.to_string(),
+            "<embedded default>".to_string(),
+        ),
+    };
+    let text = if set.is_empty() {
+        text
+    } else {
+        Scenario::apply_overrides(&text, set, &name)?
+    };
+    Ok(Scenario::from_toml(&text, &name)?)
+}
+
+fn run(a: &RunArgs) -> Result<()> {
+    use std::io::IsTerminal;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    let sc = load_scenario(a.scenario.as_ref(), &a.set)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        let _ = ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed));
+    }
+    let bar = if a.quiet || !std::io::stderr().is_terminal() {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(1000)
+    };
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let mut progress = |f: f64| bar.set_position((f * 1000.0) as u64);
+    let summary = rehab_sim::session::run(&sc, Some(a.out.clone()), &stop, &mut progress)?;
+    bar.finish_and_clear();
+    let json = serde_json::to_string_pretty(&summary)?;
+    if let Some(p) = &a.summary_json {
+        std::fs::write(p, &json).with_context(|| format!("cannot write {}", p.display()))?;
+    }
+    if !a.quiet {
+        println!(
+            "session: {:.1} s simulated in {:.2} s ({:.0}x real time){}",
+            summary.simulated_s,
+            summary.wall_s,
+            summary.real_time_factor,
+            if summary.interrupted {
+                ", interrupted"
+            } else {
+                ""
+            }
+        );
+        println!(
+            "  score {:.1}/100, {:.2} turns, radial error rms {:.2} mm (peak {:.2} mm)",
+            summary.score,
+            summary.turns,
+            summary.radial_error_rms_m * 1e3,
+            summary.radial_error_peak_m * 1e3
+        );
+        println!("  force error mean {:.3} N, rms {:.3} N, peak {:.3} N; total force {:.3} N (variance {:.4} N²)", summary.force_error_mean_n, summary.force_error_rms_n, summary.force_error_peak_n, summary.total_force_mean_n, summary.total_force_variance_n2);
+        println!(
+            "  assistance ratio {:.3}, triggered {:.0} % of the time, alpha index {:.3}",
+            summary.assistance_ratio,
+            summary.triggered_fraction * 100.0,
+            summary.alpha_index
+        );
+        println!(
+            "  safety: {} events, final state {}",
+            summary.safety_events, summary.safety_state
+        );
+        println!("  log: {}", a.out.display());
+    }
+    Ok(())
 }
 
 #[derive(Subcommand, Debug)]
@@ -210,6 +322,13 @@ fn main() -> ExitCode {
         Cmd::Chart {
             what: ChartWhat::TeachingIn(a),
         } => chart(a),
+        Cmd::Run(a) => run(a),
+        Cmd::ShowConfig { scenario, set } => {
+            load_scenario(Some(scenario), set).map(|s| print!("{}", s.to_toml()))
+        }
+        Cmd::Check { scenario } => {
+            load_scenario(Some(scenario), &[]).map(|_| println!("{}: ok", scenario.display()))
+        }
     };
     match res {
         Ok(()) => ExitCode::SUCCESS,

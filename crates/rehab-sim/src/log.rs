@@ -1,0 +1,559 @@
+//! Session logs as MCAP with the ROS 2 profile: ros2msg schemas with their text embedded,
+//! CDR payloads, log time = publish time = header stamp = simulated time.
+//!
+//! Logging stays out of the control step: the loop hands fixed-size [`LogRecord`]s (`Copy`,
+//! no heap) to a bounded channel; a writer thread encodes and writes them, chunked and
+//! compressed (zstd by default). A write error (full disk, unwritable path) is reported
+//! back and stops the session. See `docs/logging.md` for every channel, field, unit and
+//! frame.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
+use std::thread::JoinHandle;
+
+use nalgebra::{SVector, UnitQuaternion, Vector3};
+use rehab_core::robot::{Data, Model};
+
+use crate::cdr::{schemas, Cdr};
+
+/// Joint names of the UR5, as in `urdf/ur5.urdf`.
+pub const JOINT_NAMES: [&str; 6] = [
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+];
+
+/// Link names for /tf, child frames of the bodies.
+pub const LINK_NAMES: [&str; 6] = [
+    "shoulder_link",
+    "upper_arm_link",
+    "forearm_link",
+    "wrist_1_link",
+    "wrist_2_link",
+    "wrist_3_link",
+];
+
+/// One record for the log. `Copy`, fixed size: the control loop never allocates for it.
+/// Times `t_ns` are simulated time [ns]; the fields' units are on each variant and in
+/// `docs/logging.md`.
+#[derive(Debug, Clone, Copy)]
+#[allow(missing_docs)]
+pub enum LogRecord {
+    /// /joint_states: q [rad], q̇ [rad/s], applied τ [N·m].
+    Joint {
+        t_ns: u64,
+        q: [f64; 6],
+        qd: [f64; 6],
+        tau: [f64; 6],
+    },
+    /// /controller/joint_command: commanded τ [N·m].
+    Command { t_ns: u64, tau: [f64; 6] },
+    /// /ft_sensor/wrench: as the controller sampled it, sensor frame [N; N·m].
+    Ft { t_ns: u64, wrench: [f64; 6] },
+    /// /patient/wrench: the true interaction force on the handle, base frame [N].
+    Patient { t_ns: u64, force: [f64; 3] },
+    /// /controller/state.
+    State {
+        t_ns: u64,
+        mode: &'static str,
+        safety: &'static str,
+        triggered: bool,
+        v: [f64; 10],
+    },
+    /// /safety/events.
+    Event {
+        t_ns: u64,
+        kind: &'static str,
+        reason: &'static str,
+        value: f64,
+        limit: f64,
+        index: i32,
+        from: &'static str,
+        to: &'static str,
+    },
+    /// /tf: every moving link at configuration q [rad], computed by the writer.
+    Tf { t_ns: u64, q: [f64; 6] },
+    /// End of the session, with the summary as JSON text (in a static buffer-free form:
+    /// sent once, after the loop).
+    Finish,
+}
+
+/// Options of the log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LogOptions {
+    /// Output file.
+    pub path: PathBuf,
+    /// zstd compression (false: none).
+    pub zstd: bool,
+    /// Chunk size [bytes].
+    pub chunk_size: u64,
+    /// The URDF text for /robot_description.
+    pub urdf: String,
+    /// The resolved scenario, TOML text, for the `rehab.run` metadata record.
+    pub scenario_toml: String,
+    /// The seed.
+    pub seed: u64,
+    /// The therapy path points for /reference/path [m].
+    pub path_points: Vec<[f64; 3]>,
+    /// Fixed frames for /tf_static: (parent, child, translation [m], rotation xyzw).
+    pub static_frames: Vec<(String, String, [f64; 3], [f64; 4])>,
+}
+
+/// The log writer: a bounded queue and a thread.
+pub struct Logger {
+    tx: Option<SyncSender<LogRecord>>,
+    handle: Option<JoinHandle<Result<Stats, String>>>,
+    summary_tx: Option<std::sync::mpsc::Sender<String>>,
+    dropped: u64,
+}
+
+/// What the writer wrote.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Stats {
+    /// Messages per topic.
+    pub counts: BTreeMap<String, u64>,
+    /// Bytes written.
+    pub bytes: u64,
+}
+
+const LATCHED_QOS: &str = "- history: 3\n  depth: 0\n  reliability: 1\n  durability: 1\n  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n  liveliness: 1\n  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n  avoid_ros_namespace_conventions: false\n";
+
+impl Logger {
+    /// Create the file (fails at once if the path is not writable) and start the writer.
+    ///
+    /// # Errors
+    /// When the file cannot be created or the MCAP header cannot be written.
+    pub fn start(opts: LogOptions, model: Model<6>) -> anyhow::Result<Self> {
+        let file = File::create(&opts.path)
+            .map_err(|e| anyhow::anyhow!("cannot create log {}: {e}", opts.path.display()))?;
+        let wopts = mcap::WriteOptions::new()
+            .profile("ros2")
+            .library(concat!("rehab-sim ", env!("CARGO_PKG_VERSION")))
+            .compression(if opts.zstd {
+                Some(mcap::Compression::Zstd)
+            } else {
+                None
+            })
+            .chunk_size(Some(opts.chunk_size));
+        let mut w = wopts.create(BufWriter::new(file))?;
+        let mut ids = BTreeMap::new();
+        for (name, text) in schemas() {
+            let id = w.add_schema(name, "ros2msg", text.as_bytes())?;
+            ids.insert(name, id);
+        }
+        let empty = BTreeMap::new();
+        let mut latched = BTreeMap::new();
+        latched.insert("offered_qos_profiles".to_string(), LATCHED_QOS.to_string());
+        let ch = |w: &mut mcap::Writer<BufWriter<File>>,
+                  topic: &str,
+                  schema: &str,
+                  md: &BTreeMap<String, String>|
+         -> anyhow::Result<u16> {
+            Ok(w.add_channel(ids[schema], topic, "cdr", md)?)
+        };
+        let chans = Channels {
+            description: ch(
+                &mut w,
+                "/robot_description",
+                "std_msgs/msg/String",
+                &latched,
+            )?,
+            tf_static: ch(&mut w, "/tf_static", "tf2_msgs/msg/TFMessage", &latched)?,
+            tf: ch(&mut w, "/tf", "tf2_msgs/msg/TFMessage", &empty)?,
+            joints: ch(
+                &mut w,
+                "/joint_states",
+                "sensor_msgs/msg/JointState",
+                &empty,
+            )?,
+            ft: ch(
+                &mut w,
+                "/ft_sensor/wrench",
+                "geometry_msgs/msg/WrenchStamped",
+                &empty,
+            )?,
+            patient: ch(
+                &mut w,
+                "/patient/wrench",
+                "geometry_msgs/msg/WrenchStamped",
+                &empty,
+            )?,
+            command: ch(
+                &mut w,
+                "/controller/joint_command",
+                "sensor_msgs/msg/JointState",
+                &empty,
+            )?,
+            state: ch(
+                &mut w,
+                "/controller/state",
+                "rehab_msgs/msg/ControllerState",
+                &empty,
+            )?,
+            path: ch(&mut w, "/reference/path", "nav_msgs/msg/Path", &latched)?,
+            events: ch(
+                &mut w,
+                "/safety/events",
+                "rehab_msgs/msg/SafetyEvent",
+                &empty,
+            )?,
+        };
+        let mut md = BTreeMap::new();
+        md.insert("scenario".to_string(), opts.scenario_toml.clone());
+        md.insert("version".to_string(), env!("CARGO_PKG_VERSION").to_string());
+        md.insert("seed".to_string(), opts.seed.to_string());
+        w.write_metadata(&mcap::records::Metadata {
+            name: "rehab.run".to_string(),
+            metadata: md,
+        })?;
+        let (tx, rx) = sync_channel::<LogRecord>(1 << 14);
+        let (stx, srx) = std::sync::mpsc::channel::<String>();
+        let handle = std::thread::Builder::new()
+            .name("mcap-writer".into())
+            .spawn(move || {
+                writer_thread(w, chans, rx, srx, opts, model).map_err(|e| e.to_string())
+            })?;
+        Ok(Self {
+            tx: Some(tx),
+            handle: Some(handle),
+            summary_tx: Some(stx),
+            dropped: 0,
+        })
+    }
+
+    /// Hand a record to the writer. Blocks only if the queue (16384 records) is full; returns
+    /// false once the writer has failed (the session must stop).
+    pub fn log(&mut self, r: LogRecord) -> bool {
+        let Some(tx) = &self.tx else { return false };
+        match tx.try_send(r) {
+            Ok(()) => true,
+            Err(TrySendError::Full(r)) => tx.send(r).is_ok(),
+            Err(TrySendError::Disconnected(_)) => {
+                self.dropped += 1;
+                false
+            }
+        }
+    }
+
+    /// Finish: write the summary metadata, the index and the footer.
+    ///
+    /// # Errors
+    /// The writer's error (e.g. the disk is full).
+    pub fn finish(mut self, summary_json: &str) -> anyhow::Result<Stats> {
+        if let Some(s) = self.summary_tx.take() {
+            let _ = s.send(summary_json.to_string());
+        }
+        if let Some(tx) = self.tx.take() {
+            let _ = tx.send(LogRecord::Finish);
+        }
+        match self.handle.take().map(JoinHandle::join) {
+            Some(Ok(Ok(stats))) => Ok(stats),
+            Some(Ok(Err(e))) => Err(anyhow::anyhow!("log writer failed: {e}")),
+            Some(Err(_)) => Err(anyhow::anyhow!("log writer panicked")),
+            None => Err(anyhow::anyhow!("log writer missing")),
+        }
+    }
+}
+
+struct Channels {
+    description: u16,
+    tf_static: u16,
+    tf: u16,
+    joints: u16,
+    ft: u16,
+    patient: u16,
+    command: u16,
+    state: u16,
+    path: u16,
+    events: u16,
+}
+
+fn quat_xyzw(q: &UnitQuaternion<f64>) -> [f64; 4] {
+    [q.i, q.j, q.k, q.w]
+}
+
+#[allow(clippy::too_many_lines, clippy::needless_pass_by_value)]
+fn writer_thread(
+    mut w: mcap::Writer<BufWriter<File>>,
+    c: Channels,
+    rx: Receiver<LogRecord>,
+    summary: std::sync::mpsc::Receiver<String>,
+    opts: LogOptions,
+    model: Model<6>,
+) -> anyhow::Result<Stats> {
+    let mut buf = Vec::with_capacity(4096);
+    let mut seq = 0u32;
+    let mut stats = Stats::default();
+    let mut put = |w: &mut mcap::Writer<BufWriter<File>>,
+                   chan: u16,
+                   topic: &str,
+                   t_ns: u64,
+                   data: &[u8],
+                   stats: &mut Stats|
+     -> anyhow::Result<()> {
+        seq = seq.wrapping_add(1);
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: chan,
+                sequence: seq,
+                log_time: t_ns,
+                publish_time: t_ns,
+            },
+            data,
+        )?;
+        *stats.counts.entry(topic.to_string()).or_default() += 1;
+        stats.bytes += data.len() as u64;
+        Ok(())
+    };
+    // latched, once
+    Cdr::new(&mut buf).string(&opts.urdf);
+    put(
+        &mut w,
+        c.description,
+        "/robot_description",
+        0,
+        &buf,
+        &mut stats,
+    )?;
+    {
+        let mut e = Cdr::new(&mut buf);
+        #[allow(clippy::cast_possible_truncation)]
+        e.u32(opts.static_frames.len() as u32);
+        for (parent, child, t, r) in &opts.static_frames {
+            e.header(0, parent).string(child);
+            for x in t {
+                e.f64(*x);
+            }
+            for x in r {
+                e.f64(*x);
+            }
+        }
+    }
+    put(&mut w, c.tf_static, "/tf_static", 0, &buf, &mut stats)?;
+    {
+        let mut e = Cdr::new(&mut buf);
+        e.header(0, "base_link");
+        #[allow(clippy::cast_possible_truncation)]
+        e.u32(opts.path_points.len() as u32);
+        for p in &opts.path_points {
+            e.header(0, "base_link");
+            for x in p {
+                e.f64(*x);
+            }
+            for x in [0.0, 0.0, 0.0, 1.0] {
+                e.f64(x);
+            }
+        }
+    }
+    put(&mut w, c.path, "/reference/path", 0, &buf, &mut stats)?;
+    let mut data = Data::new(&model);
+    while let Ok(r) = rx.recv() {
+        match r {
+            LogRecord::Finish => break,
+            LogRecord::Joint { t_ns, q, qd, tau } => {
+                let mut e = Cdr::new(&mut buf);
+                e.header(t_ns, "base_link").u32(6);
+                for n in JOINT_NAMES {
+                    e.string(n);
+                }
+                e.f64_seq(&q).f64_seq(&qd).f64_seq(&tau);
+                put(&mut w, c.joints, "/joint_states", t_ns, &buf, &mut stats)?;
+            }
+            LogRecord::Command { t_ns, tau } => {
+                let mut e = Cdr::new(&mut buf);
+                e.header(t_ns, "base_link").u32(6);
+                for n in JOINT_NAMES {
+                    e.string(n);
+                }
+                e.f64_seq(&[]).f64_seq(&[]).f64_seq(&tau);
+                put(
+                    &mut w,
+                    c.command,
+                    "/controller/joint_command",
+                    t_ns,
+                    &buf,
+                    &mut stats,
+                )?;
+            }
+            LogRecord::Ft { t_ns, wrench } => {
+                let mut e = Cdr::new(&mut buf);
+                e.header(t_ns, "ft_sensor");
+                for x in wrench {
+                    e.f64(x);
+                }
+                put(&mut w, c.ft, "/ft_sensor/wrench", t_ns, &buf, &mut stats)?;
+            }
+            LogRecord::Patient { t_ns, force } => {
+                let mut e = Cdr::new(&mut buf);
+                e.header(t_ns, "base_link");
+                for x in force {
+                    e.f64(x);
+                }
+                for _ in 0..3 {
+                    e.f64(0.0);
+                }
+                put(&mut w, c.patient, "/patient/wrench", t_ns, &buf, &mut stats)?;
+            }
+            LogRecord::State {
+                t_ns,
+                mode,
+                safety,
+                triggered,
+                v,
+            } => {
+                let mut e = Cdr::new(&mut buf);
+                e.header(t_ns, "base_link")
+                    .string(mode)
+                    .string(safety)
+                    .u8(u8::from(triggered));
+                for x in v {
+                    e.f64(x);
+                }
+                put(&mut w, c.state, "/controller/state", t_ns, &buf, &mut stats)?;
+            }
+            LogRecord::Event {
+                t_ns,
+                kind,
+                reason,
+                value,
+                limit,
+                index,
+                from,
+                to,
+            } => {
+                let mut e = Cdr::new(&mut buf);
+                e.header(t_ns, "base_link")
+                    .string(kind)
+                    .string(reason)
+                    .f64(value)
+                    .f64(limit)
+                    .i32(index)
+                    .string(from)
+                    .string(to);
+                put(&mut w, c.events, "/safety/events", t_ns, &buf, &mut stats)?;
+            }
+            LogRecord::Tf { t_ns, q } => {
+                model.forward_kinematics(&mut data, &SVector::from(q));
+                let mut e = Cdr::new(&mut buf);
+                e.u32(6);
+                for i in 0..6 {
+                    // parent → child relative transform
+                    let (pr, pp) = if i == 0 {
+                        (nalgebra::Matrix3::identity(), Vector3::zeros())
+                    } else {
+                        (data.rot[i - 1], data.pos[i - 1])
+                    };
+                    let rel_r = pr.transpose() * data.rot[i];
+                    let rel_p = pr.transpose() * (data.pos[i] - pp);
+                    let parent = if i == 0 {
+                        "base_link"
+                    } else {
+                        LINK_NAMES[i - 1]
+                    };
+                    e.header(t_ns, parent).string(LINK_NAMES[i]);
+                    for x in rel_p.iter() {
+                        e.f64(*x);
+                    }
+                    let qq = UnitQuaternion::from_matrix(&rel_r);
+                    for x in quat_xyzw(&qq) {
+                        e.f64(x);
+                    }
+                }
+                put(&mut w, c.tf, "/tf", t_ns, &buf, &mut stats)?;
+            }
+        }
+    }
+    let mut md = BTreeMap::new();
+    md.insert(
+        "summary".to_string(),
+        summary.try_recv().unwrap_or_default(),
+    );
+    w.write_metadata(&mcap::records::Metadata {
+        name: "rehab.summary".to_string(),
+        metadata: md,
+    })?;
+    w.finish()?;
+    Ok(stats)
+}
+
+/// Read a log back into arrays per channel (the Rust reader used by tests): for every
+/// topic, the log times [ns] and, for JointState and WrenchStamped, the numeric payload.
+///
+/// # Errors
+/// When the file cannot be read or is not MCAP.
+pub fn read_counts(path: &Path) -> anyhow::Result<BTreeMap<String, (Vec<u64>, Vec<Vec<f64>>)>> {
+    let bytes = std::fs::read(path)?;
+    let mut out: BTreeMap<String, (Vec<u64>, Vec<Vec<f64>>)> = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes)? {
+        let m = m?;
+        let entry = out.entry(m.channel.topic.clone()).or_default();
+        entry.0.push(m.log_time);
+        entry.1.push(decode_numbers(&m.channel.topic, &m.data));
+    }
+    Ok(out)
+}
+
+fn rd_u32(d: &[u8], off: &mut usize) -> u32 {
+    while (*off - 4) % 4 != 0 {
+        *off += 1;
+    }
+    let v = d
+        .get(*off..*off + 4)
+        .map_or(0, |b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+    *off += 4;
+    v
+}
+
+fn rd_f64(d: &[u8], off: &mut usize) -> f64 {
+    while (*off - 4) % 8 != 0 {
+        *off += 1;
+    }
+    let v = d.get(*off..*off + 8).map_or(f64::NAN, |b| {
+        f64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]])
+    });
+    *off += 8;
+    v
+}
+
+fn rd_string(d: &[u8], off: &mut usize) {
+    let n = rd_u32(d, off) as usize;
+    *off += n;
+}
+
+fn decode_numbers(topic: &str, d: &[u8]) -> Vec<f64> {
+    let mut off = 4;
+    let mut out = Vec::new();
+    match topic {
+        "/joint_states" | "/controller/joint_command" => {
+            rd_u32(d, &mut off);
+            rd_u32(d, &mut off);
+            rd_string(d, &mut off);
+            let n = rd_u32(d, &mut off);
+            for _ in 0..n {
+                rd_string(d, &mut off);
+            }
+            for _ in 0..3 {
+                let k = rd_u32(d, &mut off);
+                for _ in 0..k {
+                    out.push(rd_f64(d, &mut off));
+                }
+            }
+        }
+        "/ft_sensor/wrench" | "/patient/wrench" => {
+            rd_u32(d, &mut off);
+            rd_u32(d, &mut off);
+            rd_string(d, &mut off);
+            for _ in 0..6 {
+                out.push(rd_f64(d, &mut off));
+            }
+        }
+        _ => {}
+    }
+    out
+}

@@ -1,0 +1,106 @@
+//! Force-profile patients (Blokkum §5.1.2; Kovács & Stépán §6): the force each applies on the
+//! handle along the therapy path tangent [N], as a function of time [s].
+
+use serde::{Deserialize, Serialize};
+
+/// The patients.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PatientKind {
+    /// Patient 1: weak, needs assistance (rises to 2 N).
+    Weak,
+    /// Patient 2: strong, gets resistance (rises to 9 N).
+    Strong,
+    /// Patient 3: spastic, 5 N with 3 N spasms at 4 Hz in bursts and a 9 Hz tremor.
+    Spastic,
+    /// Patient 4: too weak, 0.3 N, below the 0.5 N trigger.
+    TooWeak,
+    /// A therapist's constant force F0 from t = 0 (Kovács & Stépán Fig. 9).
+    Constant,
+}
+
+/// A patient model with its seeded noise.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Patient {
+    /// Which.
+    pub kind: PatientKind,
+    /// Force scale [N] (for `constant`: F0).
+    pub force_n: f64,
+    /// Ramp-up time [s].
+    pub ramp_s: f64,
+    /// Force noise standard deviation [N].
+    pub noise_n: f64,
+    rng: u64,
+}
+
+impl Patient {
+    /// A patient with a seed for its noise.
+    #[must_use]
+    pub fn new(kind: PatientKind, force_n: f64, ramp_s: f64, noise_n: f64, seed: u64) -> Self {
+        Self {
+            kind,
+            force_n,
+            ramp_s,
+            noise_n,
+            rng: seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1,
+        }
+    }
+
+    fn gauss(&mut self) -> f64 {
+        // xorshift64* and Box–Muller
+        let mut u = || {
+            self.rng ^= self.rng >> 12;
+            self.rng ^= self.rng << 25;
+            self.rng ^= self.rng >> 27;
+            #[allow(clippy::cast_precision_loss)]
+            let x =
+                (self.rng.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64;
+            x.max(1e-300)
+        };
+        let (a, b) = (u(), u());
+        (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
+    }
+
+    /// The force along the path tangent at time t [N].
+    pub fn force(&mut self, t: f64) -> f64 {
+        let ramp = if self.ramp_s > 0.0 {
+            (t / self.ramp_s).min(1.0)
+        } else {
+            1.0
+        };
+        let tau = 2.0 * std::f64::consts::PI;
+        let base = match self.kind {
+            PatientKind::Weak => 2.0,
+            PatientKind::Strong => 9.0,
+            PatientKind::Spastic => {
+                5.0 + 3.0 * (tau * 4.0 * t).sin().signum() * (tau * 0.7 * t).sin().max(0.0)
+                    + 0.8 * (tau * 9.0 * t).sin()
+            }
+            PatientKind::TooWeak => 0.3,
+            PatientKind::Constant => 1.0,
+        };
+        let scale = if self.kind == PatientKind::Constant {
+            self.force_n
+        } else {
+            self.force_n / default_force(self.kind)
+        };
+        let noise = if self.noise_n > 0.0 {
+            self.noise_n * self.gauss()
+        } else {
+            0.0
+        };
+        ramp * base * scale + noise
+    }
+}
+
+/// The nominal force of each kind [N] (what `force_n` scales).
+#[must_use]
+pub const fn default_force(k: PatientKind) -> f64 {
+    match k {
+        PatientKind::Weak => 2.0,
+        PatientKind::Strong => 9.0,
+        PatientKind::Spastic => 5.0,
+        PatientKind::TooWeak => 0.3,
+        PatientKind::Constant => 5.0,
+    }
+}

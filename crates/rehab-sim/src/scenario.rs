@@ -1,0 +1,437 @@
+//! Scenarios: TOML files with serde (`deny_unknown_fields`) and validation. A scenario that
+//! loads without error can run. The embedded default is the spastic patient on the circle.
+
+use serde::{Deserialize, Serialize};
+
+use crate::patient::PatientKind;
+
+/// The embedded default scenario (also `scenarios/spastic_circle_pid.toml`).
+pub const DEFAULT_SCENARIO: &str = include_str!("../../../scenarios/spastic_circle_pid.toml");
+
+/// A whole session.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Clock and duration.
+    pub session: SessionCfg,
+    /// The orthosis and sensor.
+    #[serde(default)]
+    pub orthosis: OrthosisCfg,
+    /// The F/T sensor model.
+    #[serde(default)]
+    pub sensor: SensorCfg,
+    /// The patient.
+    pub patient: PatientCfg,
+    /// The therapy path.
+    pub path: PathCfg,
+    /// The controller.
+    pub controller: ControllerCfg,
+    /// Logging.
+    #[serde(default)]
+    pub log: LogCfg,
+}
+
+/// `[session]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SessionCfg {
+    /// Duration [s] (> 0).
+    pub duration_s: f64,
+    /// Physics step dt [s] (default 0.001).
+    #[serde(default = "d_dt")]
+    pub dt_s: f64,
+    /// Controller period τ [s], a whole multiple of dt (default 0.002, UR e-Series).
+    #[serde(default = "d_tau")]
+    pub tau_s: f64,
+    /// Samples of delay d (default 1).
+    #[serde(default = "d_one")]
+    pub delay_samples: usize,
+    /// Rapier solver iterations per step (default 1).
+    #[serde(default = "d_one")]
+    pub substeps: usize,
+    /// Seed (default 1).
+    #[serde(default = "d_seed")]
+    pub seed: u64,
+    /// Viscous damping of every arm joint [N·m·s/rad] (default 0).
+    #[serde(default)]
+    pub joint_damping_nm_s_per_rad: f64,
+}
+
+/// `[orthosis]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OrthosisCfg {
+    /// s1 [N/m] (default 3.7e6).
+    pub s1_n_per_m: f64,
+    /// s2 [N/m] (default 1200).
+    pub s2_n_per_m: f64,
+    /// m2 [kg] (default 3).
+    pub m2_kg: f64,
+    /// Relaxer damping [N·s/m] (default 20).
+    pub d2_n_s_per_m: f64,
+}
+
+impl Default for OrthosisCfg {
+    fn default() -> Self {
+        Self {
+            s1_n_per_m: 3.7e6,
+            s2_n_per_m: 1200.0,
+            m2_kg: 3.0,
+            d2_n_s_per_m: 20.0,
+        }
+    }
+}
+
+/// `[sensor]` (defaults: the UR5e built-in sensor, `shared/reference/ur5.md`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorCfg {
+    /// Range [N] (default 50).
+    pub range_n: f64,
+    /// Gaussian noise σ [N] (default 0.1; the data sheet's 3.5 N precision is a worst case).
+    pub noise_n: f64,
+    /// Constant bias [N] per axis (default 0).
+    pub bias_n: [f64; 3],
+    /// Drop every k-th sample (0: none): the controller sees a stale sample.
+    pub dropout_every: u64,
+}
+
+impl Default for SensorCfg {
+    fn default() -> Self {
+        Self {
+            range_n: 50.0,
+            noise_n: 0.1,
+            bias_n: [0.0; 3],
+            dropout_every: 0,
+        }
+    }
+}
+
+/// `[patient]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PatientCfg {
+    /// weak | strong | spastic | too-weak | constant.
+    pub kind: PatientKind,
+    /// Force scale [N] (default: the kind's nominal force).
+    pub force_n: Option<f64>,
+    /// Ramp-up [s] (default 1).
+    #[serde(default = "d_ramp")]
+    pub ramp_s: f64,
+    /// Force noise σ [N] (default 0).
+    #[serde(default)]
+    pub noise_n: f64,
+}
+
+/// `[path]`: the circle in the xz plane (Blokkum §5.1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PathCfg {
+    /// Centre [m] in the base frame.
+    pub center_m: [f64; 3],
+    /// Radius [m].
+    pub radius_m: f64,
+    /// +1 or −1.
+    #[serde(default = "d_dir")]
+    pub direction: f64,
+}
+
+/// `[controller]`: the thesis hybrid controller.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerCfg {
+    /// pid | lowpass.
+    pub force_law: String,
+    /// Force reference [N] (default 5).
+    #[serde(default = "d_ref")]
+    pub reference_n: f64,
+    /// Trigger [N] (default 0.5).
+    #[serde(default = "d_trig")]
+    pub trigger_n: f64,
+    /// Trigger moving-mean window [samples] (default 1).
+    #[serde(default = "d_one")]
+    pub trigger_window: usize,
+    /// Trigger dwell [s] (default 0).
+    #[serde(default)]
+    pub trigger_dwell_s: f64,
+    /// Trigger hysteresis [N] (default 0).
+    #[serde(default)]
+    pub trigger_hysteresis_n: f64,
+    /// Deadband [m] (default 0.005).
+    #[serde(default = "d_db")]
+    pub deadband_m: f64,
+    /// Radial stiffness [N/m] (default 2000; negative: error amplification).
+    #[serde(default = "d_kp")]
+    pub radial_kp_n_per_m: f64,
+    /// Radial damping [N·s/m] (default 80).
+    #[serde(default = "d_kd")]
+    pub radial_kd_n_s_per_m: f64,
+    /// Tangential viscous guide [N·s/m] (default 20).
+    #[serde(default = "d_bt")]
+    pub tangential_damping_n_s_per_m: f64,
+    /// Gravity-aware reference arm mass [kg] (0: off; thesis 5.7).
+    #[serde(default)]
+    pub arm_mass_kg: f64,
+}
+
+/// `[log]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LogCfg {
+    /// /tf rate [Hz] (default 100).
+    pub tf_rate_hz: f64,
+    /// zstd compression (default true).
+    pub zstd: bool,
+    /// Chunk size [bytes] (default 1 MiB).
+    pub chunk_size: u64,
+}
+
+impl Default for LogCfg {
+    fn default() -> Self {
+        Self {
+            tf_rate_hz: 100.0,
+            zstd: true,
+            chunk_size: 1 << 20,
+        }
+    }
+}
+
+const fn d_dt() -> f64 {
+    0.001
+}
+const fn d_tau() -> f64 {
+    0.002
+}
+const fn d_one() -> usize {
+    1
+}
+const fn d_seed() -> u64 {
+    1
+}
+const fn d_ramp() -> f64 {
+    1.0
+}
+const fn d_dir() -> f64 {
+    1.0
+}
+const fn d_ref() -> f64 {
+    5.0
+}
+const fn d_trig() -> f64 {
+    0.5
+}
+const fn d_db() -> f64 {
+    0.005
+}
+const fn d_kp() -> f64 {
+    2000.0
+}
+const fn d_kd() -> f64 {
+    80.0
+}
+const fn d_bt() -> f64 {
+    20.0
+}
+
+/// A scenario error that names the file and field.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    /// TOML syntax, a missing field, a wrong type or an unknown field/value.
+    #[error("{file}: {message}")]
+    Parse {
+        /// File (or `<embedded>`).
+        file: String,
+        /// toml's message, with line and column.
+        message: String,
+    },
+    /// A value out of range.
+    #[error("{file}: `{field}` = {value}: {expected}")]
+    Invalid {
+        /// File.
+        file: String,
+        /// Field path.
+        field: &'static str,
+        /// Value.
+        value: String,
+        /// What is accepted.
+        expected: &'static str,
+    },
+}
+
+impl Scenario {
+    /// Parse and validate TOML text; `file` names it in errors.
+    ///
+    /// # Errors
+    /// [`ScenarioError`].
+    pub fn from_toml(text: &str, file: &str) -> Result<Self, ScenarioError> {
+        let s: Self = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+            file: file.to_string(),
+            message: e.to_string(),
+        })?;
+        s.validate(file)?;
+        Ok(s)
+    }
+
+    /// Apply `a.b=value` overrides (value in TOML syntax) to TOML text.
+    ///
+    /// # Errors
+    /// [`ScenarioError::Parse`] for a malformed override.
+    pub fn apply_overrides(
+        text: &str,
+        sets: &[String],
+        file: &str,
+    ) -> Result<String, ScenarioError> {
+        let mut doc: toml::Table = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+            file: file.to_string(),
+            message: e.to_string(),
+        })?;
+        for s in sets {
+            let (key, val) = s.split_once('=').ok_or_else(|| ScenarioError::Parse {
+                file: "--set".into(),
+                message: format!("`{s}`: expected path.to.field=value"),
+            })?;
+            let value: toml::Value = toml::from_str::<toml::Table>(&format!("v = {val}"))
+                .ok()
+                .and_then(|t| t.get("v").cloned())
+                .unwrap_or_else(|| toml::Value::String(val.to_string()));
+            let parts: Vec<&str> = key.trim().split('.').collect();
+            let mut cur = &mut doc;
+            for p in &parts[..parts.len() - 1] {
+                cur = cur
+                    .entry((*p).to_string())
+                    .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+                    .as_table_mut()
+                    .ok_or_else(|| ScenarioError::Parse {
+                        file: "--set".into(),
+                        message: format!("`{key}`: `{p}` is not a table"),
+                    })?;
+            }
+            cur.insert(parts[parts.len() - 1].to_string(), value);
+        }
+        toml::to_string(&doc).map_err(|e| ScenarioError::Parse {
+            file: file.to_string(),
+            message: e.to_string(),
+        })
+    }
+
+    /// The resolved scenario as TOML.
+    #[must_use]
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).unwrap_or_default()
+    }
+
+    fn validate(&self, file: &str) -> Result<(), ScenarioError> {
+        let bad = |field: &'static str, value: String, expected: &'static str| {
+            Err(ScenarioError::Invalid {
+                file: file.to_string(),
+                field,
+                value,
+                expected,
+            })
+        };
+        let s = &self.session;
+        if !(s.duration_s.is_finite() && s.duration_s > 0.0) {
+            return bad(
+                "session.duration_s",
+                s.duration_s.to_string(),
+                "a duration > 0 s",
+            );
+        }
+        if !(s.dt_s.is_finite() && s.dt_s > 0.0 && s.dt_s <= 0.01) {
+            return bad("session.dt_s", s.dt_s.to_string(), "0 < dt <= 0.01 s");
+        }
+        let ratio = s.tau_s / s.dt_s;
+        if !(ratio.is_finite() && ratio >= 1.0 && (ratio - ratio.round()).abs() < 1e-9) {
+            return bad(
+                "session.tau_s",
+                s.tau_s.to_string(),
+                "a whole multiple of session.dt_s",
+            );
+        }
+        if s.delay_samples > 8 {
+            return bad(
+                "session.delay_samples",
+                s.delay_samples.to_string(),
+                "0..=8",
+            );
+        }
+        if s.substeps == 0 || s.substeps > 16 {
+            return bad("session.substeps", s.substeps.to_string(), "1..=16");
+        }
+        if !(s.joint_damping_nm_s_per_rad >= 0.0) {
+            return bad(
+                "session.joint_damping_nm_s_per_rad",
+                s.joint_damping_nm_s_per_rad.to_string(),
+                ">= 0",
+            );
+        }
+        let o = &self.orthosis;
+        for (f, v) in [
+            ("orthosis.s1_n_per_m", o.s1_n_per_m),
+            ("orthosis.s2_n_per_m", o.s2_n_per_m),
+            ("orthosis.m2_kg", o.m2_kg),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(f, v.to_string(), "a finite value > 0");
+            }
+        }
+        if !(o.d2_n_s_per_m >= 0.0) {
+            return bad("orthosis.d2_n_s_per_m", o.d2_n_s_per_m.to_string(), ">= 0");
+        }
+        if !(self.sensor.range_n > 0.0) || !(self.sensor.noise_n >= 0.0) {
+            return bad(
+                "sensor.range_n",
+                self.sensor.range_n.to_string(),
+                "range > 0 N, noise >= 0 N",
+            );
+        }
+        if !(self.path.radius_m > 0.0 && self.path.radius_m < 0.4) {
+            return bad(
+                "path.radius_m",
+                self.path.radius_m.to_string(),
+                "0 < r < 0.4 m",
+            );
+        }
+        if !(self.path.direction == 1.0 || self.path.direction == -1.0) {
+            return bad(
+                "path.direction",
+                self.path.direction.to_string(),
+                "+1 or -1",
+            );
+        }
+        let c = &self.controller;
+        if c.force_law != "pid" && c.force_law != "lowpass" {
+            return bad(
+                "controller.force_law",
+                c.force_law.clone(),
+                "\"pid\" or \"lowpass\"",
+            );
+        }
+        if !(c.trigger_n >= 0.0) {
+            return bad("controller.trigger_n", c.trigger_n.to_string(), ">= 0 N");
+        }
+        if c.trigger_window == 0 || c.trigger_window > 256 {
+            return bad(
+                "controller.trigger_window",
+                c.trigger_window.to_string(),
+                "1..=256 samples",
+            );
+        }
+        if !(c.arm_mass_kg >= 0.0) {
+            return bad(
+                "controller.arm_mass_kg",
+                c.arm_mass_kg.to_string(),
+                ">= 0 kg",
+            );
+        }
+        if !(self.log.tf_rate_hz > 0.0) {
+            return bad("log.tf_rate_hz", self.log.tf_rate_hz.to_string(), "> 0 Hz");
+        }
+        if let Some(f) = self.patient.force_n {
+            if !f.is_finite() {
+                return bad("patient.force_n", f.to_string(), "a finite force");
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,476 @@
+//! A sampled therapy session: physics at dt, the controller at τ = k·dt with a ZOH and
+//! d samples of delay (the conventions of the analysis), the safety supervisor with the last
+//! word, a patient, the F/T sensor model, and the MCAP log.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+use anyhow::Context;
+use nalgebra::{Matrix3, Matrix4, SVector, Vector3};
+use rehab_core::control::assist::{GravityAwareReference, Mode, TriggerConfig};
+use rehab_core::control::blocks::{DelayLine, PidConfig};
+use rehab_core::control::hybrid::{CirclePath, ForceLaw, ThesisHybrid, ThesisHybridConfig};
+use rehab_core::control::score::{AssistanceRatio, PathScore, Stats};
+use rehab_core::robot::ur5::{inverse_kinematics_nearest, UR5_DH};
+use rehab_core::robot::{Data, Model};
+use rehab_core::safety::supervisor::{SafetyInput, SafetyState, Supervisor, SupervisorConfig};
+use serde::Serialize;
+
+use crate::log::{LogOptions, LogRecord, Logger};
+use crate::patient::{default_force, Patient};
+use crate::scenario::Scenario;
+use crate::world::{OrthosisParams, Ur5World};
+
+/// The URDF the sessions use.
+pub const UR5_URDF: &str = include_str!("../../../urdf/ur5.urdf");
+
+/// The end-of-session summary.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Summary {
+    /// Simulated time [s].
+    pub simulated_s: f64,
+    /// Wall time [s].
+    pub wall_s: f64,
+    /// Real-time factor.
+    pub real_time_factor: f64,
+    /// Path score of Blokkum §2.6 (0–100).
+    pub score: f64,
+    /// Turns around the circle.
+    pub turns: f64,
+    /// Force error F_ref − total: mean, RMS, peak [N] (while triggered).
+    pub force_error_mean_n: f64,
+    /// RMS [N].
+    pub force_error_rms_n: f64,
+    /// Peak [N].
+    pub force_error_peak_n: f64,
+    /// Variance of the total force along the path [N²] (while triggered).
+    pub total_force_variance_n2: f64,
+    /// Mean total force along the path [N] (while triggered).
+    pub total_force_mean_n: f64,
+    /// Mean robot force along the path [N].
+    pub control_force_mean_n: f64,
+    /// Share of the positive work done by the robot.
+    pub assistance_ratio: f64,
+    /// Radial error RMS [m] and peak.
+    pub radial_error_rms_m: f64,
+    /// Peak radial error [m].
+    pub radial_error_peak_m: f64,
+    /// Mean α (1: no Moughamir weighting in this controller).
+    pub alpha_index: f64,
+    /// Fraction of controller samples with the trigger on.
+    pub triggered_fraction: f64,
+    /// Safety events.
+    pub safety_events: usize,
+    /// Final supervisor state.
+    pub safety_state: String,
+    /// Messages written per topic.
+    pub messages: std::collections::BTreeMap<String, u64>,
+    /// Log file, if any.
+    pub log: Option<String>,
+    /// The session stopped early on Ctrl-C.
+    pub interrupted: bool,
+}
+
+fn rotation_ref() -> Matrix3<f64> {
+    // tool z along +y of the base (the orthosis axis horizontal, perpendicular to the circle)
+    Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0)
+}
+
+/// Run a session. `out`: the MCAP file to write (None: no log). `stop`: set to end early
+/// (Ctrl-C); the log is then finished cleanly. `progress`: called with the fraction done.
+///
+/// # Errors
+/// Bad scenario values that only show when building (unreachable path), Rapier refusing a
+/// joint, or a log write error (the session stops rather than run on without its log).
+#[allow(clippy::too_many_lines)]
+pub fn run(
+    sc: &Scenario,
+    out: Option<PathBuf>,
+    stop: &Arc<AtomicBool>,
+    progress: &mut dyn FnMut(f64),
+) -> anyhow::Result<Summary> {
+    let s = &sc.session;
+    let arm = Model::<6>::from_urdf_str(UR5_URDF, "base_link", "tool0")?;
+    let ctrl_model = Model::<6>::from_urdf_str(UR5_URDF, "base_link", "orthosis")?;
+    let mut cdata = Data::new(&ctrl_model);
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let ratio = (s.tau_s / s.dt_s).round() as usize;
+    let path = CirclePath {
+        center_m: Vector3::from(sc.path.center_m),
+        radius_m: sc.path.radius_m,
+        direction: sc.path.direction,
+    };
+    // start on the circle at θ = 0, tool along +y
+    let mut t0 = Matrix4::identity();
+    t0.fixed_view_mut::<3, 3>(0, 0).copy_from(&rotation_ref());
+    let p0 = path.point(0.0);
+    // the controller's tip is the orthosis frame: place the flange so that frame is on the path
+    let (_, flange_to_tip) = ctrl_model
+        .frame("orthosis")
+        .map_or((None, nalgebra::Isometry3::identity()), |(b, f)| (b, f));
+    let tool0 = ctrl_model
+        .frame("tool0")
+        .map_or(nalgebra::Isometry3::identity(), |(_, f)| f);
+    let offset = (tool0.inverse() * flange_to_tip).translation.vector;
+    let flange_p = p0 - rotation_ref() * offset;
+    t0[(0, 3)] = flange_p.x;
+    t0[(1, 3)] = flange_p.y;
+    t0[(2, 3)] = flange_p.z;
+    let q0 = inverse_kinematics_nearest(
+        &UR5_DH,
+        &t0,
+        &SVector::from([1.2, -1.6, 1.6, 0.0, 1.57, 0.0]),
+    )
+    .context("the circle's start is out of reach")?;
+    let orth = OrthosisParams {
+        s1_n_per_m: sc.orthosis.s1_n_per_m,
+        s2_n_per_m: sc.orthosis.s2_n_per_m,
+        m2_kg: sc.orthosis.m2_kg,
+        d2_n_s_per_m: sc.orthosis.d2_n_s_per_m,
+        ..OrthosisParams::default()
+    };
+    let mut world = Ur5World::new(
+        &arm,
+        orth,
+        &q0,
+        s.dt_s,
+        s.substeps,
+        s.joint_damping_nm_s_per_rad,
+    )?;
+    let tau = s.tau_s;
+    let law = if sc.controller.force_law == "pid" {
+        ForceLaw::Pid(PidConfig::parallel(12.0, 6.0, 6.0, 0.05, tau))
+    } else {
+        ForceLaw::LowPass {
+            gain: 1.0,
+            tau_s: 1.0,
+        }
+    };
+    let trig = TriggerConfig {
+        threshold_n: sc.controller.trigger_n,
+        reference_n: sc.controller.reference_n,
+        mean_window: sc.controller.trigger_window,
+        dwell_s: sc.controller.trigger_dwell_s,
+        hysteresis_n: sc.controller.trigger_hysteresis_n,
+        adapt_max_n: sc.controller.trigger_n.max(sc.controller.reference_n),
+        ..TriggerConfig::thesis(tau)
+    };
+    let cfg = ThesisHybridConfig {
+        dt_s: tau,
+        path,
+        deadband_m: sc.controller.deadband_m,
+        radial_kp_n_per_m: sc.controller.radial_kp_n_per_m,
+        radial_kd_n_s_per_m: sc.controller.radial_kd_n_s_per_m,
+        plane_kp_n_per_m: 2000.0,
+        plane_kd_n_s_per_m: 80.0,
+        rot_kp_nm_per_rad: 5.0,
+        rot_kd_nm_s_per_rad: 0.2,
+        rotation_ref: rotation_ref(),
+        tangential_damping_n_s_per_m: sc.controller.tangential_damping_n_s_per_m,
+        force_law: law,
+        trigger: trig,
+        gravity_ref: if sc.controller.arm_mass_kg > 0.0 {
+            Some(GravityAwareReference::new(sc.controller.arm_mass_kg, 9.81)?)
+        } else {
+            None
+        },
+        mode: Mode::ActiveAssisted,
+        mode_ramp_s: 0.5,
+        coriolis_compensation: true,
+    };
+    let mut ctrl = ThesisHybrid::new(ctrl_model.clone(), cfg)?;
+    let mut sup = Supervisor::new(
+        ctrl_model.clone(),
+        SupervisorConfig {
+            sensor_range_n: sc.sensor.range_n,
+            tcp_speed_limit_m_per_s: 1.0,
+            ..SupervisorConfig::ur5(tau)
+        },
+    )?;
+    let mut delay =
+        DelayLine::<SVector<f64, 6>, 8>::new(s.delay_samples, ctrl_model.gravity(&mut cdata, &q0))?;
+    let mut patient = Patient::new(
+        sc.patient.kind,
+        sc.patient.force_n.unwrap_or(default_force(sc.patient.kind)),
+        sc.patient.ramp_s,
+        sc.patient.noise_n,
+        s.seed,
+    );
+    let mut sensor_rng = s.seed ^ 0xA5A5_5A5A;
+    let mut gauss = move || {
+        let mut u = || {
+            sensor_rng ^= sensor_rng << 13;
+            sensor_rng ^= sensor_rng >> 7;
+            sensor_rng ^= sensor_rng << 17;
+            #[allow(clippy::cast_precision_loss)]
+            let x = (sensor_rng >> 11) as f64 / (1u64 << 53) as f64;
+            x.max(1e-300)
+        };
+        let (a, b) = (u(), u());
+        (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
+    };
+    let payload_kg = orth.sensor_mass_kg + orth.m2_kg;
+    let mut logger = match &out {
+        Some(p) => {
+            let mut frames = vec![(
+                "world".to_string(),
+                "base_link".to_string(),
+                [0.0; 3],
+                [0.0, 0.0, 0.0, 1.0],
+            )];
+            for name in ["tool0", "ft_sensor", "orthosis"] {
+                if let Some((_, f)) = ctrl_model.frame(name) {
+                    let q = f.rotation;
+                    frames.push((
+                        "wrist_3_link".to_string(),
+                        name.to_string(),
+                        [f.translation.x, f.translation.y, f.translation.z],
+                        [q.i, q.j, q.k, q.w],
+                    ));
+                }
+            }
+            let pts = (0..=100)
+                .map(|i| {
+                    let p = path.point(f64::from(i) / 100.0 * 2.0 * std::f64::consts::PI);
+                    [p.x, p.y, p.z]
+                })
+                .collect();
+            Some(Logger::start(
+                LogOptions {
+                    path: p.clone(),
+                    zstd: sc.log.zstd,
+                    chunk_size: sc.log.chunk_size,
+                    urdf: UR5_URDF.to_string(),
+                    scenario_toml: sc.to_toml(),
+                    seed: s.seed,
+                    path_points: pts,
+                    static_frames: frames,
+                },
+                arm.clone(),
+            )?)
+        }
+        None => None,
+    };
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let n_steps = (s.duration_s / s.dt_s).round() as u64;
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let tf_every = ((1.0 / sc.log.tf_rate_hz) / s.dt_s).round().max(1.0) as u64;
+    let mut tau_applied = delay.step(ctrl_model.gravity(&mut cdata, &q0));
+    world.set_joint_torques(&tau_applied);
+    let (mut score, mut ferr, mut total, mut control, mut radial) = (
+        PathScore::new(0.02)?,
+        Stats::default(),
+        Stats::default(),
+        Stats::default(),
+        Stats::default(),
+    );
+    let mut assist = AssistanceRatio::default();
+    let (mut turns, mut last_phase, mut triggered_n, mut samples) = (0.0, 0.0, 0u64, 0u64);
+    let mut seq = 0u64;
+    let mut events_seen = 0usize;
+    let mut last_state = SafetyState::Normal;
+    let started = Instant::now();
+    let mut interrupted = false;
+    let mut log_ok = true;
+    let mut k = 0u64;
+    while k < n_steps {
+        if stop.load(Ordering::Relaxed) {
+            interrupted = true;
+            break;
+        }
+        #[allow(clippy::cast_precision_loss)]
+        let t = k as f64 * s.dt_s;
+        let t_ns = k * (s.dt_s * 1e9).round() as u64;
+        let (q, qd) = world.joint_state();
+        if k % ratio as u64 == 0 {
+            // F/T sample: payload compensation, bias, noise, saturation; dropouts repeat
+            let dropped = sc.sensor.dropout_every > 0
+                && samples % sc.sensor.dropout_every == sc.sensor.dropout_every - 1;
+            if !dropped {
+                seq += 1;
+            }
+            let f_sensor = world.sensor_force_in_sensor()
+                + Vector3::from(sc.sensor.bias_n)
+                + Vector3::new(gauss(), gauss(), gauss()) * sc.sensor.noise_n;
+            let f_sensor = f_sensor.map(|x| x.clamp(-sc.sensor.range_n, sc.sensor.range_n));
+            let r = world.flange_rotation();
+            let f_base = r * f_sensor;
+            // the payload's weight is not the patient's force
+            let f_patient_est = f_base - ctrl_model.gravity_m_per_s2 * payload_kg;
+            let o = ctrl.step(&q, &qd, &f_patient_est);
+            let (_, tan, _, _) =
+                path.frame_at(&ctrl_model.tip_pose(&mut cdata, &q).translation.vector);
+            let safe = sup.step(&SafetyInput {
+                t_s: t,
+                q,
+                qd,
+                tau_cmd: o.tau_nm,
+                wrench: SVector::from([
+                    f_patient_est.x,
+                    f_patient_est.y,
+                    f_patient_est.z,
+                    0.0,
+                    0.0,
+                    0.0,
+                ]),
+                sensor_seq: seq,
+                path_point_m: path.point(o.phase_rad),
+                overrun: false,
+                estop: false,
+                power_ok: true,
+            });
+            tau_applied = delay.step(safe.tau_nm);
+            world.set_joint_torques(&tau_applied);
+            // statistics
+            samples += 1;
+            let mut dphi = o.phase_rad - last_phase;
+            if dphi > std::f64::consts::PI {
+                dphi -= 2.0 * std::f64::consts::PI;
+            }
+            if dphi < -std::f64::consts::PI {
+                dphi += 2.0 * std::f64::consts::PI;
+            }
+            if k > 0 {
+                turns += dphi * path.direction / (2.0 * std::f64::consts::PI);
+            }
+            last_phase = o.phase_rad;
+            radial.add(o.radial_error_m);
+            if o.triggered {
+                triggered_n += 1;
+                if t > 2.0 {
+                    ferr.add(o.reference_n - o.total_force_n);
+                    total.add(o.total_force_n);
+                }
+            }
+            control.add(o.control_force_n);
+            assist.add(
+                o.control_force_n,
+                o.patient_force_n,
+                o.tangential_speed_m_per_s,
+                tau,
+            );
+            score.add(
+                turns.rem_euclid(1.0),
+                o.radial_error_m.abs().max(0.0),
+                o.triggered && o.control_force_n > 0.05,
+            );
+            let _ = tan;
+            if let Some(lg) = logger.as_mut() {
+                let fs = f_sensor;
+                log_ok &= lg.log(LogRecord::Ft {
+                    t_ns,
+                    wrench: [fs.x, fs.y, fs.z, 0.0, 0.0, 0.0],
+                });
+                log_ok &= lg.log(LogRecord::Command {
+                    t_ns,
+                    tau: o.tau_nm.into(),
+                });
+                log_ok &= lg.log(LogRecord::State {
+                    t_ns,
+                    mode: ctrl.mode().name(),
+                    safety: safe.state.name(),
+                    triggered: o.triggered,
+                    v: [
+                        o.reference_n,
+                        o.patient_force_n,
+                        o.control_force_n,
+                        o.total_force_n,
+                        o.radial_error_m,
+                        o.plane_error_m,
+                        o.phase_rad,
+                        o.tangential_speed_m_per_s,
+                        1.0,
+                        f64::NAN,
+                    ],
+                });
+                if sup.event_count() > events_seen {
+                    for e in sup.events().skip(events_seen) {
+                        log_ok &= lg.log(LogRecord::Event {
+                            t_ns,
+                            kind: e.kind.name(),
+                            reason: e.reason,
+                            value: e.value,
+                            limit: e.limit,
+                            index: e.index,
+                            from: e.from.name(),
+                            to: e.to.name(),
+                        });
+                    }
+                    events_seen = sup.event_count();
+                }
+            }
+            last_state = safe.state;
+        }
+        // the patient pushes along the tangent at the handle
+        let (hp, _) = world.handle_state();
+        let (_, tan_h, _, _) = path.frame_at(&hp);
+        let f_pat = tan_h * patient.force(t);
+        world.set_patient_force(&f_pat);
+        if let Some(lg) = logger.as_mut() {
+            log_ok &= lg.log(LogRecord::Joint {
+                t_ns,
+                q: q.into(),
+                qd: qd.into(),
+                tau: tau_applied.into(),
+            });
+            log_ok &= lg.log(LogRecord::Patient {
+                t_ns,
+                force: [f_pat.x, f_pat.y, f_pat.z],
+            });
+            if k % tf_every == 0 {
+                log_ok &= lg.log(LogRecord::Tf { t_ns, q: q.into() });
+            }
+        }
+        if !log_ok {
+            break;
+        }
+        world.step();
+        k += 1;
+        if k % 1000 == 0 {
+            #[allow(clippy::cast_precision_loss)]
+            progress(k as f64 / n_steps as f64);
+        }
+    }
+    let wall = started.elapsed().as_secs_f64();
+    #[allow(clippy::cast_precision_loss)]
+    let simulated = k as f64 * s.dt_s;
+    let mut summary = Summary {
+        simulated_s: simulated,
+        wall_s: wall,
+        real_time_factor: if wall > 0.0 { simulated / wall } else { 0.0 },
+        score: score.total(),
+        turns,
+        force_error_mean_n: ferr.mean(),
+        force_error_rms_n: ferr.rms(),
+        force_error_peak_n: ferr.peak(),
+        total_force_variance_n2: total.variance(),
+        total_force_mean_n: total.mean(),
+        control_force_mean_n: control.mean(),
+        assistance_ratio: assist.ratio(),
+        radial_error_rms_m: radial.rms(),
+        radial_error_peak_m: radial.peak(),
+        alpha_index: 1.0,
+        #[allow(clippy::cast_precision_loss)]
+        triggered_fraction: if samples > 0 {
+            triggered_n as f64 / samples as f64
+        } else {
+            0.0
+        },
+        safety_events: sup.event_count(),
+        safety_state: last_state.name().to_string(),
+        messages: std::collections::BTreeMap::new(),
+        log: out.as_ref().map(|p| p.display().to_string()),
+        interrupted,
+    };
+    if let Some(lg) = logger {
+        let json = serde_json::to_string(&summary).unwrap_or_default();
+        let stats = lg.finish(&json)?;
+        summary.messages = stats.counts;
+    }
+    if !log_ok {
+        anyhow::bail!("the log could not be written; the session stopped at t = {simulated:.3} s");
+    }
+    Ok(summary)
+}
