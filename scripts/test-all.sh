@@ -8,8 +8,10 @@ echo "== clippy";   cargo clippy --workspace --exclude rehab-py --all-targets --
 echo "== no_std";   cargo build -p rehab-core --no-default-features
 echo "== docs";     RUSTDOCFLAGS="-D warnings" cargo doc --no-deps -p rehab-core -p rehab-sim
 echo "== tests";    cargo test --workspace
-if [ -f crates/rehab-py/pyproject.toml ] && [ -d tests/python ]; then
-  echo "== python"
-  python3 -m pip install -q ./crates/rehab-py
-  python3 -m pytest -q tests/python
+echo "== python"
+cargo build --release -p rehab-sim
+python3 -m pip install -q --disable-pip-version-check mcap mcap-ros2-support pytest
+if [ -f crates/rehab-py/pyproject.toml ]; then
+  python3 -m pip install -q --disable-pip-version-check ./crates/rehab-py
 fi
+python3 -m pytest -q tests/python

@@ -353,9 +353,19 @@ fn writer_thread(
     }
     put(&mut w, c.path, "/reference/path", 0, &buf, &mut stats)?;
     let mut data = Data::new(&model);
-    while let Ok(r) = rx.recv() {
+    // Poll instead of blocking in recv(): a receiver parked on the channel makes every send
+    // a futex wake-up (a syscall per record in the control loop); a polling writer does not.
+    'outer: loop {
+        let r = match rx.try_recv() {
+            Ok(r) => r,
+            Err(std::sync::mpsc::TryRecvError::Empty) => {
+                std::thread::sleep(std::time::Duration::from_millis(2));
+                continue;
+            }
+            Err(std::sync::mpsc::TryRecvError::Disconnected) => break,
+        };
         match r {
-            LogRecord::Finish => break,
+            LogRecord::Finish => break 'outer,
             LogRecord::Joint { t_ns, q, qd, tau } => {
                 let mut e = Cdr::new(&mut buf);
                 e.header(t_ns, "base_link").u32(6);
@@ -460,7 +470,9 @@ fn writer_thread(
                     for x in rel_p.iter() {
                         e.f64(*x);
                     }
-                    let qq = UnitQuaternion::from_matrix(&rel_r);
+                    let qq = UnitQuaternion::from_rotation_matrix(
+                        &nalgebra::Rotation3::from_matrix_unchecked(rel_r),
+                    );
                     for x in quat_xyzw(&qq) {
                         e.f64(x);
                     }
@@ -482,14 +494,17 @@ fn writer_thread(
     Ok(stats)
 }
 
+/// One channel read back: log times [ns] and the numeric payload of each message.
+pub type ChannelArrays = (Vec<u64>, Vec<Vec<f64>>);
+
 /// Read a log back into arrays per channel (the Rust reader used by tests): for every
 /// topic, the log times [ns] and, for JointState and WrenchStamped, the numeric payload.
 ///
 /// # Errors
 /// When the file cannot be read or is not MCAP.
-pub fn read_counts(path: &Path) -> anyhow::Result<BTreeMap<String, (Vec<u64>, Vec<Vec<f64>>)>> {
+pub fn read_counts(path: &Path) -> anyhow::Result<BTreeMap<String, ChannelArrays>> {
     let bytes = std::fs::read(path)?;
-    let mut out: BTreeMap<String, (Vec<u64>, Vec<Vec<f64>>)> = BTreeMap::new();
+    let mut out: BTreeMap<String, ChannelArrays> = BTreeMap::new();
     for m in mcap::MessageStream::new(&bytes)? {
         let m = m?;
         let entry = out.entry(m.channel.topic.clone()).or_default();

@@ -44,6 +44,53 @@ enum Cmd {
         /// Scenario file.
         scenario: PathBuf,
     },
+    /// Robot model queries on `urdf/ur5.urdf` (JSON out).
+    Robot {
+        /// What to compute: gravity | fk.
+        what: String,
+        /// Joint angles [rad], comma-separated (6 values).
+        #[arg(long, allow_hyphen_values = true)]
+        q: String,
+        /// Tip link of the chain (default: orthosis, the sensor and handle folded in).
+        #[arg(long, default_value = "orthosis")]
+        tip: String,
+    },
+}
+
+fn robot(what: &str, q: &str, tip: &str) -> Result<()> {
+    let vals: Vec<f64> = q
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .context("--q: expected 6 comma-separated numbers [rad]")?;
+    if vals.len() != 6 || vals.iter().any(|v| !v.is_finite()) {
+        bail!(
+            "--q: expected 6 finite joint angles [rad], got {}",
+            vals.len()
+        );
+    }
+    let m = rehab_core::robot::Model::<6>::from_urdf_str(
+        rehab_sim::session::UR5_URDF,
+        "base_link",
+        tip,
+    )?;
+    let mut d = rehab_core::robot::Data::new(&m);
+    let qv = nalgebra::SVector::<f64, 6>::from_column_slice(&vals);
+    match what {
+        "gravity" => println!(
+            "{}",
+            serde_json::json!({ "gravity_nm": m.gravity(&mut d, &qv).as_slice() })
+        ),
+        "fk" => {
+            let t = m.tip_pose(&mut d, &qv).to_homogeneous();
+            let rows: Vec<Vec<f64>> = (0..4)
+                .map(|r| (0..4).map(|c| t[(r, c)]).collect())
+                .collect();
+            println!("{}", serde_json::json!({ "base_from_tip": rows }));
+        }
+        other => bail!("unknown robot query `{other}`: expected gravity or fk"),
+    }
+    Ok(())
 }
 
 #[derive(Args, Debug)]
@@ -329,6 +376,7 @@ fn main() -> ExitCode {
         Cmd::Check { scenario } => {
             load_scenario(Some(scenario), &[]).map(|_| println!("{}: ok", scenario.display()))
         }
+        Cmd::Robot { what, q, tip } => robot(what, q, tip),
     };
     match res {
         Ok(()) => ExitCode::SUCCESS,

@@ -59,7 +59,7 @@ pub struct SessionCfg {
 
 /// `[orthosis]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct OrthosisCfg {
     /// s1 [N/m] (default 3.7e6).
     pub s1_n_per_m: f64,
@@ -84,11 +84,12 @@ impl Default for OrthosisCfg {
 
 /// `[sensor]` (defaults: the UR5e built-in sensor, `shared/reference/ur5.md`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct SensorCfg {
     /// Range [N] (default 50).
     pub range_n: f64,
-    /// Gaussian noise σ [N] (default 0.1; the data sheet's 3.5 N precision is a worst case).
+    /// Gaussian noise σ [N] (default 0.02 N, a laboratory F/T sensor; the UR5e built-in
+    /// sensor's 3.5 N precision would drown the 0.5 N trigger of the thesis).
     pub noise_n: f64,
     /// Constant bias [N] per axis (default 0).
     pub bias_n: [f64; 3],
@@ -176,7 +177,7 @@ pub struct ControllerCfg {
 
 /// `[log]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct LogCfg {
     /// /tf rate [Hz] (default 100).
     pub tf_rate_hz: f64,

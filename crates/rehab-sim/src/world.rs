@@ -306,10 +306,18 @@ impl Ur5World {
         for (k, d) in damping.iter().enumerate() {
             mb.damping_mut()[k] = *d;
         }
-        // initial configuration: displace the arm joints to q0 from their zero coordinates
+        // initial configuration: the arm joints at q0, the sensor and relaxer already
+        // deflected by the payload's weight (static equilibrium, no start-up transient)
         let mut disp = vec![0.0; n];
         for i in 0..6 {
             disp[i] = q0[i];
+        }
+        let mut d = Data::new(&self.model);
+        self.model.forward_kinematics(&mut d, q0);
+        let g_flange = d.tip_rot.transpose() * self.model.gravity_m_per_s2;
+        for k in 0..3 {
+            disp[sensor_dof + k] = (o.sensor_mass_kg + o.m2_kg) * g_flange[k] / o.s1_n_per_m;
+            disp[handle_dof + k] = o.m2_kg * g_flange[k] / o.s2_n_per_m;
         }
         mb.apply_displacements(&disp);
         mb.forward_kinematics(&self.world.bodies, true);

@@ -1,0 +1,121 @@
+//! Whole sessions on the Rapier UR5: every shipped scenario loads, the thesis's four patients
+//! give the qualitative results of §6.1 as measured numbers, the log reads back, and bad
+//! scenarios name the file, line and field.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+use rehab_sim::scenario::{Scenario, ScenarioError, DEFAULT_SCENARIO};
+use rehab_sim::session::{self, Summary};
+
+fn scenario(file: &str, sets: &[&str]) -> Scenario {
+    let path = format!("{}/../../scenarios/{file}", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).unwrap();
+    let sets: Vec<String> = sets.iter().map(|s| (*s).to_string()).collect();
+    let text = Scenario::apply_overrides(&text, &sets, &path).unwrap();
+    Scenario::from_toml(&text, &path).unwrap()
+}
+
+fn run(file: &str) -> Summary {
+    let sc = scenario(file, &["session.duration_s=6.0"]);
+    session::run(&sc, None, &Arc::new(AtomicBool::new(false)), &mut |_| {}).unwrap()
+}
+
+#[test]
+fn every_shipped_scenario_loads() {
+    let dir = format!("{}/../../scenarios", env!("CARGO_MANIFEST_DIR"));
+    let mut n = 0;
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            let text = std::fs::read_to_string(&p).unwrap();
+            Scenario::from_toml(&text, &p.display().to_string()).unwrap();
+            n += 1;
+        }
+    }
+    assert!(n >= 8);
+    Scenario::from_toml(DEFAULT_SCENARIO, "<embedded>").unwrap();
+}
+
+#[test]
+fn the_four_patients_on_the_ur5() {
+    let weak = run("weak_circle_pid.toml");
+    let strong = run("strong_circle_pid.toml");
+    let too_weak = run("too_weak_circle_pid.toml");
+    let spastic_pid = run("spastic_circle_pid.toml");
+    let spastic_lp = run("spastic_circle_lowpass.toml");
+    println!("weak: robot {:.2} N, total {:.3} N, {:.2} turns; strong: robot {:.2} N, total {:.3} N; too weak: triggered {:.0} %, {:.3} turns; spastic total-force variance PID {:.4} N², low-pass {:.4} N²", weak.control_force_mean_n, weak.total_force_mean_n, weak.turns, strong.control_force_mean_n, strong.total_force_mean_n, too_weak.triggered_fraction * 100.0, too_weak.turns, spastic_pid.total_force_variance_n2, spastic_lp.total_force_variance_n2);
+    // patient 1 is assisted, patient 2 resisted, both total forces at 5 N
+    assert!(weak.control_force_mean_n > 2.0, "{weak:?}");
+    assert!(strong.control_force_mean_n < -3.0, "{strong:?}");
+    assert!(
+        (weak.total_force_mean_n - 5.0).abs() < 0.15
+            && (strong.total_force_mean_n - 5.0).abs() < 0.15,
+        "{} {}",
+        weak.total_force_mean_n,
+        strong.total_force_mean_n
+    );
+    // the UR5 follows the circle in task space
+    assert!(
+        weak.turns > 0.5 && weak.radial_error_peak_m < 0.015,
+        "{weak:?}"
+    );
+    // patient 4 never triggers and gets no help
+    assert_eq!(too_weak.triggered_fraction, 0.0);
+    assert!(too_weak.control_force_mean_n.abs() < 1e-9);
+    // patient 3: the PID law makes the total force smoother than the low-pass law
+    assert!(spastic_pid.total_force_variance_n2 < 0.2 * spastic_lp.total_force_variance_n2);
+    for s in [&weak, &strong, &too_weak, &spastic_pid, &spastic_lp] {
+        assert_eq!(s.safety_state, "normal", "{s:?}");
+    }
+}
+
+#[test]
+fn a_logged_session_reads_back() {
+    let sc = scenario("weak_circle_pid.toml", &["session.duration_s=1.0"]);
+    let out = std::env::temp_dir().join(format!("rehab-sess-{}.mcap", std::process::id()));
+    let s = session::run(
+        &sc,
+        Some(out.clone()),
+        &Arc::new(AtomicBool::new(false)),
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!(s.messages["/joint_states"], 1000);
+    let back = rehab_sim::log::read_counts(&out).unwrap();
+    assert_eq!(back["/joint_states"].0.len(), 1000);
+    assert_eq!(back["/ft_sensor/wrench"].0.len(), 500);
+    assert_eq!(back["/joint_states"].1[0].len(), 18);
+    assert!(back["/joint_states"].0.windows(2).all(|w| w[0] < w[1]));
+    std::fs::remove_file(out).ok();
+}
+
+#[test]
+fn bad_scenarios_name_file_line_and_field() {
+    let err = |t: &str| Scenario::from_toml(t, "bad.toml").unwrap_err().to_string();
+    // missing field
+    let e = err("[session]\nduration_s = 1.0\n[patient]\nkind = \"weak\"\n[path]\ncenter_m = [0.0, 0.45, 0.35]\nradius_m = 0.15\n");
+    assert!(e.contains("bad.toml") && e.contains("controller"), "{e}");
+    // wrong type, with its line
+    let bad_type = DEFAULT_SCENARIO.replace("duration_s = 10.0", "duration_s = \"long\"");
+    let e = err(&bad_type);
+    assert!(
+        e.contains("bad.toml") && e.contains("line") && e.contains("duration_s"),
+        "{e}"
+    );
+    // τ not a multiple of dt
+    let e = err(&DEFAULT_SCENARIO.replace("tau_s = 0.002", "tau_s = 0.0025"));
+    assert!(e.contains("session.tau_s") && e.contains("multiple"), "{e}");
+    // unknown patient, unknown field, unknown controller law
+    let e = err(&DEFAULT_SCENARIO.replace("kind = \"spastic\"", "kind = \"sleepy\""));
+    assert!(e.contains("sleepy") || e.contains("kind"), "{e}");
+    let e = err(&DEFAULT_SCENARIO.replace("seed = 1", "seed = 1\nspeed = 3"));
+    assert!(e.contains("speed"), "{e}");
+    let e = err(&DEFAULT_SCENARIO.replace("force_law = \"pid\"", "force_law = \"magic\""));
+    assert!(e.contains("controller.force_law"), "{e}");
+    assert!(matches!(
+        Scenario::from_toml("[session", "x.toml"),
+        Err(ScenarioError::Parse { .. })
+    ));
+}

@@ -1,0 +1,137 @@
+"""Session logs open in the Python `mcap` readers with the embedded schemas only
+(issue: session logs as MCAP)."""
+import json
+import random
+import signal
+import subprocess
+import time
+
+import pytest
+from mcap.reader import make_reader
+from mcap.stream_reader import StreamReader
+from mcap_ros2.decoder import DecoderFactory
+
+EXPECTED_RATE = {  # messages per second of simulated time
+    "/joint_states": 1000.0,
+    "/patient/wrench": 1000.0,
+    "/ft_sensor/wrench": 500.0,
+    "/controller/joint_command": 500.0,
+    "/controller/state": 500.0,
+    "/tf": 100.0,
+}
+LATCHED = ["/robot_description", "/tf_static", "/reference/path"]
+
+
+def decoded(path):
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()], validate_crcs=True)
+        return [(ch.topic, msg_raw.log_time, msg) for _, ch, msg_raw, msg in reader.iter_decoded_messages()]
+
+
+def test_every_channel_decodes_with_embedded_schemas(session_log):
+    msgs = decoded(session_log["path"])
+    topics = {t for t, _, _ in msgs}
+    assert set(EXPECTED_RATE) | set(LATCHED) <= topics
+
+
+def test_counts_match_duration_times_rate(session_log):
+    msgs = decoded(session_log["path"])
+    counts = {}
+    for t, _, _ in msgs:
+        counts[t] = counts.get(t, 0) + 1
+    for topic, rate in EXPECTED_RATE.items():
+        assert counts[topic] == round(session_log["duration_s"] * rate), (topic, counts[topic])
+    for topic in LATCHED:
+        assert counts[topic] == 1
+
+
+def test_timestamps_are_monotonic_and_equal_header_stamps(session_log):
+    last = {}
+    for topic, log_time, msg in decoded(session_log["path"]):
+        assert log_time >= last.get(topic, 0), topic
+        last[topic] = log_time
+        header = getattr(msg, "header", None)
+        if header is not None and topic not in LATCHED:
+            assert header.stamp.sec * 1_000_000_000 + header.stamp.nanosec == log_time
+
+
+def test_first_joint_torques_are_gravity_compensation_in_newton_metres(session_log, sim_bin):
+    first = next(m for t, _, m in decoded(session_log["path"]) if t == "/joint_states")
+    assert list(first.name)[:2] == ["shoulder_pan_joint", "shoulder_lift_joint"]
+    q = ",".join(repr(x) for x in first.position)
+    out = subprocess.run([str(sim_bin), "robot", "gravity", "--q", q], check=True, capture_output=True, text=True)
+    g = json.loads(out.stdout)["gravity_nm"]
+    for applied, expected in zip(first.effort, g):
+        assert abs(applied - expected) < 1e-9
+    # the shoulder carries the arm and the 3.3 kg orthosis: tens of N·m, not thousands
+    assert 10.0 < abs(first.effort[1]) < 150.0
+
+
+def test_run_metadata_and_summary(session_log):
+    with open(session_log["path"], "rb") as f:
+        reader = make_reader(f)
+        md = {m.name: m.metadata for m in reader.iter_metadata()}
+    assert "rehab.run" in md and "rehab.summary" in md
+    assert "[session]" in md["rehab.run"]["scenario"]
+    assert md["rehab.run"]["seed"] == "1"
+    summary = json.loads(md["rehab.summary"]["summary"])
+    assert summary["simulated_s"] == pytest.approx(3.0)
+    assert summary == {**summary, "safety_state": "normal"}
+
+
+def stream_count(data: bytes) -> int:
+    """Messages a streaming reader gets out of a (possibly truncated) file."""
+    import io
+
+    n = 0
+    try:
+        for record in StreamReader(io.BytesIO(data), skip_magic=False).records:
+            if type(record).__name__ == "Message":
+                n += 1
+    except Exception:  # the truncated tail
+        pass
+    return n
+
+
+def test_truncated_logs_read_up_to_the_last_complete_chunk(session_log):
+    data = session_log["path"].read_bytes()
+    full = stream_count(data)
+    assert full == 10_803  # 3 s: 3000 + 3000 + 3 × 1500 + 300 + 3 latched
+    rng = random.Random(7)
+    offsets = sorted(rng.randrange(len(data) // 2, len(data)) for _ in range(8))
+    previous = 0
+    for off in offsets:
+        n = stream_count(data[:off])
+        assert previous <= n <= full
+        previous = n
+    assert previous > 0
+
+
+def test_sigkill_leaves_a_readable_file(sim_bin, tmp_path):
+    out = tmp_path / "killed.mcap"
+    p = subprocess.Popen([str(sim_bin), "run", "-q", "--set", "session.duration_s=600.0", "--set", "log.chunk_size=65536", "--out", str(out)])
+    time.sleep(2.0)
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    n = stream_count(out.read_bytes())
+    assert n > 1000, n
+
+
+def test_ctrl_c_finishes_the_file_cleanly(sim_bin, tmp_path):
+    out = tmp_path / "interrupted.mcap"
+    p = subprocess.Popen([str(sim_bin), "run", "-q", "--set", "session.duration_s=600.0", "--out", str(out)])
+    time.sleep(2.0)
+    p.send_signal(signal.SIGINT)
+    assert p.wait(timeout=60) == 0
+    with open(out, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        assert reader.get_summary() is not None
+        md = {m.name: m.metadata for m in reader.iter_metadata()}
+    assert json.loads(md["rehab.summary"]["summary"])["interrupted"] is True
+
+
+def test_unwritable_path_and_full_disk_are_clear_errors(sim_bin, tmp_path):
+    r = subprocess.run([str(sim_bin), "run", "-q", "--out", str(tmp_path / "no" / "such" / "dir.mcap")], capture_output=True, text=True)
+    assert r.returncode != 0 and "cannot create log" in r.stderr
+    r = subprocess.run([str(sim_bin), "run", "-q", "--out", "/dev/full"], capture_output=True, text=True)
+    assert r.returncode != 0 and "No space left" in r.stderr
