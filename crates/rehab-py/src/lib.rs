@@ -1,1 +1,464 @@
-//! Python bindings (see issue: rehab for Python).
+//! Python bindings: the compiled module `rehab._rehab` under the pure-Python package `rehab`.
+//! Thin: every call forwards to `rehab-core` / `rehab-sim`; Rust errors become the exception
+//! classes of `rehab.errors` (all under `rehab.RehabError`; bad input also `ValueError`).
+#![allow(clippy::needless_pass_by_value, unsafe_code)]
+
+use nalgebra::{Matrix4, SVector};
+use numpy::ndarray::{Array1, Array2};
+use numpy::{Complex64, IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use rehab_core::analysis::chart::{Axis, Method, Param, TeachingInChart};
+use rehab_core::analysis::sim::simulate_teaching_in;
+use rehab_core::analysis::TeachingIn as CoreTeachingIn;
+use rehab_core::robot::ur5::{inverse_kinematics_nearest, Ur5Singularity, UR5_DH};
+use rehab_core::robot::{Data, Model};
+use rehab_core::RehabError;
+
+fn err(py: Python<'_>, class: &str, msg: String) -> PyErr {
+    match py.import("rehab.errors").and_then(|m| m.getattr(class)) {
+        Ok(cls) => PyErr::from_type(cls.cast_into().expect("an exception class"), msg),
+        Err(e) => e,
+    }
+}
+
+fn core_err(py: Python<'_>, e: RehabError) -> PyErr {
+    let class = match e {
+        RehabError::Numerical { .. }
+        | RehabError::Singular { .. }
+        | RehabError::Unreachable { .. } => "NumericalError",
+        _ => "InvalidInputError",
+    };
+    err(py, class, e.to_string())
+}
+
+fn vec6(py: Python<'_>, a: &PyReadonlyArray1<'_, f64>, name: &str) -> PyResult<SVector<f64, 6>> {
+    let v = a.as_array();
+    if v.len() != 6 {
+        return Err(err(
+            py,
+            "InvalidInputError",
+            format!("`{name}` must have shape (6,), got ({},)", v.len()),
+        ));
+    }
+    let s = SVector::<f64, 6>::from_iterator(v.iter().copied());
+    if s.iter().any(|x| !x.is_finite()) {
+        return Err(err(
+            py,
+            "InvalidInputError",
+            format!("`{name}` must be finite (no NaN or inf)"),
+        ));
+    }
+    Ok(s)
+}
+
+/// The teaching-in loop of Kovács & Stépán (2002), closed form.
+#[pyclass(module = "rehab._rehab", frozen)]
+struct TeachingIn {
+    inner: CoreTeachingIn,
+}
+
+#[pymethods]
+impl TeachingIn {
+    #[new]
+    #[pyo3(signature = (*, m2, s2, tau, s1=None))]
+    fn new(py: Python<'_>, m2: f64, s2: f64, tau: f64, s1: Option<f64>) -> PyResult<Self> {
+        CoreTeachingIn::new(m2, s2, tau, s1)
+            .map(|inner| Self { inner })
+            .map_err(|e| core_err(py, e))
+    }
+    #[getter]
+    fn omega_n(&self) -> f64 {
+        self.inner.omega_n()
+    }
+    #[getter]
+    fn gamma(&self) -> f64 {
+        self.inner.gamma()
+    }
+    #[getter]
+    fn stiffness_limit(&self) -> f64 {
+        self.inner.stiffness_limit_n_per_m()
+    }
+    #[getter]
+    fn critical_gain(&self) -> Option<f64> {
+        self.inner.critical_gain()
+    }
+    #[getter]
+    fn ns_omega(&self) -> Option<f64> {
+        self.inner.ns_omega()
+    }
+    #[getter]
+    fn ns_frequency_hz(&self) -> Option<f64> {
+        self.inner.ns_frequency_hz()
+    }
+    fn p(&self, py: Python<'_>, kp: f64) -> PyResult<f64> {
+        CoreTeachingIn::check_gain(kp).map_err(|e| core_err(py, e))?;
+        Ok(self.inner.p(kp))
+    }
+    fn multipliers<'py>(
+        &self,
+        py: Python<'py>,
+        kp: f64,
+    ) -> PyResult<Bound<'py, PyArray1<Complex64>>> {
+        CoreTeachingIn::check_gain(kp).map_err(|e| core_err(py, e))?;
+        let m = self.inner.multipliers(kp);
+        Ok(Array1::from_iter(m.iter().map(|z| Complex64::new(z.re, z.im))).into_pyarray(py))
+    }
+    fn spectral_radius(&self, py: Python<'_>, kp: f64) -> PyResult<f64> {
+        CoreTeachingIn::check_gain(kp).map_err(|e| core_err(py, e))?;
+        Ok(self.inner.spectral_radius(kp))
+    }
+    fn is_stable(&self, py: Python<'_>, kp: f64) -> PyResult<bool> {
+        CoreTeachingIn::check_gain(kp).map_err(|e| core_err(py, e))?;
+        Ok(self.inner.is_stable(kp))
+    }
+    fn force_error_ratio(&self, py: Python<'_>, kp: f64) -> PyResult<f64> {
+        CoreTeachingIn::check_gain(kp).map_err(|e| core_err(py, e))?;
+        Ok(self.inner.force_error_ratio(kp))
+    }
+    /// Exact simulation under a constant force [N] for `duration` [s]: (t [s], ΔF [N]).
+    #[pyo3(signature = (kp, force, duration, substeps=10))]
+    fn simulate<'py>(
+        &self,
+        py: Python<'py>,
+        kp: f64,
+        force: f64,
+        duration: f64,
+        substeps: usize,
+    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+        if !force.is_finite() {
+            return Err(err(
+                py,
+                "InvalidInputError",
+                "`force` must be finite".into(),
+            ));
+        }
+        let ti = self.inner;
+        let (t, fe) = py
+            .detach(move || simulate_teaching_in(&ti, kp, &|_| force, duration, substeps))
+            .map_err(|e| core_err(py, e))?;
+        Ok((t.into_pyarray(py), fe.into_pyarray(py)))
+    }
+}
+
+fn param(py: Python<'_>, name: &str) -> PyResult<Param> {
+    Ok(match name {
+        "gamma" => Param::Gamma,
+        "p" => Param::P,
+        "tau" | "tau_s" => Param::TauS,
+        "kp" | "kp_s_per_kg" => Param::KpSPerKg,
+        "s2" | "s2_n_per_m" => Param::S2NPerM,
+        "m2" | "m2_kg" => Param::M2Kg,
+        "delay" | "delay_samples" => Param::Delay,
+        other => {
+            return Err(err(
+                py,
+                "InvalidInputError",
+                format!(
+                    "unknown chart axis `{other}`: expected gamma, p, tau, kp, s2, m2 or delay"
+                ),
+            ))
+        }
+    })
+}
+
+/// A stability chart: dict with x, y (1-D), spectral_radius and stable (2-D, [y, x]).
+#[pyfunction]
+#[pyo3(signature = (x, y, *, m2=3.0, s2=1200.0, tau=0.03, kp=0.01, delay=1, method="closed-form"))]
+#[allow(clippy::too_many_arguments)]
+fn chart<'py>(
+    py: Python<'py>,
+    x: (String, f64, f64, usize),
+    y: (String, f64, f64, usize),
+    m2: f64,
+    s2: f64,
+    tau: f64,
+    kp: f64,
+    delay: usize,
+    method: &str,
+) -> PyResult<Bound<'py, PyDict>> {
+    let base = CoreTeachingIn::new(m2, s2, tau, None).map_err(|e| core_err(py, e))?;
+    let ax = Axis::new(param(py, &x.0)?, x.1, x.2, x.3).map_err(|e| core_err(py, e))?;
+    let ay = Axis::new(param(py, &y.0)?, y.1, y.2, y.3).map_err(|e| core_err(py, e))?;
+    let m = match method {
+        "closed-form" => Method::ClosedForm,
+        "eigen" => Method::MapEigenvalues,
+        "general" => Method::General,
+        other => {
+            return Err(err(
+                py,
+                "InvalidInputError",
+                format!("unknown method `{other}`: closed-form, eigen or general"),
+            ))
+        }
+    };
+    let spec = TeachingInChart {
+        base,
+        kp_s_per_kg: kp,
+        delay_samples: delay,
+        ms_kg: 0.0,
+    };
+    let c = py
+        .detach(move || spec.compute(ax, ay, m))
+        .map_err(|e| core_err(py, e))?;
+    let rho = Array2::from_shape_vec((ay.n, ax.n), c.spectral_radius.clone())
+        .map_err(|e| err(py, "NumericalError", e.to_string()))?;
+    let stable = rho.mapv(|r| r < 1.0);
+    let d = PyDict::new(py);
+    d.set_item("x", ax.values().into_pyarray(py))?;
+    d.set_item("y", ay.values().into_pyarray(py))?;
+    d.set_item("spectral_radius", rho.into_pyarray(py))?;
+    d.set_item("stable", stable.into_pyarray(py))?;
+    Ok(d)
+}
+
+/// A 6-joint serial arm from URDF.
+#[pyclass(module = "rehab._rehab")]
+struct Robot {
+    model: Model<6>,
+    data: Data<6>,
+}
+
+fn mat<'py, const R: usize, const C: usize>(
+    py: Python<'py>,
+    m: &nalgebra::SMatrix<f64, R, C>,
+) -> Bound<'py, PyArray2<f64>> {
+    Array2::from_shape_fn((R, C), |(r, c)| m[(r, c)]).into_pyarray(py)
+}
+
+fn vec_out<'py>(py: Python<'py>, v: &SVector<f64, 6>) -> Bound<'py, PyArray1<f64>> {
+    Array1::from_iter(v.iter().copied()).into_pyarray(py)
+}
+
+#[pymethods]
+impl Robot {
+    /// Load the chain `root` → `tip` from a URDF file.
+    #[staticmethod]
+    #[pyo3(signature = (path, *, tip="tool0", root="base_link"))]
+    fn from_urdf(py: Python<'_>, path: &str, tip: &str, root: &str) -> PyResult<Self> {
+        let model = Model::<6>::from_urdf_file(path, root, tip)
+            .map_err(|e| err(py, "InvalidInputError", e.to_string()))?;
+        let data = Data::new(&model);
+        Ok(Self { model, data })
+    }
+    /// Joint names.
+    #[getter]
+    fn joint_names(&self) -> Vec<String> {
+        self.model.joint_names.clone()
+    }
+    /// (4, 4) pose of the tip in the base frame.
+    fn forward_kinematics<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: PyReadonlyArray1<'_, f64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let q = vec6(py, &q, "q")?;
+        Ok(mat(
+            py,
+            &self.model.tip_pose(&mut self.data, &q).to_homogeneous(),
+        ))
+    }
+    /// (6, 6) geometric Jacobian in the base frame, linear rows first.
+    fn jacobian<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: PyReadonlyArray1<'_, f64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let q = vec6(py, &q, "q")?;
+        Ok(mat(py, self.model.jacobian(&mut self.data, &q)))
+    }
+    /// Inverse dynamics τ [N·m].
+    fn rnea<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: PyReadonlyArray1<'_, f64>,
+        qd: PyReadonlyArray1<'_, f64>,
+        qdd: PyReadonlyArray1<'_, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let (q, qd, qdd) = (
+            vec6(py, &q, "q")?,
+            vec6(py, &qd, "qd")?,
+            vec6(py, &qdd, "qdd")?,
+        );
+        Ok(vec_out(py, &self.model.rnea(&mut self.data, &q, &qd, &qdd)))
+    }
+    /// Mass matrix [kg·m²].
+    fn mass_matrix<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: PyReadonlyArray1<'_, f64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let q = vec6(py, &q, "q")?;
+        Ok(mat(py, self.model.crba(&mut self.data, &q)))
+    }
+    /// Gravity torques g(q) [N·m].
+    fn gravity<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: PyReadonlyArray1<'_, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let q = vec6(py, &q, "q")?;
+        Ok(vec_out(py, &self.model.gravity(&mut self.data, &q)))
+    }
+    /// Coriolis matrix C(q, q̇) (Christoffel form).
+    fn coriolis<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: PyReadonlyArray1<'_, f64>,
+        qd: PyReadonlyArray1<'_, f64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let (q, qd) = (vec6(py, &q, "q")?, vec6(py, &qd, "qd")?);
+        Ok(mat(py, self.model.coriolis(&mut self.data, &q, &qd)))
+    }
+    /// Forward dynamics q̈ [rad/s²].
+    fn forward_dynamics<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: PyReadonlyArray1<'_, f64>,
+        qd: PyReadonlyArray1<'_, f64>,
+        tau: PyReadonlyArray1<'_, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let (q, qd, tau) = (
+            vec6(py, &q, "q")?,
+            vec6(py, &qd, "qd")?,
+            vec6(py, &tau, "tau")?,
+        );
+        let a = self
+            .model
+            .forward_dynamics(&mut self.data, &q, &qd, &tau)
+            .map_err(|e| core_err(py, e))?;
+        Ok(vec_out(py, &a))
+    }
+    /// UR5 analytic IK of a (4, 4) flange pose, nearest to `q_near`.
+    fn inverse_kinematics<'py>(
+        &self,
+        py: Python<'py>,
+        pose: PyReadonlyArray2<'_, f64>,
+        q_near: PyReadonlyArray1<'_, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let p = pose.as_array();
+        if p.shape() != [4, 4] {
+            return Err(err(
+                py,
+                "InvalidInputError",
+                format!("`pose` must have shape (4, 4), got {:?}", p.shape()),
+            ));
+        }
+        let t = Matrix4::from_fn(|r, c| p[[r, c]]);
+        let qn = vec6(py, &q_near, "q_near")?;
+        let q = inverse_kinematics_nearest(&UR5_DH, &t, &qn).map_err(|e| core_err(py, e))?;
+        Ok(vec_out(py, &q))
+    }
+    /// UR5 singularity measures: dict(shoulder_m, elbow, wrist).
+    fn singularity<'py>(
+        &self,
+        py: Python<'py>,
+        q: PyReadonlyArray1<'_, f64>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let q = vec6(py, &q, "q")?;
+        let s = Ur5Singularity::at(&UR5_DH, &q);
+        let d = PyDict::new(py);
+        d.set_item("shoulder_m", s.shoulder_m)?;
+        d.set_item("elbow", s.elbow)?;
+        d.set_item("wrist", s.wrist)?;
+        Ok(d)
+    }
+    /// Gravity torques for a batch of configurations (K, 6) → (K, 6), without the GIL.
+    fn gravity_batch<'py>(
+        &self,
+        py: Python<'py>,
+        q: PyReadonlyArray2<'_, f64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let a = q.as_array();
+        if a.ncols() != 6 {
+            return Err(err(
+                py,
+                "InvalidInputError",
+                format!("`q` must have shape (K, 6), got {:?}", a.shape()),
+            ));
+        }
+        if a.iter().any(|x| !x.is_finite()) {
+            return Err(err(py, "InvalidInputError", "`q` must be finite".into()));
+        }
+        let rows: Vec<f64> = a.iter().copied().collect();
+        let k = a.nrows();
+        let model = self.model.clone();
+        let out = py.detach(move || {
+            let mut d = Data::new(&model);
+            let mut out = Vec::with_capacity(k * 6);
+            for r in 0..k {
+                let qv = SVector::<f64, 6>::from_column_slice(&rows[r * 6..r * 6 + 6]);
+                out.extend(model.gravity(&mut d, &qv).iter());
+            }
+            out
+        });
+        Array2::from_shape_vec((k, 6), out)
+            .map(|a| a.into_pyarray(py))
+            .map_err(|e| err(py, "NumericalError", e.to_string()))
+    }
+}
+
+/// Run a session from TOML text: returns (summary JSON text, log path).
+#[pyfunction]
+#[pyo3(signature = (toml_text, name, overrides, out))]
+fn run_session(
+    py: Python<'_>,
+    toml_text: String,
+    name: String,
+    overrides: Vec<String>,
+    out: String,
+) -> PyResult<String> {
+    use rehab_sim::scenario::Scenario;
+    let text = Scenario::apply_overrides(&toml_text, &overrides, &name)
+        .map_err(|e| err(py, "InvalidInputError", e.to_string()))?;
+    let sc = Scenario::from_toml(&text, &name)
+        .map_err(|e| err(py, "InvalidInputError", e.to_string()))?;
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let summary = py
+        .detach(move || {
+            rehab_sim::session::run(&sc, Some(out.into()), &stop, &mut |_| {})
+                .map_err(|e| e.to_string())
+        })
+        .map_err(|e| err(py, "SimulationError", e))?;
+    serde_json::to_string(&summary).map_err(|e| err(py, "NumericalError", e.to_string()))
+}
+
+/// The embedded default scenario (TOML text).
+#[pyfunction]
+fn default_scenario() -> &'static str {
+    rehab_sim::scenario::DEFAULT_SCENARIO
+}
+
+/// Read an MCAP session log: {topic: (t_ns (N,), data (N, k))}.
+#[pyfunction]
+fn read_mcap<'py>(py: Python<'py>, path: &str) -> PyResult<Bound<'py, PyDict>> {
+    let p = std::path::PathBuf::from(path);
+    let chans = py
+        .detach(move || rehab_sim::log::read_counts(&p).map_err(|e| e.to_string()))
+        .map_err(|e| err(py, "InvalidInputError", format!("{path}: {e}")))?;
+    let d = PyDict::new(py);
+    for (topic, (t, rows)) in chans {
+        let k = rows.first().map_or(0, Vec::len);
+        let flat: Vec<f64> = if rows.iter().all(|r| r.len() == k) {
+            rows.into_iter().flatten().collect()
+        } else {
+            Vec::new()
+        };
+        let n = if k == 0 { 0 } else { flat.len() / k };
+        let data = Array2::from_shape_vec((n, k), flat)
+            .map_err(|e| err(py, "NumericalError", e.to_string()))?;
+        d.set_item(topic, (t.into_pyarray(py), data.into_pyarray(py)))?;
+    }
+    Ok(d)
+}
+
+#[pymodule]
+fn _rehab(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<TeachingIn>()?;
+    m.add_class::<Robot>()?;
+    m.add_function(wrap_pyfunction!(chart, m)?)?;
+    m.add_function(wrap_pyfunction!(run_session, m)?)?;
+    m.add_function(wrap_pyfunction!(default_scenario, m)?)?;
+    m.add_function(wrap_pyfunction!(read_mcap, m)?)?;
+    Ok(())
+}

@@ -1,0 +1,99 @@
+"""The Python package `rehab` (issue: rehab for Python): the case study through Python, the
+robot against its Rust twin (the CLI), a short session read back, and the error paths."""
+import json
+import pathlib
+import subprocess
+
+import numpy as np
+import pytest
+
+rehab = pytest.importorskip("rehab")
+from rehab import InvalidInputError, RehabError  # noqa: E402
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+URDF = str(ROOT / "urdf" / "ur5.urdf")
+
+
+def test_case_study_numbers_through_python():
+    t = rehab.analysis.TeachingIn(m2=3.0, s2=1200.0, tau=0.03)
+    assert t.omega_n == pytest.approx(20.0, abs=1e-12)
+    assert t.gamma == pytest.approx(0.6, abs=1e-12)
+    assert t.critical_gain == pytest.approx(0.024, abs=5e-4)
+    assert t.stiffness_limit == pytest.approx(8200, abs=50)
+    assert t.force_error_ratio(0.01) == pytest.approx(0.6, abs=1e-12)
+    assert t.ns_omega == pytest.approx(1.239, abs=5e-4)
+    assert t.ns_frequency_hz == pytest.approx(6.575, abs=5e-3)
+    mu = t.multipliers(0.01)
+    assert mu.dtype == np.complex128 and mu.shape == (3,)
+    assert t.is_stable(0.01) and not t.is_stable(0.03)
+    time, fe = t.simulate(0.01, 5.0, 6.0)
+    assert fe[time > 4.0].mean() == pytest.approx(-3.0, rel=0.015)
+
+
+def test_chart_arrays():
+    c = rehab.analysis.chart(("gamma", 0.05, 2.5, 50), ("p", -2.0, 3.0, 40))
+    assert c["spectral_radius"].shape == (40, 50) and c["stable"].dtype == bool
+    assert 0 < c["stable"].mean() < 1
+
+
+def test_robot_against_its_rust_twin():
+    r = rehab.Robot.from_urdf(URDF, tip="orthosis")
+    q = np.array([1.0, -1.5, 1.5, 0.0, 1.5, 0.0])
+    out = subprocess.run([str(ROOT / "target" / "release" / "rehab-sim"), "robot", "gravity", "--q", ",".join(str(float(x)) for x in q)], capture_output=True, text=True, check=True)
+    np.testing.assert_allclose(r.gravity(q), json.loads(out.stdout)["gravity_nm"], atol=1e-12)
+    m = r.mass_matrix(q)
+    assert np.allclose(m, m.T) and np.all(np.linalg.eigvalsh(m) > 0)
+    qd = np.array([0.1, -0.2, 0.3, 0.1, 0.2, -0.1])
+    tau = np.array([1.0, 20.0, 5.0, 0.5, 0.2, 0.1])
+    qdd = r.forward_dynamics(q, qd, tau)
+    np.testing.assert_allclose(r.rnea(q, qd, qdd), tau, atol=1e-9)
+    np.testing.assert_allclose(r.coriolis(q, qd) @ qd + r.gravity(q), r.rnea(q, qd, np.zeros(6)), atol=1e-9)
+    arm = rehab.Robot.from_urdf(URDF, tip="tool0")
+    pose = arm.forward_kinematics(q)
+    np.testing.assert_allclose(arm.inverse_kinematics(pose, q), q, atol=1e-7)
+    j = arm.jacobian(q)
+    assert j.shape == (6, 6)
+    batch = r.gravity_batch(np.tile(q, (1000, 1)))
+    np.testing.assert_allclose(batch[-1], r.gravity(q), atol=1e-12)
+
+
+def test_short_session_with_its_mcap(tmp_path):
+    out = tmp_path / "s.mcap"
+    res = rehab.sim.run(None, overrides={"session.duration_s": 1.0}, out=out)
+    assert res["summary"]["simulated_s"] == pytest.approx(1.0)
+    assert out.exists()
+    js = res["channels"]["/joint_states"]
+    assert js["data"].shape == (1000, 18)
+    assert np.all(np.diff(js["t_ns"].astype(np.int64)) > 0)
+    again = rehab.io.read_mcap(out)
+    np.testing.assert_array_equal(again["/joint_states"]["data"], js["data"])
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda: rehab.analysis.TeachingIn(m2=-3.0, s2=1200.0, tau=0.03),
+        lambda: rehab.analysis.TeachingIn(m2=3.0, s2=1200.0, tau=float("nan")),
+        lambda: rehab.analysis.TeachingIn(m2=3.0, s2=1200.0, tau=0.03).p(float("inf")),
+        lambda: rehab.analysis.chart(("gamma", 2.0, 1.0, 10), ("p", -1, 1, 10)),
+        lambda: rehab.analysis.chart(("sideways", 0.0, 1.0, 10), ("p", -1, 1, 10)),
+        lambda: rehab.Robot.from_urdf(URDF).gravity(np.zeros(5)),
+        lambda: rehab.Robot.from_urdf(URDF).gravity(np.array([0, 0, np.nan, 0, 0, 0.0])),
+        lambda: rehab.Robot.from_urdf(URDF).gravity_batch(np.zeros((3, 4))),
+        lambda: rehab.Robot.from_urdf("/no/such.urdf"),
+        lambda: rehab.sim.run(None, overrides={"session.tau_s": 0.0015}),
+        lambda: rehab.sim.run("[session]\nduration_s = 'x'\n"),
+    ],
+)
+def test_error_paths_are_rehab_errors_and_value_errors(call):
+    with pytest.raises(RehabError) as e:
+        call()
+    assert isinstance(e.value, ValueError)
+    assert isinstance(e.value, InvalidInputError)
+    assert str(e.value)
+
+
+def test_dtype_is_converted_or_refused():
+    r = rehab.Robot.from_urdf(URDF)
+    with pytest.raises(TypeError):
+        r.gravity(np.zeros(6, dtype=np.int64))
