@@ -5,6 +5,7 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 echo "== fmt";      cargo fmt --all -- --check
 echo "== clippy";   cargo clippy --workspace --exclude rehab-py --all-targets --all-features -- -D warnings
+cargo clippy -p rehab-py -- -D warnings
 echo "== no_std";   cargo build -p rehab-core --no-default-features
 echo "== docs";     RUSTDOCFLAGS="-D warnings" cargo doc --no-deps -p rehab-core -p rehab-sim
 echo "== tests";    cargo test --workspace

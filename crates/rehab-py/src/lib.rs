@@ -1,7 +1,7 @@
 //! Python bindings: the compiled module `rehab._rehab` under the pure-Python package `rehab`.
 //! Thin: every call forwards to `rehab-core` / `rehab-sim`; Rust errors become the exception
 //! classes of `rehab.errors` (all under `rehab.RehabError`; bad input also `ValueError`).
-#![allow(clippy::needless_pass_by_value, unsafe_code)]
+#![allow(clippy::needless_pass_by_value, clippy::type_complexity, unsafe_code)]
 
 use nalgebra::{Matrix4, SVector};
 use numpy::ndarray::{Array1, Array2};
@@ -17,7 +17,10 @@ use rehab_core::RehabError;
 
 fn err(py: Python<'_>, class: &str, msg: String) -> PyErr {
     match py.import("rehab.errors").and_then(|m| m.getattr(class)) {
-        Ok(cls) => PyErr::from_type(cls.cast_into().expect("an exception class"), msg),
+        Ok(cls) => match cls.cast_into::<pyo3::types::PyType>() {
+            Ok(t) => PyErr::from_type(t, msg),
+            Err(_) => pyo3::exceptions::PyValueError::new_err(msg),
+        },
         Err(e) => e,
     }
 }
@@ -444,7 +447,7 @@ fn read_mcap<'py>(py: Python<'py>, path: &str) -> PyResult<Bound<'py, PyDict>> {
         } else {
             Vec::new()
         };
-        let n = if k == 0 { 0 } else { flat.len() / k };
+        let n = flat.len().checked_div(k).unwrap_or(0);
         let data = Array2::from_shape_vec((n, k), flat)
             .map_err(|e| err(py, "NumericalError", e.to_string()))?;
         d.set_item(topic, (t.into_pyarray(py), data.into_pyarray(py)))?;
