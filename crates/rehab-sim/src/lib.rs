@@ -16,4 +16,5 @@ pub mod plot;
 pub mod report;
 pub mod scenario;
 pub mod session;
+pub mod teaching;
 pub mod world;

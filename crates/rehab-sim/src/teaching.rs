@@ -1,0 +1,131 @@
+//! The teaching-in case of Kovács & Stépán run on the full 3-D Rapier UR5: the therapist
+//! pushes the orthosis handle along a horizontal Cartesian axis; the Kovács–Stépán law (eq. 3)
+//! commands the TCP velocity along that axis from the sampled sensor force, held by a ZOH
+//! with d samples of delay; the industrial robot's inner loop is modelled explicitly as a
+//! joint velocity servo at the physics rate.
+//!
+//! **Inner loop.** A computed-torque velocity servo, τ = M(q)(q̇_c − q̇)/dt + C q̇ + g − Jᵀ F_s,
+//! with q̇_c = J⁻¹ (v·e_axis) and F_s the force the payload exerts on the flange (the sensor
+//! reading): a deadbeat servo that reaches the commanded joint velocity in one physics step,
+//! as the stiff inner loop of an industrial controller does. The arm's own dynamics, the
+//! 0.3 kg sensor body, both springs and the handle are Rapier's.
+
+use nalgebra::{Matrix3, Matrix4, SVector, Vector3};
+use rehab_core::control::force::KovacsStepan1;
+use rehab_core::robot::ur5::{inverse_kinematics_nearest, UR5_DH};
+use rehab_core::robot::{Data, Model};
+
+use crate::session::UR5_URDF;
+use crate::world::{OrthosisParams, Ur5World};
+
+/// One teaching-in run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TeachingInRun {
+    /// Force gain kp [s/kg].
+    pub kp_s_per_kg: f64,
+    /// Controller period τ [s] (a whole multiple of `dt_s`).
+    pub tau_s: f64,
+    /// Delay d [samples].
+    pub delay_samples: usize,
+    /// Therapist force F0 [N] along the axis.
+    pub force_n: f64,
+    /// F0 is applied for t < `force_until_s` [s].
+    pub force_until_s: f64,
+    /// Duration [s].
+    pub duration_s: f64,
+    /// Physics step [s].
+    pub dt_s: f64,
+    /// The device (the case study: m2 = 3 kg, s2 = 1200 N/m, s1 = 3.7e6 N/m).
+    pub orthosis: OrthosisParams,
+}
+
+impl TeachingInRun {
+    /// The case study (Kovács & Stépán eq. (37)) at gain `kp`: τ = 30 ms, d = 1, undamped relaxer.
+    #[must_use]
+    pub fn case_study(kp_s_per_kg: f64) -> Self {
+        Self {
+            kp_s_per_kg,
+            tau_s: 0.03,
+            delay_samples: 1,
+            force_n: 1.0,
+            force_until_s: f64::INFINITY,
+            duration_s: 2.0,
+            dt_s: 0.0001,
+            // the analysis' device: a massless node between sensor and relaxer (0.01 kg here)
+            orthosis: OrthosisParams {
+                d1_n_s_per_m: 0.0,
+                d2_n_s_per_m: 0.0,
+                sensor_mass_kg: 0.01,
+                ..OrthosisParams::default()
+            },
+        }
+    }
+}
+
+/// The sampled force error along the axis: (t [s], F [N]) at each controller sample, where F
+/// is the sensed force along the axis minus its initial value (the payload's static load).
+///
+/// # Errors
+/// When the start pose is out of reach or Rapier refuses a joint.
+pub fn run(r: &TeachingInRun) -> anyhow::Result<(Vec<f64>, Vec<f64>)> {
+    let arm = Model::<6>::from_urdf_str(UR5_URDF, "base_link", "tool0")?;
+    let mut d = Data::new(&arm);
+    // flange pointing down, axis = base x, start in front of the robot
+    let rot = Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0);
+    let mut t0 = Matrix4::identity();
+    t0.fixed_view_mut::<3, 3>(0, 0).copy_from(&rot);
+    t0[(0, 3)] = 0.35;
+    t0[(1, 3)] = 0.25;
+    t0[(2, 3)] = 0.35;
+    let q0 = inverse_kinematics_nearest(
+        &UR5_DH,
+        &t0,
+        &SVector::from([0.5, -1.4, 1.6, -1.8, -1.57, 0.0]),
+    )?;
+    let mut w = Ur5World::new(&arm, r.orthosis, &q0, r.dt_s, 1, 0.0)?;
+    let axis = Vector3::x();
+    let mut ks = KovacsStepan1::new(r.kp_s_per_kg, r.delay_samples)?;
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let ratio = (r.tau_s / r.dt_s).round() as u64;
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let n = (r.duration_s / r.dt_s).round() as u64;
+    let f_static = (w.flange_rotation() * w.sensor_force_in_sensor()).dot(&axis);
+    let mut v_cmd = 0.0;
+    let (mut ts, mut fs) = (Vec::new(), Vec::new());
+    for k in 0..n {
+        #[allow(clippy::cast_precision_loss)]
+        let t = k as f64 * r.dt_s;
+        let (q, qd) = w.joint_state();
+        let f_flange = w.flange_rotation() * w.sensor_force_in_sensor();
+        if k % ratio == 0 {
+            // the sensed force (positive when the TCP leads the handle) and the handle speed
+            let force = -(f_flange.dot(&axis) - f_static);
+            let (_, hv) = w.handle_state();
+            let (v, _) = ks.step(force, hv.dot(&axis));
+            v_cmd = v;
+            ts.push(t);
+            fs.push(force);
+        }
+        // the inner joint velocity servo at the physics rate
+        let j = *arm.jacobian(&mut d, &q);
+        let twist = SVector::<f64, 6>::from([
+            v_cmd * axis.x,
+            v_cmd * axis.y,
+            v_cmd * axis.z,
+            0.0,
+            0.0,
+            0.0,
+        ]);
+        let qd_cmd = j.try_inverse().map_or(SVector::zeros(), |ji| ji * twist);
+        let m = *arm.crba(&mut d, &q);
+        let bias = arm.rnea(&mut d, &q, &qd, &SVector::zeros());
+        let f_on_flange =
+            SVector::<f64, 6>::from([f_flange.x, f_flange.y, f_flange.z, 0.0, 0.0, 0.0]);
+        let jt = arm.jacobian(&mut d, &q).transpose();
+        let tau = m * ((qd_cmd - qd) / r.dt_s) + bias - jt * f_on_flange;
+        w.set_joint_torques(&tau);
+        w.set_patient_force(&(axis * if t < r.force_until_s { r.force_n } else { 0.0 }));
+        w.step();
+    }
+    Ok((ts, fs))
+}

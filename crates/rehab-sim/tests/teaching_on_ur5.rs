@@ -1,0 +1,75 @@
+//! The analysis holds on the real thing: the Kovács–Stépán teaching-in loop on the full 3-D
+//! Rapier UR5 against `rehab-core`'s predictions for the same τ, d, m2 and s2.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use rehab_core::analysis::sim::{measure_period, steady_force_error_ratio_exact};
+use rehab_core::analysis::TeachingIn;
+use rehab_sim::teaching::{run, TeachingInRun};
+
+fn ti() -> TeachingIn {
+    TeachingIn::case_study(true)
+}
+
+#[test]
+fn steady_force_error_ratio_within_2_percent_of_eq7() {
+    let mut r = TeachingInRun::case_study(0.01);
+    r.duration_s = 1.6;
+    let (t, f) = run(&r).unwrap();
+    let late: Vec<f64> = t
+        .iter()
+        .zip(&f)
+        .filter(|(t, _)| **t > 1.0)
+        .map(|(_, f)| *f)
+        .collect();
+    let ratio = -late.iter().sum::<f64>() / late.len() as f64 / r.force_n;
+    let eq7 = ti().force_error_ratio(0.01);
+    let exact = -steady_force_error_ratio_exact(&ti(), 0.01).unwrap();
+    println!("UR5 teaching-in, kp = 0.01: force error ratio {ratio:.4} (eq. 7: {eq7:.4}, exact sampled map: {exact:.4})");
+    assert!((ratio - eq7).abs() / eq7 < 0.02, "{ratio} vs {eq7}");
+}
+
+fn growth(kp: f64) -> (f64, Vec<f64>, Vec<f64>) {
+    let mut r = TeachingInRun::case_study(kp);
+    r.force_n = 2.0;
+    r.force_until_s = 0.09;
+    r.duration_s = 6.0;
+    let (t, f) = run(&r).unwrap();
+    let amp = |a: f64, b: f64| {
+        t.iter()
+            .zip(&f)
+            .filter(|(t, _)| **t >= a && **t < b)
+            .map(|(_, f)| f.abs())
+            .fold(0.0f64, f64::max)
+    };
+    (amp(4.5, 6.0) / amp(1.5, 3.0), t, f)
+}
+
+#[test]
+fn self_excited_vibration_at_the_ns_frequency_within_3_percent() {
+    let kc = ti().critical_gain().unwrap();
+    let (g, t, f) = growth(1.08 * kc);
+    assert!(g > 1.0, "above kp_crit the vibration grows: {g}");
+    let period = measure_period(&t, &f, 2.0).unwrap();
+    let f_meas = 1.0 / period;
+    let f_ns = ti().ns_frequency_hz().unwrap();
+    println!("UR5 teaching-in at 1.08 kp_crit: vibration {f_meas:.3} Hz, Neimark–Sacker prediction {f_ns:.3} Hz");
+    assert!((f_meas - f_ns).abs() / f_ns < 0.03, "{f_meas} vs {f_ns}");
+}
+
+#[test]
+fn stability_boundary_by_bisection_within_3_percent_of_kp_crit() {
+    let kc = ti().critical_gain().unwrap();
+    let (mut lo, mut hi) = (0.7 * kc, 1.3 * kc);
+    assert!(growth(lo).0 < 1.0 && growth(hi).0 > 1.0);
+    for _ in 0..7 {
+        let mid = 0.5 * (lo + hi);
+        if growth(mid).0 < 1.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let found = 0.5 * (lo + hi);
+    println!("UR5 teaching-in: stability boundary by bisection {found:.5} s/kg, analytic kp_crit {kc:.5} s/kg ({:+.2} %)", (found - kc) / kc * 100.0);
+    assert!((found - kc).abs() / kc < 0.03, "{found} vs {kc}");
+}
