@@ -111,3 +111,51 @@ impl TeachingInRecorder {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn records_a_path_and_its_thresholds_then_replays_it() {
+        let mut r = TeachingInRecorder::new(100, 0.01).unwrap();
+        for k in 0..200 {
+            let x = f64::from(k) * 0.002;
+            let w = SVector::<f64, 6>::from([3.0 * (x * 10.0).sin(), -2.0, 1.0, 0.1, 0.0, -0.2]);
+            let s = r.record(x, &Vector3::new(x, 0.0, 0.0), &w);
+            assert!(s == Status::Ok || s == Status::BufferFull);
+        }
+        // spaced 1 cm apart: 0.398 m of motion gives 40 points
+        assert_eq!(r.samples().len(), 40);
+        let p = r.finish(0.2);
+        assert_eq!(p.points.len(), 40);
+        assert!((p.thresholds[1] - 2.4).abs() < 1e-12 && (p.thresholds[5] - 0.24).abs() < 1e-12);
+        assert!(p.thresholds[0] <= 3.0 * 1.2 + 1e-12);
+        // the taught path drives the forward-only trajectory of the Moughamir controller
+        let mut m = crate::control::impedance::Moughamir::new(
+            crate::control::impedance::MoughamirConfig::tuned(1.0, 100.0, 0.1).unwrap(),
+        )
+        .unwrap();
+        let o = m.step(
+            &p.points,
+            &Vector3::new(0.105, 0.0, 0.0),
+            &Vector3::zeros(),
+            &Vector3::zeros(),
+        );
+        assert_eq!(o.index, 10);
+        // a full recorder says so, and a NaN is refused
+        let mut small = TeachingInRecorder::new(2, 0.0).unwrap();
+        let w = SVector::zeros();
+        assert_eq!(small.record(0.0, &Vector3::zeros(), &w), Status::Ok);
+        assert_eq!(small.record(0.1, &Vector3::x(), &w), Status::Ok);
+        assert_eq!(
+            small.record(0.2, &(Vector3::x() * 2.0), &w),
+            Status::BufferFull
+        );
+        assert_eq!(
+            small.record(f64::NAN, &Vector3::zeros(), &w),
+            Status::NonFiniteInput
+        );
+        assert!(TeachingInRecorder::new(0, 0.0).is_err());
+    }
+}
