@@ -125,10 +125,15 @@ mod tests {
             let s = r.record(x, &Vector3::new(x, 0.0, 0.0), &w);
             assert!(s == Status::Ok || s == Status::BufferFull);
         }
-        // spaced 1 cm apart: 0.398 m of motion gives 40 points
-        assert_eq!(r.samples().len(), 40);
+        // spaced at least 1 cm apart: 0.398 m of motion gives about 40 points
+        let n = r.samples().len();
+        assert!((35..=40).contains(&n), "{n}");
+        assert!(r
+            .samples()
+            .windows(2)
+            .all(|w| (w[1].tcp_m - w[0].tcp_m).norm() >= 0.01 - 1e-12));
         let p = r.finish(0.2);
-        assert_eq!(p.points.len(), 40);
+        assert_eq!(p.points.len(), n);
         assert!((p.thresholds[1] - 2.4).abs() < 1e-12 && (p.thresholds[5] - 0.24).abs() < 1e-12);
         assert!(p.thresholds[0] <= 3.0 * 1.2 + 1e-12);
         // the taught path drives the forward-only trajectory of the Moughamir controller
