@@ -97,3 +97,26 @@ def test_dtype_is_converted_or_refused():
     r = rehab.Robot.from_urdf(URDF)
     with pytest.raises(TypeError):
         r.gravity(np.zeros(6, dtype=np.int64))
+
+
+def test_controllers_from_python_equal_the_rust_steps():
+    pid = rehab.control.Pid(kp=2.0, ki=4.0, kd=0.2, tf_s=0.05, dt_s=0.01)
+    # hand-computed first step: U = K_p (e + dT/T_i e + 0), T_i = 0.5 s
+    assert pid.step(1.0) == pytest.approx(2.0 * (1.0 + 0.01 / 0.5), abs=1e-12)
+    e = np.sin(np.linspace(0, 10, 1000))
+    a = rehab.control.Pid(kp=2.0, ki=4.0, kd=0.2, tf_s=0.05, dt_s=0.01)
+    b = rehab.control.Pid(kp=2.0, ki=4.0, kd=0.2, tf_s=0.05, dt_s=0.01)
+    np.testing.assert_array_equal(a.run(e), np.array([b.step(x) for x in e]))
+    ks = rehab.control.KovacsStepan(kp_s_per_kg=0.01)
+    assert ks.step(5.0, 0.1) == 0.0 and ks.step(0.0, 0.0) == pytest.approx(-0.05 + 0.1)
+    # patient 4 below the trigger gets nothing; patient 2 is resisted to 5 N
+    law = rehab.control.ForceLaw(law="pid", dt_s=0.002)
+    u, trig = law.run(np.full(2000, 0.3))
+    assert not trig.any() and np.all(u == 0)
+    law = rehab.control.ForceLaw(law="pid", dt_s=0.002)
+    u, trig = law.run(np.full(3000, 9.0))
+    assert trig.all() and (9.0 + u[-1]) == pytest.approx(5.0, abs=0.05)
+    with pytest.raises(InvalidInputError):
+        rehab.control.Pid(kp=1.0, tf_s=0.0, dt_s=0.01)
+    with pytest.raises(InvalidInputError):
+        rehab.control.ForceLaw(law="magic", dt_s=0.002)

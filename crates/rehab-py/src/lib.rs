@@ -455,8 +455,191 @@ fn read_mcap<'py>(py: Python<'py>, path: &str) -> PyResult<Bound<'py, PyDict>> {
     Ok(d)
 }
 
+/// Discrete PID with filtered derivative (Blokkum eqs. 5.1–5.4), parallel gains.
+#[pyclass(module = "rehab._rehab")]
+struct Pid {
+    inner: rehab_core::control::blocks::Pid,
+}
+
+#[pymethods]
+impl Pid {
+    #[new]
+    #[pyo3(signature = (*, kp, ki=0.0, kd=0.0, tf_s=0.05, dt_s, out_min=f64::NEG_INFINITY, out_max=f64::INFINITY))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        kp: f64,
+        ki: f64,
+        kd: f64,
+        tf_s: f64,
+        dt_s: f64,
+        out_min: f64,
+        out_max: f64,
+    ) -> PyResult<Self> {
+        let mut cfg = rehab_core::control::blocks::PidConfig::parallel(kp, ki, kd, tf_s, dt_s);
+        cfg.out_min = out_min;
+        cfg.out_max = out_max;
+        rehab_core::control::blocks::Pid::new(cfg)
+            .map(|inner| Self { inner })
+            .map_err(|e| core_err(py, e))
+    }
+    /// One step with error e; returns the output.
+    fn step(&mut self, e: f64) -> f64 {
+        self.inner.step(e).0
+    }
+    /// A whole recorded error signal (N,) → outputs (N,), in one call.
+    fn run<'py>(
+        &mut self,
+        py: Python<'py>,
+        e: PyReadonlyArray1<'_, f64>,
+    ) -> Bound<'py, PyArray1<f64>> {
+        let out: Vec<f64> = e.as_array().iter().map(|x| self.inner.step(*x).0).collect();
+        out.into_pyarray(py)
+    }
+    /// Change gains without a bump (parallel form).
+    fn set_gains(&mut self, py: Python<'_>, kp: f64, ki: f64, kd: f64) -> PyResult<()> {
+        let ti = if ki == 0.0 { f64::INFINITY } else { kp / ki };
+        let td = if kp == 0.0 { 0.0 } else { kd / kp };
+        self.inner
+            .set_gains(kp, ti, td)
+            .map_err(|e| core_err(py, e))
+    }
+}
+
+/// The Kovács–Stépán velocity law (eq. 3), one axis: v = −kp F + ẋ2, delayed d samples.
+#[pyclass(module = "rehab._rehab")]
+struct KovacsStepan {
+    inner: rehab_core::control::force::KovacsStepan1,
+}
+
+#[pymethods]
+impl KovacsStepan {
+    #[new]
+    #[pyo3(signature = (*, kp_s_per_kg, delay_samples=1))]
+    fn new(py: Python<'_>, kp_s_per_kg: f64, delay_samples: usize) -> PyResult<Self> {
+        rehab_core::control::force::KovacsStepan1::new(kp_s_per_kg, delay_samples)
+            .map(|inner| Self { inner })
+            .map_err(|e| core_err(py, e))
+    }
+    /// One sample: force [N], handle velocity [m/s] → commanded TCP velocity [m/s].
+    fn step(&mut self, force_n: f64, handle_velocity_m_per_s: f64) -> f64 {
+        self.inner.step(force_n, handle_velocity_m_per_s).0
+    }
+    /// Batch over (N,) force and velocity arrays.
+    fn run<'py>(
+        &mut self,
+        py: Python<'py>,
+        force_n: PyReadonlyArray1<'_, f64>,
+        handle_velocity_m_per_s: PyReadonlyArray1<'_, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let (f, v) = (force_n.as_array(), handle_velocity_m_per_s.as_array());
+        if f.len() != v.len() {
+            return Err(err(
+                py,
+                "InvalidInputError",
+                format!(
+                    "`force_n` and `handle_velocity_m_per_s` differ in length: {} vs {}",
+                    f.len(),
+                    v.len()
+                ),
+            ));
+        }
+        let out: Vec<f64> = f
+            .iter()
+            .zip(v.iter())
+            .map(|(a, b)| self.inner.step(*a, *b).0)
+            .collect();
+        Ok(out.into_pyarray(py))
+    }
+}
+
+/// Triggered assistance with the thesis's force law along the path (PID or low-pass).
+#[pyclass(module = "rehab._rehab")]
+struct ForceLaw {
+    inner: rehab_core::control::hybrid::TangentialForceLaw,
+}
+
+#[pymethods]
+impl ForceLaw {
+    #[new]
+    #[pyo3(signature = (*, law="pid", dt_s, reference_n=5.0, threshold_n=0.5, enabled=true, mean_window=1, dwell_s=0.0, hysteresis_n=0.0, adapt_fraction=0.0))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        law: &str,
+        dt_s: f64,
+        reference_n: f64,
+        threshold_n: f64,
+        enabled: bool,
+        mean_window: usize,
+        dwell_s: f64,
+        hysteresis_n: f64,
+        adapt_fraction: f64,
+    ) -> PyResult<Self> {
+        use rehab_core::control::assist::TriggerConfig;
+        use rehab_core::control::hybrid::ForceLaw as L;
+        let l = match law {
+            "pid" => L::Pid(rehab_core::control::blocks::PidConfig::parallel(
+                12.0, 6.0, 6.0, 0.05, dt_s,
+            )),
+            "lowpass" => L::LowPass {
+                gain: 1.0,
+                tau_s: 1.0,
+            },
+            other => {
+                return Err(err(
+                    py,
+                    "InvalidInputError",
+                    format!("`law` = {other}: expected \"pid\" or \"lowpass\""),
+                ))
+            }
+        };
+        let t = TriggerConfig {
+            threshold_n,
+            reference_n,
+            enabled,
+            mean_window,
+            dwell_s,
+            hysteresis_n,
+            adapt_fraction,
+            adapt_max_n: threshold_n.max(reference_n),
+            dt_s,
+        };
+        rehab_core::control::hybrid::TangentialForceLaw::new(l, t)
+            .map(|inner| Self { inner })
+            .map_err(|e| core_err(py, e))
+    }
+    /// One sample of the patient's force [N]: (robot force u_f [N], triggered).
+    fn step(&mut self, patient_force_n: f64) -> (f64, bool) {
+        let (u, a, _) = self.inner.step(patient_force_n);
+        (u, a)
+    }
+    /// A whole recorded patient force (N,) → (u_f (N,), triggered (N,)).
+    fn run<'py>(
+        &mut self,
+        py: Python<'py>,
+        f: PyReadonlyArray1<'_, f64>,
+    ) -> (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<bool>>) {
+        let (mut u, mut a) = (Vec::new(), Vec::new());
+        for x in f.as_array().iter() {
+            let (uu, aa, _) = self.inner.step(*x);
+            u.push(uu);
+            a.push(aa);
+        }
+        (u.into_pyarray(py), a.into_pyarray(py))
+    }
+    /// Trigger switches so far.
+    #[getter]
+    fn switches(&self) -> u32 {
+        self.inner.switches()
+    }
+}
+
 #[pymodule]
 fn _rehab(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Pid>()?;
+    m.add_class::<KovacsStepan>()?;
+    m.add_class::<ForceLaw>()?;
     m.add_class::<TeachingIn>()?;
     m.add_class::<Robot>()?;
     m.add_function(wrap_pyfunction!(chart, m)?)?;

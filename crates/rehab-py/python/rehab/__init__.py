@@ -7,8 +7,8 @@ Thin bindings over the Rust crates rehab-core and rehab-sim:
 - ``rehab.io``: MCAP session logs as numpy arrays.
 Units are SI, angles in radians.
 """
-from . import analysis, io, sim
+from . import analysis, control, io, sim
 from ._rehab import Robot
 from .errors import InvalidInputError, NumericalError, RehabError, SimulationError
 
-__all__ = ["analysis", "io", "sim", "Robot", "RehabError", "InvalidInputError", "NumericalError", "SimulationError"]
+__all__ = ["analysis", "control", "io", "sim", "Robot", "RehabError", "InvalidInputError", "NumericalError", "SimulationError"]
