@@ -122,6 +122,9 @@ pub struct PatientCfg {
     /// Force noise σ [N] (default 0).
     #[serde(default)]
     pub noise_n: f64,
+    /// The force is applied for t < `until_s` [s] (default: the whole session).
+    #[serde(default)]
+    pub until_s: Option<f64>,
 }
 
 /// `[path]`: the circle in the xz plane (Blokkum §5.1).
@@ -137,11 +140,19 @@ pub struct PathCfg {
     pub direction: f64,
 }
 
-/// `[controller]`: the thesis hybrid controller.
+/// `[controller]`: the thesis hybrid controller (`kind = "thesis-hybrid"`, default) or the
+/// Kovács–Stépán teaching-in law (`kind = "kovacs-stepan"`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerCfg {
-    /// pid | lowpass.
+    /// thesis-hybrid | kovacs-stepan.
+    #[serde(default = "d_kind")]
+    pub kind: String,
+    /// Kovács–Stépán gain kp [s/kg] (default 0.01).
+    #[serde(default = "d_kp_ks")]
+    pub kp_s_per_kg: f64,
+    /// pid | lowpass (thesis-hybrid).
+    #[serde(default = "d_law")]
     pub force_law: String,
     /// Force reference [N] (default 5).
     #[serde(default = "d_ref")]
@@ -197,6 +208,15 @@ impl Default for LogCfg {
     }
 }
 
+fn d_kind() -> String {
+    "thesis-hybrid".to_string()
+}
+fn d_law() -> String {
+    "pid".to_string()
+}
+const fn d_kp_ks() -> f64 {
+    0.01
+}
 const fn d_dt() -> f64 {
     0.001
 }
@@ -401,6 +421,20 @@ impl Scenario {
             );
         }
         let c = &self.controller;
+        if c.kind != "thesis-hybrid" && c.kind != "kovacs-stepan" {
+            return bad(
+                "controller.kind",
+                c.kind.clone(),
+                "\"thesis-hybrid\" or \"kovacs-stepan\"",
+            );
+        }
+        if !c.kp_s_per_kg.is_finite() {
+            return bad(
+                "controller.kp_s_per_kg",
+                c.kp_s_per_kg.to_string(),
+                "a finite gain [s/kg]",
+            );
+        }
         if c.force_law != "pid" && c.force_law != "lowpass" {
             return bad(
                 "controller.force_law",

@@ -71,6 +71,10 @@ pub struct Summary {
     pub log: Option<String>,
     /// The session stopped early on Ctrl-C.
     pub interrupted: bool,
+    /// Teaching-in: the steady force-error ratio |ΔF/F0| measured (Kovács & Stépán eq. 7).
+    pub force_error_ratio: Option<f64>,
+    /// Teaching-in: the frequency of the force signal's oscillation [Hz], if it oscillates.
+    pub vibration_hz: Option<f64>,
 }
 
 fn rotation_ref() -> Matrix3<f64> {
@@ -91,6 +95,9 @@ pub fn run(
     stop: &Arc<AtomicBool>,
     progress: &mut dyn FnMut(f64),
 ) -> anyhow::Result<Summary> {
+    if sc.controller.kind == "kovacs-stepan" {
+        return run_teaching(sc, out, stop, progress);
+    }
     let s = &sc.session;
     let arm = Model::<6>::from_urdf_str(UR5_URDF, "base_link", "tool0")?;
     let ctrl_model = Model::<6>::from_urdf_str(UR5_URDF, "base_link", "orthosis")?;
@@ -463,11 +470,180 @@ pub fn run(
         messages: std::collections::BTreeMap::new(),
         log: out.as_ref().map(|p| p.display().to_string()),
         interrupted,
+        force_error_ratio: None,
+        vibration_hz: None,
     };
     if let Some(lg) = logger {
         let json = serde_json::to_string(&summary).unwrap_or_default();
         let stats = lg.finish(&json)?;
         summary.messages = stats.counts;
+    }
+    if !log_ok {
+        anyhow::bail!("the log could not be written; the session stopped at t = {simulated:.3} s");
+    }
+    Ok(summary)
+}
+
+/// The teaching-in session (`controller.kind = "kovacs-stepan"`): the therapist's force along
+/// base x on the handle, the Kovács–Stépán law at τ with d samples of delay, the inner joint
+/// velocity servo at dt (see [`crate::teaching`]). The summary reports the steady force-error
+/// ratio over the last third of the force phase and the vibration frequency.
+fn run_teaching(
+    sc: &Scenario,
+    out: Option<PathBuf>,
+    stop: &Arc<AtomicBool>,
+    progress: &mut dyn FnMut(f64),
+) -> anyhow::Result<Summary> {
+    use crate::teaching::{run_with, TeachingInRun};
+    let s = &sc.session;
+    let f0 = sc.patient.force_n.unwrap_or(default_force(sc.patient.kind));
+    let until = sc.patient.until_s.unwrap_or(f64::INFINITY);
+    let r = TeachingInRun {
+        kp_s_per_kg: sc.controller.kp_s_per_kg,
+        tau_s: s.tau_s,
+        delay_samples: s.delay_samples,
+        force_n: f0,
+        force_until_s: until,
+        duration_s: s.duration_s,
+        dt_s: s.dt_s,
+        orthosis: OrthosisParams {
+            s1_n_per_m: sc.orthosis.s1_n_per_m,
+            s2_n_per_m: sc.orthosis.s2_n_per_m,
+            m2_kg: sc.orthosis.m2_kg,
+            d1_n_s_per_m: 0.0,
+            d2_n_s_per_m: sc.orthosis.d2_n_s_per_m,
+            sensor_mass_kg: 0.01,
+            ..OrthosisParams::default()
+        },
+    };
+    let arm = Model::<6>::from_urdf_str(UR5_URDF, "base_link", "tool0")?;
+    let mut logger = match &out {
+        Some(p) => Some(Logger::start(
+            LogOptions {
+                path: p.clone(),
+                zstd: sc.log.zstd,
+                chunk_size: sc.log.chunk_size,
+                urdf: UR5_URDF.to_string(),
+                scenario_toml: sc.to_toml(),
+                seed: s.seed,
+                path_points: Vec::new(),
+                static_frames: vec![(
+                    "world".to_string(),
+                    "base_link".to_string(),
+                    [0.0; 3],
+                    [0.0, 0.0, 0.0, 1.0],
+                )],
+            },
+            arm,
+        )?),
+        None => None,
+    };
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let tf_every = ((1.0 / sc.log.tf_rate_hz) / s.dt_s).round().max(1.0) as u64;
+    let started = Instant::now();
+    let mut k = 0u64;
+    let mut log_ok = true;
+    let mut interrupted = false;
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let n_steps = (s.duration_s / s.dt_s).round().max(1.0) as u64;
+    let (t, f) = run_with(&r, &mut |st| {
+        if stop.load(Ordering::Relaxed) {
+            interrupted = true;
+            return false;
+        }
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let t_ns = (st.t_s * 1e9).round() as u64;
+        if let Some(lg) = logger.as_mut() {
+            log_ok &= lg.log(LogRecord::Joint {
+                t_ns,
+                q: st.q,
+                qd: st.qd,
+                tau: st.tau,
+            });
+            log_ok &= lg.log(LogRecord::Patient {
+                t_ns,
+                force: st.therapist_n,
+            });
+            if let Some((force, v)) = st.sample {
+                log_ok &= lg.log(LogRecord::Ft {
+                    t_ns,
+                    wrench: [force, 0.0, 0.0, 0.0, 0.0, 0.0],
+                });
+                log_ok &= lg.log(LogRecord::Command { t_ns, tau: st.tau });
+                log_ok &= lg.log(LogRecord::State {
+                    t_ns,
+                    mode: "teaching-in",
+                    safety: "normal",
+                    triggered: false,
+                    v: [
+                        0.0,
+                        st.therapist_n[0],
+                        0.0,
+                        0.0,
+                        0.0,
+                        0.0,
+                        0.0,
+                        v,
+                        1.0,
+                        f64::NAN,
+                    ],
+                });
+            }
+            if k % tf_every == 0 {
+                log_ok &= lg.log(LogRecord::Tf { t_ns, q: st.q });
+            }
+        }
+        k += 1;
+        if k % 2000 == 0 {
+            #[allow(clippy::cast_precision_loss)]
+            progress(k as f64 / n_steps as f64);
+        }
+        log_ok
+    })?;
+    let wall = started.elapsed().as_secs_f64();
+    #[allow(clippy::cast_precision_loss)]
+    let simulated = k as f64 * s.dt_s;
+    let end = until.min(simulated);
+    let mut ferr = Stats::default();
+    for (ti, fi) in t.iter().zip(&f) {
+        if *ti > end * 2.0 / 3.0 && *ti < end {
+            ferr.add(*fi);
+        }
+    }
+    let ratio = if f0 != 0.0 {
+        -ferr.mean() / f0
+    } else {
+        f64::NAN
+    };
+    let period = rehab_core::analysis::sim::measure_period(&t, &f, simulated / 3.0);
+    let mut summary = Summary {
+        simulated_s: simulated,
+        wall_s: wall,
+        real_time_factor: if wall > 0.0 { simulated / wall } else { 0.0 },
+        score: 0.0,
+        turns: 0.0,
+        force_error_mean_n: ferr.mean(),
+        force_error_rms_n: ferr.rms(),
+        force_error_peak_n: f.iter().fold(0.0f64, |a, x| a.max(x.abs())),
+        total_force_variance_n2: 0.0,
+        total_force_mean_n: 0.0,
+        control_force_mean_n: 0.0,
+        assistance_ratio: 0.0,
+        radial_error_rms_m: 0.0,
+        radial_error_peak_m: 0.0,
+        alpha_index: 1.0,
+        triggered_fraction: 0.0,
+        safety_events: 0,
+        safety_state: "normal".to_string(),
+        messages: std::collections::BTreeMap::new(),
+        log: out.as_ref().map(|p| p.display().to_string()),
+        interrupted,
+        force_error_ratio: Some(ratio),
+        vibration_hz: period.map(|p| 1.0 / p),
+    };
+    if let Some(lg) = logger {
+        let json = serde_json::to_string(&summary).unwrap_or_default();
+        summary.messages = lg.finish(&json)?.counts;
     }
     if !log_ok {
         anyhow::bail!("the log could not be written; the session stopped at t = {simulated:.3} s");

@@ -62,12 +62,42 @@ impl TeachingInRun {
     }
 }
 
+/// What a run reports at each physics step, for logs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Step {
+    /// Time [s].
+    pub t_s: f64,
+    /// Joint positions [rad].
+    pub q: [f64; 6],
+    /// Joint velocities [rad/s].
+    pub qd: [f64; 6],
+    /// Applied torques [N·m].
+    pub tau: [f64; 6],
+    /// The therapist's force on the handle, base frame [N].
+    pub therapist_n: [f64; 3],
+    /// At a controller sample: the sensed force along the axis [N] and the commanded TCP
+    /// speed [m/s].
+    pub sample: Option<(f64, f64)>,
+}
+
 /// The sampled force error along the axis: (t [s], F [N]) at each controller sample, where F
 /// is the sensed force along the axis minus its initial value (the payload's static load).
 ///
 /// # Errors
 /// When the start pose is out of reach or Rapier refuses a joint.
 pub fn run(r: &TeachingInRun) -> anyhow::Result<(Vec<f64>, Vec<f64>)> {
+    run_with(r, &mut |_| true)
+}
+
+/// As [`run`], calling `each` at every physics step; `each` returning false stops the run.
+///
+/// # Errors
+/// As [`run`].
+#[allow(clippy::too_many_lines)]
+pub fn run_with(
+    r: &TeachingInRun,
+    each: &mut dyn FnMut(&Step) -> bool,
+) -> anyhow::Result<(Vec<f64>, Vec<f64>)> {
     let arm = Model::<6>::from_urdf_str(UR5_URDF, "base_link", "tool0")?;
     let mut d = Data::new(&arm);
     // flange pointing down, axis = base x, start in front of the robot
@@ -92,11 +122,13 @@ pub fn run(r: &TeachingInRun) -> anyhow::Result<(Vec<f64>, Vec<f64>)> {
     let f_static = (w.flange_rotation() * w.sensor_force_in_sensor()).dot(&axis);
     let mut v_cmd = 0.0;
     let (mut ts, mut fs) = (Vec::new(), Vec::new());
+    let mut sample;
     for k in 0..n {
         #[allow(clippy::cast_precision_loss)]
         let t = k as f64 * r.dt_s;
         let (q, qd) = w.joint_state();
         let f_flange = w.flange_rotation() * w.sensor_force_in_sensor();
+        sample = None;
         if k % ratio == 0 {
             // the sensed force (positive when the TCP leads the handle) and the handle speed
             let force = -(f_flange.dot(&axis) - f_static);
@@ -105,6 +137,7 @@ pub fn run(r: &TeachingInRun) -> anyhow::Result<(Vec<f64>, Vec<f64>)> {
             v_cmd = v;
             ts.push(t);
             fs.push(force);
+            sample = Some((force, v));
         }
         // the inner joint velocity servo at the physics rate
         let j = *arm.jacobian(&mut d, &q);
@@ -124,7 +157,19 @@ pub fn run(r: &TeachingInRun) -> anyhow::Result<(Vec<f64>, Vec<f64>)> {
         let jt = arm.jacobian(&mut d, &q).transpose();
         let tau = m * ((qd_cmd - qd) / r.dt_s) + bias - jt * f_on_flange;
         w.set_joint_torques(&tau);
-        w.set_patient_force(&(axis * if t < r.force_until_s { r.force_n } else { 0.0 }));
+        let f_ther = axis * if t < r.force_until_s { r.force_n } else { 0.0 };
+        w.set_patient_force(&f_ther);
+        let step = Step {
+            t_s: t,
+            q: q.into(),
+            qd: qd.into(),
+            tau: tau.into(),
+            therapist_n: f_ther.into(),
+            sample,
+        };
+        if !each(&step) {
+            break;
+        }
         w.step();
     }
     Ok((ts, fs))

@@ -119,3 +119,32 @@ fn bad_scenarios_name_file_line_and_field() {
         Err(ScenarioError::Parse { .. })
     ));
 }
+
+#[test]
+fn teaching_in_scenarios_confirm_the_analysis() {
+    let stop = Arc::new(AtomicBool::new(false));
+    let ti = rehab_core::analysis::TeachingIn::case_study(true);
+    let stable = session::run(
+        &scenario("teaching_in_stable.toml", &[]),
+        None,
+        &stop,
+        &mut |_| {},
+    )
+    .unwrap();
+    let ratio = stable.force_error_ratio.unwrap();
+    assert!(
+        (ratio - ti.force_error_ratio(0.01)).abs() / 0.6 < 0.02,
+        "{ratio}"
+    );
+    let osc = session::run(
+        &scenario("teaching_in_oscillating.toml", &[]),
+        None,
+        &stop,
+        &mut |_| {},
+    )
+    .unwrap();
+    let f = osc.vibration_hz.unwrap();
+    let f_ns = ti.ns_frequency_hz().unwrap();
+    println!("teaching-in scenarios: ratio {ratio:.4} (eq. 7: 0.6), vibration {f:.3} Hz (NS {f_ns:.3} Hz)");
+    assert!((f - f_ns).abs() / f_ns < 0.03, "{f}");
+}
