@@ -10,7 +10,6 @@
 //! - [`report`]: JSON reports of the analysis for the command line.
 
 pub mod cdr;
-pub mod flexion;
 pub mod log;
 pub mod patient;
 pub mod plot;
