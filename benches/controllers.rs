@@ -4,13 +4,11 @@
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use nalgebra::{Matrix3, SVector, Vector3};
-use rehab::core::control::assist::{Mode, Trigger, TriggerConfig};
+use rehab::core::control::assist::{Trigger, TriggerConfig};
 use rehab::core::control::blocks::{Pid, PidConfig};
 use rehab::core::control::force::{KovacsStepan1, KovacsStepan6};
 use rehab::core::control::guard::{GuardConfig, StabilityGuard};
-use rehab::core::control::hybrid::{
-    CirclePath, ForceLaw, RaibertCraig, ThesisHybrid, ThesisHybridConfig, WedelSaridis,
-};
+use rehab::core::control::hybrid::{RaibertCraig, ThesisHybrid, ThesisHybridConfig, WedelSaridis};
 use rehab::core::control::impedance::{Moughamir, MoughamirConfig};
 use rehab::core::control::inverse_dynamics::{JointId, TaskId, TaskReference};
 use rehab::core::robot::Model;
@@ -99,29 +97,7 @@ fn bench(c: &mut Criterion) {
     g.bench_function("ur5_wedel_saridis", |b| {
         b.iter(|| ws.step(black_box(&q), &qd, &q, &qd, &SVector::zeros(), &w, &w))
     });
-    let cfg = ThesisHybridConfig {
-        dt_s: dt,
-        path: CirclePath {
-            center_m: Vector3::new(0.0, 0.45, 0.35),
-            radius_m: 0.15,
-            direction: 1.0,
-        },
-        deadband_m: 0.005,
-        radial_kp_n_per_m: 2000.0,
-        radial_kd_n_s_per_m: 80.0,
-        plane_kp_n_per_m: 2000.0,
-        plane_kd_n_s_per_m: 80.0,
-        rot_kp_nm_per_rad: 5.0,
-        rot_kd_nm_s_per_rad: 0.2,
-        rotation_ref: rot,
-        tangential_damping_n_s_per_m: 20.0,
-        force_law: ForceLaw::Pid(PidConfig::parallel(12.0, 6.0, 6.0, 0.05, dt)),
-        trigger: TriggerConfig::thesis(dt),
-        gravity_ref: None,
-        mode: Mode::ActiveAssisted,
-        mode_ramp_s: 0.5,
-        coriolis_compensation: true,
-    };
+    let cfg = ThesisHybridConfig::ur5_circle(dt);
     let mut hyb = ThesisHybrid::new(model.clone(), cfg).unwrap();
     g.bench_function("ur5_task_space_hybrid_full_dynamics", |b| {
         b.iter(|| hyb.step(black_box(&q), &qd, &Vector3::new(0.5, 0.0, 2.0)))

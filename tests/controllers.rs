@@ -3,14 +3,14 @@
 //! robot, and the task-space hybrid controller on the UR5 model.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use nalgebra::{DVector, Matrix3, SVector, Vector3};
+use nalgebra::{DVector, SVector, Vector3};
 use rehab::core::analysis::plants;
 use rehab::core::control::assist::{Mode, TriggerConfig};
 use rehab::core::control::blocks::PidConfig;
 use rehab::core::control::force::KovacsStepan1;
 use rehab::core::control::guard::{GuardConfig, StabilityGuard};
 use rehab::core::control::hybrid::{
-    CirclePath, ForceLaw, TangentialForceLaw, ThesisHybrid, ThesisHybridConfig,
+    ForceLaw, TangentialForceLaw, ThesisHybrid, ThesisHybridConfig,
 };
 use rehab::core::control::impedance::{Moughamir, MoughamirConfig};
 use rehab::core::control::inverse_dynamics::JointId;
@@ -367,27 +367,8 @@ fn joint_space_inverse_dynamics_tracks_critically_damped() {
 
 fn hybrid_cfg(law: ForceLaw) -> ThesisHybridConfig {
     ThesisHybridConfig {
-        dt_s: DT,
-        path: CirclePath {
-            center_m: Vector3::new(0.0, 0.45, 0.35),
-            radius_m: 0.15,
-            direction: 1.0,
-        },
-        deadband_m: 0.005,
-        radial_kp_n_per_m: 2000.0,
-        radial_kd_n_s_per_m: 80.0,
-        plane_kp_n_per_m: 2000.0,
-        plane_kd_n_s_per_m: 80.0,
-        rot_kp_nm_per_rad: 5.0,
-        rot_kd_nm_s_per_rad: 0.2,
-        rotation_ref: Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0),
-        tangential_damping_n_s_per_m: 20.0,
         force_law: law,
-        trigger: TriggerConfig::thesis(DT),
-        gravity_ref: None,
-        mode: Mode::ActiveAssisted,
-        mode_ramp_s: 0.5,
-        coriolis_compensation: true,
+        ..ThesisHybridConfig::ur5_circle(DT)
     }
 }
 

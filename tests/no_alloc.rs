@@ -94,8 +94,7 @@ fn controller_steps_allocate_nothing() {
     use rehab::core::control::force::{KovacsStepan1, KovacsStepan6};
     use rehab::core::control::guard::{GuardConfig, StabilityGuard};
     use rehab::core::control::hybrid::{
-        CirclePath, ForceLaw, RaibertCraig, TangentialForceLaw, ThesisHybrid, ThesisHybridConfig,
-        WedelSaridis,
+        ForceLaw, RaibertCraig, TangentialForceLaw, ThesisHybrid, ThesisHybridConfig, WedelSaridis,
     };
     use rehab::core::control::impedance::{
         Admittance, Impedance, ImpedanceParams, Moughamir, MoughamirConfig,
@@ -148,27 +147,8 @@ fn controller_steps_allocate_nothing() {
     .unwrap();
     let mut ws = WedelSaridis::new(model.clone(), SVector::repeat(10.0), 0.5).unwrap();
     let cfg = ThesisHybridConfig {
-        dt_s: dt,
-        path: CirclePath {
-            center_m: Vector3::new(0.0, 0.45, 0.35),
-            radius_m: 0.15,
-            direction: 1.0,
-        },
-        deadband_m: 0.005,
-        radial_kp_n_per_m: 2000.0,
-        radial_kd_n_s_per_m: 80.0,
-        plane_kp_n_per_m: 2000.0,
-        plane_kd_n_s_per_m: 80.0,
-        rot_kp_nm_per_rad: 5.0,
-        rot_kd_nm_s_per_rad: 0.2,
-        rotation_ref: rot,
-        tangential_damping_n_s_per_m: 20.0,
-        force_law: ForceLaw::Pid(PidConfig::parallel(12.0, 6.0, 6.0, 0.05, dt)),
-        trigger: TriggerConfig::thesis(dt),
         gravity_ref: Some(grav),
-        mode: Mode::ActiveAssisted,
-        mode_ramp_s: 0.5,
-        coriolis_compensation: true,
+        ..ThesisHybridConfig::ur5_circle(dt)
     };
     let mut hyb = ThesisHybrid::new(model.clone(), cfg).unwrap();
     let mut tfl = TangentialForceLaw::new(

@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use nalgebra::{Matrix3, Matrix4, SVector, Vector3};
-use rehab_core::control::assist::{GravityAwareReference, Mode, TriggerConfig};
+use rehab_core::control::assist::{GravityAwareReference, TriggerConfig};
 use rehab_core::control::blocks::{DelayLine, PidConfig};
 use rehab_core::control::hybrid::{CirclePath, ForceLaw, ThesisHybrid, ThesisHybridConfig};
 use rehab_core::control::score::{AssistanceRatio, PathScore, Stats};
@@ -79,7 +79,7 @@ pub struct Summary {
 
 fn rotation_ref() -> Matrix3<f64> {
     // tool z along +y of the base (the orthosis axis horizontal, perpendicular to the circle)
-    Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0)
+    ThesisHybridConfig::ur5_circle(0.001).rotation_ref
 }
 
 /// Run a session. `out`: the MCAP file to write (None: no log). `stop`: set to end early
@@ -165,16 +165,10 @@ pub fn run(
         ..TriggerConfig::thesis(tau)
     };
     let cfg = ThesisHybridConfig {
-        dt_s: tau,
         path,
         deadband_m: sc.controller.deadband_m,
         radial_kp_n_per_m: sc.controller.radial_kp_n_per_m,
         radial_kd_n_s_per_m: sc.controller.radial_kd_n_s_per_m,
-        plane_kp_n_per_m: 2000.0,
-        plane_kd_n_s_per_m: 80.0,
-        rot_kp_nm_per_rad: 5.0,
-        rot_kd_nm_s_per_rad: 0.2,
-        rotation_ref: rotation_ref(),
         tangential_damping_n_s_per_m: sc.controller.tangential_damping_n_s_per_m,
         force_law: law,
         trigger: trig,
@@ -183,9 +177,7 @@ pub fn run(
         } else {
             None
         },
-        mode: Mode::ActiveAssisted,
-        mode_ramp_s: 0.5,
-        coriolis_compensation: true,
+        ..ThesisHybridConfig::ur5_circle(tau)
     };
     let mut ctrl = ThesisHybrid::new(ctrl_model.clone(), cfg)?;
     let mut sup = Supervisor::new(

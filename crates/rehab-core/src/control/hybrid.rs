@@ -292,6 +292,40 @@ pub struct ThesisHybridConfig {
     pub coriolis_compensation: bool,
 }
 
+impl ThesisHybridConfig {
+    /// The thesis's set-up on the UR5 (Blokkum §5.1, §6.1): a 15 cm circle in the xz plane
+    /// centred at (0, 0.45, 0.35) m in front of the robot, the tool along +y, deadband 5 mm,
+    /// radial and out-of-plane PD 2000 N/m / 80 N·s/m, orientation hold 5 N·m/rad /
+    /// 0.2 N·m·s/rad, a 20 N·s/m viscous guide, the force PID of table 9.3 (K_p 12, K_i 6,
+    /// K_d 6, T_f 0.05 s) and the 0.5 N / 5 N trigger, with full dynamics compensation.
+    #[must_use]
+    pub fn ur5_circle(dt_s: f64) -> Self {
+        Self {
+            dt_s,
+            path: CirclePath {
+                center_m: Vector3::new(0.0, 0.45, 0.35),
+                radius_m: 0.15,
+                direction: 1.0,
+            },
+            deadband_m: 0.005,
+            radial_kp_n_per_m: 2000.0,
+            radial_kd_n_s_per_m: 80.0,
+            plane_kp_n_per_m: 2000.0,
+            plane_kd_n_s_per_m: 80.0,
+            rot_kp_nm_per_rad: 5.0,
+            rot_kd_nm_s_per_rad: 0.2,
+            rotation_ref: Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0),
+            tangential_damping_n_s_per_m: 20.0,
+            force_law: ForceLaw::Pid(PidConfig::parallel(12.0, 6.0, 6.0, 0.05, dt_s)),
+            trigger: TriggerConfig::thesis(dt_s),
+            gravity_ref: None,
+            mode: Mode::ActiveAssisted,
+            mode_ramp_s: 0.5,
+            coriolis_compensation: true,
+        }
+    }
+}
+
 /// Everything a step reports, for logs and scoring.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct HybridOutput {
