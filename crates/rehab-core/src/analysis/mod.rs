@@ -13,6 +13,7 @@ pub mod plants;
 pub mod robust;
 pub mod sampled;
 pub mod sim;
+pub mod table;
 pub mod teaching_in;
 
 pub use teaching_in::{Bifurcation, TeachingIn};

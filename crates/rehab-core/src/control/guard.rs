@@ -15,6 +15,37 @@ use nalgebra::ComplexField as _;
 #[allow(unused_imports)]
 use nalgebra::RealField as _;
 
+/// Critical gains tabulated over stiffness, for loops without a closed form (d ≠ 1, a sensor
+/// node mass, …): 32 values of kp_crit [s/kg] at stiffnesses spaced evenly from `s_min` to
+/// `s_max` [N/m], interpolated linearly and clamped at the ends. Built with
+/// `rehab_core::analysis::table::kp_crit_table` (feature `std`); used without allocation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CritTable {
+    /// Smallest stiffness [N/m].
+    pub s_min_n_per_m: f64,
+    /// Largest stiffness [N/m].
+    pub s_max_n_per_m: f64,
+    /// kp_crit at the 32 stiffnesses [s/kg].
+    pub kp_crit: [f64; 32],
+}
+
+impl CritTable {
+    /// kp_crit at stiffness s [s/kg].
+    #[must_use]
+    pub fn lookup(&self, s: f64) -> f64 {
+        let n = self.kp_crit.len();
+        #[allow(clippy::cast_precision_loss)]
+        let f = ((s - self.s_min_n_per_m) / (self.s_max_n_per_m - self.s_min_n_per_m))
+            .clamp(0.0, 1.0)
+            * (n - 1) as f64;
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let i = (f.floor() as usize).min(n - 2);
+        #[allow(clippy::cast_precision_loss)]
+        let w = f - i as f64;
+        self.kp_crit[i] * (1.0 - w) + self.kp_crit[i + 1] * w
+    }
+}
+
 /// Configuration of [`StabilityGuard`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GuardConfig {
@@ -53,6 +84,7 @@ pub struct GuardOutput {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StabilityGuard {
     cfg: GuardConfig,
+    table: Option<CritTable>,
     theta: [f64; 2],
     p: [[f64; 2]; 2],
     kp: f64,
@@ -85,6 +117,7 @@ impl StabilityGuard {
         positive("max_gain_rate", cfg.max_gain_rate)?;
         let mut g = Self {
             cfg,
+            table: None,
             theta: [cfg.s_initial_n_per_m, 0.0],
             p: [[1e3, 0.0], [0.0, 1e3]],
             kp: 0.0,
@@ -96,11 +129,39 @@ impl StabilityGuard {
         Ok(g)
     }
 
-    /// Closed-form critical gain at stiffness s (Kovács & Stépán eq. (39)); 0 when γ ≥ π/2.
+    /// Configure with a tabulated kp_crit(s) instead of the closed form (for d ≠ 1 and other
+    /// loops without one).
+    ///
+    /// # Errors
+    /// As [`StabilityGuard::new`]; [`RehabError::OutOfRange`] naming `table` when its range is
+    /// empty or a value is not finite and ≥ 0.
+    pub fn with_table(cfg: GuardConfig, table: CritTable) -> Result<Self, RehabError> {
+        if !(table.s_min_n_per_m > 0.0 && table.s_max_n_per_m > table.s_min_n_per_m)
+            || table.kp_crit.iter().any(|k| !(k.is_finite() && *k >= 0.0))
+        {
+            return Err(RehabError::out_of_range(
+                "table",
+                table.s_min_n_per_m,
+                "0 < s_min < s_max and finite kp_crit >= 0",
+            ));
+        }
+        let mut g = Self::new(cfg)?;
+        g.table = Some(table);
+        g.kp = cfg
+            .kp_nominal_s_per_kg
+            .min(cfg.margin * g.kp_crit(cfg.s_initial_n_per_m));
+        Ok(g)
+    }
+
+    /// Critical gain at stiffness s: from the table if one is set, else the closed form of
+    /// Kovács & Stépán eq. (39) (0 when γ ≥ π/2).
     #[must_use]
     pub fn kp_crit(&self, s: f64) -> f64 {
         if !(s > 0.0) {
             return f64::INFINITY;
+        }
+        if let Some(t) = &self.table {
+            return t.lookup(s);
         }
         let wn = (s / self.cfg.m2_kg).sqrt();
         let g = wn * self.cfg.tau_s;
