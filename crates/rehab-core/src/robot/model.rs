@@ -69,6 +69,9 @@ pub struct Model<const N: usize> {
     placement_rot: [Matrix3<f64>; N],
     placement_pos: [Vector3<f64>; N],
     axis_is_z: [bool; N],
+    /// Placements that are signed permutations (P e_j = sign_j e_{idx_j}), the common case of
+    /// DH-style frames (UR5: identity and Rx(±π/2)): transforms through them cost no products.
+    perm: [Option<[(usize, f64); 3]>; N],
     local_inertia: [SpatialInertia; N],
     tip_rot: Matrix3<f64>,
     tip_pos: Vector3<f64>,
@@ -89,7 +92,8 @@ pub struct Data<const N: usize> {
     pub rot: [Matrix3<f64>; N],
     /// Body-frame origins in the base frame [m].
     pub pos: [Vector3<f64>; N],
-    /// Rotation of body i relative to its parent (placement · joint rotation); set by RNEA.
+    /// Rotation of body i relative to its parent (placement · joint rotation); set by RNEA
+    /// on chains without the structured fast path.
     pub rel_rot: [Matrix3<f64>; N],
     /// Tip rotation in the base frame.
     pub tip_rot: Matrix3<f64>,
@@ -167,6 +171,55 @@ fn iso(r: &Matrix3<f64>, p: &Vector3<f64>) -> Isometry3<f64> {
     Isometry3::from_parts(Translation3::from(*p), rot)
 }
 
+/// The signed permutation (idx_j, sign_j) with P e_j = sign_j e_{idx_j}, if P is one.
+fn signed_permutation(p: &Matrix3<f64>) -> Option<[(usize, f64); 3]> {
+    let mut out = [(0, 0.0); 3];
+    for j in 0..3 {
+        let mut found = None;
+        for i in 0..3 {
+            let v = p[(i, j)];
+            if (v.abs() - 1.0).abs() < 1e-12 {
+                found = Some((i, v.signum()));
+            } else if v.abs() > 1e-12 {
+                return None;
+            }
+        }
+        out[j] = found?;
+    }
+    Some(out)
+}
+
+/// The rotation E = P·Rz(q) of a z-axis joint behind a signed-permutation placement P,
+/// applied to vectors without forming it.
+#[derive(Clone, Copy)]
+struct PermZ {
+    perm: [(usize, f64); 3],
+    s: f64,
+    c: f64,
+}
+
+impl PermZ {
+    /// Eᵀ u = Rz(q)ᵀ Pᵀ u.
+    #[inline]
+    fn apply_t(&self, u: &Vector3<f64>) -> Vector3<f64> {
+        let (p, s, c) = (&self.perm, self.s, self.c);
+        let x = [p[0].1 * u[p[0].0], p[1].1 * u[p[1].0], p[2].1 * u[p[2].0]];
+        Vector3::new(c * x[0] + s * x[1], -s * x[0] + c * x[1], x[2])
+    }
+
+    /// E x = P Rz(q) x.
+    #[inline]
+    fn apply(&self, x: &Vector3<f64>) -> Vector3<f64> {
+        let (p, s, c) = (&self.perm, self.s, self.c);
+        let y = [c * x[0] - s * x[1], s * x[0] + c * x[1], x[2]];
+        let mut out = Vector3::zeros();
+        for j in 0..3 {
+            out[p[j].0] = p[j].1 * y[j];
+        }
+        out
+    }
+}
+
 /// R·Rot(axis, q), with a fast path for the z axis (every UR5 joint).
 #[inline]
 fn rotate_about(
@@ -232,6 +285,7 @@ impl<const N: usize> Model<N> {
             core::array::from_fn(|i| joints[i].parent_from_joint.translation.vector);
         let axis_is_z =
             core::array::from_fn(|i| (joints[i].axis.into_inner() - Vector3::z()).norm() < 1e-15);
+        let perm = core::array::from_fn(|i| signed_permutation(&placement_rot[i]));
         let local_inertia = core::array::from_fn(|i| {
             SpatialInertia::from_com(bodies[i].mass_kg, &bodies[i].com_m, &bodies[i].inertia_com)
         });
@@ -242,6 +296,7 @@ impl<const N: usize> Model<N> {
             placement_rot,
             placement_pos,
             axis_is_z,
+            perm,
             local_inertia,
             tip_rot: last_from_tip.rotation.to_rotation_matrix().into_inner(),
             tip_pos: last_from_tip.translation.vector,
@@ -438,6 +493,9 @@ impl<const N: usize> Model<N> {
         qd: &SVector<f64, N>,
         qdd: &SVector<f64, N>,
     ) -> SVector<f64, N> {
+        if (0..N).all(|i| self.axis_is_z[i] && self.perm[i].is_some()) {
+            return self.rnea_perm_z(data, q, qd, qdd);
+        }
         let mut v = Motion::zero();
         let mut a = Motion {
             w: Vector3::zeros(),
@@ -491,6 +549,93 @@ impl<const N: usize> Model<N> {
                 n: e * f.n + self.placement_pos[i].cross(&ff),
                 f: ff,
             };
+        }
+        tau
+    }
+
+    /// RNEA for chains whose joints all turn about their local z behind signed-permutation
+    /// placements (the UR5 and planar arms): the same recursion with the frame transforms
+    /// done as shuffles and plane rotations, and S = (e_z, 0).
+    fn rnea_perm_z(
+        &self,
+        data: &mut Data<N>,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+        qdd: &SVector<f64, N>,
+    ) -> SVector<f64, N> {
+        let mut rel = [PermZ {
+            perm: [(0, 1.0), (1, 1.0), (2, 1.0)],
+            s: 0.0,
+            c: 1.0,
+        }; N];
+        let mut v = Motion::zero();
+        let mut a = Motion {
+            w: Vector3::zeros(),
+            v: -self.gravity_m_per_s2,
+        };
+        for i in 0..N {
+            let (sn, cs) = q[i].sin_cos();
+            let e = PermZ {
+                perm: self.perm[i].unwrap_or([(0, 1.0), (1, 1.0), (2, 1.0)]),
+                s: sn,
+                c: cs,
+            };
+            rel[i] = e;
+            let r = &self.placement_pos[i];
+            let mut vw = e.apply_t(&v.w);
+            let vv = e.apply_t(&(v.v - r.cross(&v.w)));
+            let mut aw = e.apply_t(&a.w);
+            let mut av = e.apply_t(&(a.v - r.cross(&a.w)));
+            vw.z += qd[i];
+            // (v × S) q̇ with S = (e_z, 0): (ω × e_z, v × e_z) q̇ = ((ω_y, −ω_x, 0), (v_y, −v_x, 0)) q̇
+            aw.z += qdd[i];
+            aw.x += vw.y * qd[i];
+            aw.y -= vw.x * qd[i];
+            av.x += vv.y * qd[i];
+            av.y -= vv.x * qd[i];
+            v = Motion { w: vw, v: vv };
+            a = Motion { w: aw, v: av };
+            let inertia = &self.local_inertia[i];
+            let iv = inertia.apply(&v);
+            data.f[i] = inertia.apply(&a).add(&v.cross_force(&iv));
+            data.v[i] = v;
+            data.a[i] = a;
+        }
+        let mut tau = SVector::<f64, N>::zeros();
+        let mut f = Force::zero();
+        for i in (0..N).rev() {
+            f = f.add(&data.f[i]);
+            tau[i] = f.n.z;
+            let e = &rel[i];
+            let ff = e.apply(&f.f);
+            f = Force {
+                n: e.apply(&f.n) + self.placement_pos[i].cross(&ff),
+                f: ff,
+            };
+        }
+        tau
+    }
+
+    /// C(q, q̇) q̇ + g(q) by the Newton–Euler recursion in the base frame, reusing the
+    /// kinematics and inertias already in `data` (from [`Model::crba`]).
+    fn bias_base_frame(&self, data: &mut Data<N>, qd: &SVector<f64, N>) -> SVector<f64, N> {
+        let mut v = Motion::zero();
+        let mut a = Motion {
+            w: Vector3::zeros(),
+            v: -self.gravity_m_per_s2,
+        };
+        for i in 0..N {
+            let s = data.s[i];
+            v = v.add_scaled(&s, qd[i]);
+            a = a.add_scaled(&v.cross_motion(&s), qd[i]);
+            let iv = data.inertia[i].apply(&v);
+            data.f[i] = data.inertia[i].apply(&a).add(&v.cross_force(&iv));
+        }
+        let mut tau = SVector::<f64, N>::zeros();
+        let mut f = Force::zero();
+        for i in (0..N).rev() {
+            f = f.add(&data.f[i]);
+            tau[i] = data.s[i].dot(&f);
         }
         tau
     }
@@ -635,7 +780,8 @@ impl<const N: usize> Model<N> {
         m
     }
 
-    /// Forward dynamics q̈ = D⁻¹(τ − C q̇ − g) with a fixed-size Cholesky solve [rad/s²].
+    /// Forward dynamics q̈ = D⁻¹(τ − C q̇ − g) with a fixed-size Cholesky solve [rad/s²]; the
+    /// kinematics and base-frame inertias are computed once for D and for the bias.
     ///
     /// # Errors
     /// [`RehabError::Numerical`] when D is not positive definite (massless chain or
@@ -647,8 +793,9 @@ impl<const N: usize> Model<N> {
         qd: &SVector<f64, N>,
         tau: &SVector<f64, N>,
     ) -> Result<SVector<f64, N>, RehabError> {
-        let bias = self.rnea(data, q, qd, &SVector::zeros());
+        // one pass of kinematics and base-frame inertias serves both D(q) and the bias
         self.crba(data, q);
+        let bias = self.bias_base_frame(data, qd);
         let chol = data.mass_matrix.cholesky().ok_or(RehabError::Numerical {
             what: "Cholesky factorisation of the mass matrix",
         })?;
