@@ -531,9 +531,7 @@ impl<const N: usize> Model<N> {
                 v: av,
             }
             .add_scaled(&v.cross_motion(&s), qd[i]);
-            let inertia = &self.local_inertia[i];
-            let iv = inertia.apply(&v);
-            data.f[i] = inertia.apply(&a).add(&v.cross_force(&iv));
+            data.f[i] = self.body_force(i, &v, &a);
             data.v[i] = v;
             data.a[i] = a;
         }
@@ -551,6 +549,14 @@ impl<const N: usize> Model<N> {
             };
         }
         tau
+    }
+
+    /// Newton–Euler force of body i in its own frame: f = I a + v ×* (I v).
+    #[inline]
+    fn body_force(&self, i: usize, v: &Motion, a: &Motion) -> Force {
+        let inertia = &self.local_inertia[i];
+        let iv = inertia.apply(v);
+        inertia.apply(a).add(&v.cross_force(&iv))
     }
 
     /// RNEA for chains whose joints all turn about their local z behind signed-permutation
@@ -595,9 +601,7 @@ impl<const N: usize> Model<N> {
             av.y -= vv.x * qd[i];
             v = Motion { w: vw, v: vv };
             a = Motion { w: aw, v: av };
-            let inertia = &self.local_inertia[i];
-            let iv = inertia.apply(&v);
-            data.f[i] = inertia.apply(&a).add(&v.cross_force(&iv));
+            data.f[i] = self.body_force(i, &v, &a);
             data.v[i] = v;
             data.a[i] = a;
         }
