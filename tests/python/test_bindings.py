@@ -120,3 +120,35 @@ def test_controllers_from_python_equal_the_rust_steps():
         rehab.control.Pid(kp=1.0, tf_s=0.0, dt_s=0.01)
     with pytest.raises(InvalidInputError):
         rehab.control.ForceLaw(law="magic", dt_s=0.002)
+
+
+def test_general_sampled_loop_and_robust_certificate():
+    # the teaching-in plant through the general method equals the closed form
+    s, m2 = 1200.0, 3.0
+    a = np.array([[0.0, -1.0], [s / m2, 0.0]])
+    b = np.array([[1.0], [0.0]])
+    c = np.array([[s, 0.0], [0.0, 1.0]])
+    r = rehab.analysis.sampled_loop(a, b, c, law="kovacs-stepan", kp=0.01, tau=0.03, delay=1, free_modes=1)
+    t = rehab.analysis.TeachingIn(m2=m2, s2=s, tau=0.03)
+    assert r["spectral_radius"] == pytest.approx(t.spectral_radius(0.01), abs=1e-9)
+    assert r["stable"] and r["map"].shape == (3, 3)
+    cert = rehab.analysis.certify(m2=3.0, kp=0.01, tau=0.03, s2_range=(800.0, 1600.0))
+    assert cert["certified"] and cert["decay_rate"] < 1.0 and cert["lyapunov"].shape == (2, 2)
+    assert not rehab.analysis.certify(m2=3.0, kp=0.02, tau=0.03, s2_range=(1000.0, 1800.0))["certified"]
+    with pytest.raises(InvalidInputError):
+        rehab.analysis.sampled_loop(a, np.zeros((3, 1)), c, tau=0.03)
+
+
+def test_moughamir_from_python():
+    traj = np.stack([np.linspace(0, 1, 100), np.zeros(100), np.zeros(100)], axis=1)
+    m = rehab.control.Moughamir(traj, max_error_m=0.1)
+    x = np.array([0.5, 0.0, 0.0])
+    o = m.step(x, np.zeros(3), np.array([0.0, 0.0, 9.81]))
+    nearest = int(np.argmin(np.linalg.norm(traj - x, axis=1)))
+    assert o["index"] == nearest
+    assert o["alpha_index"] == pytest.approx(1.0 - np.linalg.norm(traj[nearest] - x) / 0.1, abs=1e-12)
+    # on the path, the force cancelling gravity gives no acceleration (the ideal weight machine)
+    o = m.step(traj[nearest], np.zeros(3), np.array([0.0, 0.0, 9.81]))
+    np.testing.assert_allclose(o["accel"], 0.0, atol=1e-12)
+    with pytest.raises(InvalidInputError):
+        rehab.control.Moughamir(traj, max_error_m=0.0)

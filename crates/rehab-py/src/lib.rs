@@ -635,8 +635,208 @@ impl ForceLaw {
     }
 }
 
+fn dmat(
+    py: Python<'_>,
+    a: &PyReadonlyArray2<'_, f64>,
+    name: &str,
+) -> PyResult<nalgebra::DMatrix<f64>> {
+    let v = a.as_array();
+    let (r, c) = (v.nrows(), v.ncols());
+    if v.iter().any(|x| !x.is_finite()) {
+        return Err(err(
+            py,
+            "InvalidInputError",
+            format!("`{name}` must be finite"),
+        ));
+    }
+    Ok(nalgebra::DMatrix::from_fn(r, c, |i, j| v[[i, j]]))
+}
+
+/// The exact discrete map of a sampled loop: plant (A, B, C, E), ZOH over `tau` [s], `delay`
+/// samples, and a law (p, pi, pid, kovacs-stepan). Returns dict(map, multipliers,
+/// spectral_radius, stable).
+#[pyfunction]
+#[pyo3(signature = (a, b, c, e=None, *, law="p", kp=0.0, ki=0.0, kd=0.0, tf_s=0.01, tau, delay=1, free_modes=0))]
+#[allow(clippy::too_many_arguments)]
+fn sampled_loop<'py>(
+    py: Python<'py>,
+    a: PyReadonlyArray2<'_, f64>,
+    b: PyReadonlyArray2<'_, f64>,
+    c: PyReadonlyArray2<'_, f64>,
+    e: Option<PyReadonlyArray2<'_, f64>>,
+    law: &str,
+    kp: f64,
+    ki: f64,
+    kd: f64,
+    tf_s: f64,
+    tau: f64,
+    delay: usize,
+    free_modes: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    use rehab_core::analysis::sampled::{ContinuousPlant, ControlLaw, SampledLoop};
+    let am = dmat(py, &a, "a")?;
+    let em = match &e {
+        Some(x) => dmat(py, x, "e")?,
+        None => nalgebra::DMatrix::zeros(am.nrows(), 0),
+    };
+    let mut plant = ContinuousPlant::new(am, dmat(py, &b, "b")?, dmat(py, &c, "c")?, em)
+        .map_err(|x| core_err(py, x))?;
+    plant.free_modes = free_modes;
+    let l = match law {
+        "p" => ControlLaw::P { kp },
+        "pi" => ControlLaw::Pi { kp, ki },
+        "pid" => ControlLaw::Pid { kp, ki, kd, tf_s },
+        "kovacs-stepan" => ControlLaw::KovacsStepan { kp_s_per_kg: kp },
+        other => {
+            return Err(err(
+                py,
+                "InvalidInputError",
+                format!("`law` = {other}: expected p, pi, pid or kovacs-stepan"),
+            ))
+        }
+    };
+    let lp = SampledLoop::new(plant, &l, tau, delay).map_err(|x| core_err(py, x))?;
+    let map = lp.map().map_err(|x| core_err(py, x))?;
+    let d = PyDict::new(py);
+    let n = map.m.nrows();
+    d.set_item(
+        "map",
+        Array2::from_shape_fn((n, n), |(i, j)| map.m[(i, j)]).into_pyarray(py),
+    )?;
+    let mu: Vec<Complex64> = map
+        .multipliers()
+        .iter()
+        .map(|z| Complex64::new(z.re, z.im))
+        .collect();
+    d.set_item("multipliers", mu.into_pyarray(py))?;
+    d.set_item("spectral_radius", map.spectral_radius())?;
+    d.set_item("stable", map.is_stable())?;
+    Ok(d)
+}
+
+/// Robust certificate of the teaching-in loop over an interval of s2 [N/m] (clarabel SDP):
+/// dict(certified, decay_rate, worst_frozen_radius, lyapunov, maps).
+#[pyfunction]
+#[pyo3(signature = (*, m2, kp, tau, s2_range, tau_range=None, delays=vec![1], points=12))]
+#[allow(clippy::too_many_arguments)]
+fn certify<'py>(
+    py: Python<'py>,
+    m2: f64,
+    kp: f64,
+    tau: f64,
+    s2_range: (f64, f64),
+    tau_range: Option<(f64, f64)>,
+    delays: Vec<usize>,
+    points: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    use rehab_core::analysis::robust::{certify_teaching_in, Uncertainty};
+    let base =
+        CoreTeachingIn::new(m2, s2_range.0.max(1e-9), tau, None).map_err(|e| core_err(py, e))?;
+    let unc = Uncertainty {
+        s2_n_per_m: s2_range,
+        tau_s: tau_range.unwrap_or((tau, tau)),
+        delays,
+        points,
+    };
+    let rep = py
+        .detach(move || certify_teaching_in(&base, kp, &unc, 1e-3))
+        .map_err(|e| core_err(py, e))?;
+    let d = PyDict::new(py);
+    d.set_item("certified", rep.certified)?;
+    d.set_item("decay_rate", rep.decay_rate)?;
+    d.set_item("worst_frozen_radius", rep.worst_frozen_radius)?;
+    d.set_item("maps", rep.maps)?;
+    if let Some(p) = rep.lyapunov {
+        let n = p.nrows();
+        d.set_item(
+            "lyapunov",
+            Array2::from_shape_fn((n, n), |(i, j)| p[(i, j)]).into_pyarray(py),
+        )?;
+    }
+    Ok(d)
+}
+
+/// Moughamir et al.'s hybrid force/impedance law (eq. 7) with the tuning rules.
+#[pyclass(module = "rehab._rehab")]
+struct Moughamir {
+    inner: rehab_core::control::impedance::Moughamir,
+    traj: Vec<nalgebra::Vector3<f64>>,
+}
+
+#[pymethods]
+impl Moughamir {
+    #[new]
+    #[pyo3(signature = (trajectory, *, mass_kg=1.0, max_force_n=100.0, max_error_m))]
+    fn new(
+        py: Python<'_>,
+        trajectory: PyReadonlyArray2<'_, f64>,
+        mass_kg: f64,
+        max_force_n: f64,
+        max_error_m: f64,
+    ) -> PyResult<Self> {
+        let t = trajectory.as_array();
+        if t.ncols() != 3 || t.nrows() == 0 {
+            return Err(err(
+                py,
+                "InvalidInputError",
+                format!(
+                    "`trajectory` must have shape (N, 3), N >= 1, got {:?}",
+                    t.shape()
+                ),
+            ));
+        }
+        let traj = (0..t.nrows())
+            .map(|i| nalgebra::Vector3::new(t[[i, 0]], t[[i, 1]], t[[i, 2]]))
+            .collect();
+        let cfg = rehab_core::control::impedance::MoughamirConfig::tuned(
+            mass_kg,
+            max_force_n,
+            max_error_m,
+        )
+        .map_err(|e| core_err(py, e))?;
+        let inner =
+            rehab_core::control::impedance::Moughamir::new(cfg).map_err(|e| core_err(py, e))?;
+        Ok(Self { inner, traj })
+    }
+    /// One sample: x [m], ẋ [m/s], F [N] (3,) → dict(accel, alpha, alpha_index, index).
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'_, f64>,
+        xd: PyReadonlyArray1<'_, f64>,
+        f: PyReadonlyArray1<'_, f64>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let v3 = |a: &PyReadonlyArray1<'_, f64>, n: &str| -> PyResult<nalgebra::Vector3<f64>> {
+            let s = a.as_array();
+            if s.len() != 3 {
+                return Err(err(
+                    py,
+                    "InvalidInputError",
+                    format!("`{n}` must have shape (3,)"),
+                ));
+            }
+            Ok(nalgebra::Vector3::new(s[0], s[1], s[2]))
+        };
+        let o = self
+            .inner
+            .step(&self.traj, &v3(&x, "x")?, &v3(&xd, "xd")?, &v3(&f, "f")?);
+        let d = PyDict::new(py);
+        d.set_item(
+            "accel",
+            o.accel_m_per_s2.as_slice().to_vec().into_pyarray(py),
+        )?;
+        d.set_item("alpha", o.alpha.as_slice().to_vec().into_pyarray(py))?;
+        d.set_item("alpha_index", o.alpha_index)?;
+        d.set_item("index", o.index)?;
+        Ok(d)
+    }
+}
+
 #[pymodule]
 fn _rehab(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Moughamir>()?;
+    m.add_function(wrap_pyfunction!(sampled_loop, m)?)?;
+    m.add_function(wrap_pyfunction!(certify, m)?)?;
     m.add_class::<Pid>()?;
     m.add_class::<KovacsStepan>()?;
     m.add_class::<ForceLaw>()?;

@@ -1,4 +1,4 @@
 """Sampled controllers of rehab-core, stepped from Python or run over a whole signal."""
-from ._rehab import ForceLaw, KovacsStepan, Pid
+from ._rehab import ForceLaw, KovacsStepan, Moughamir, Pid
 
-__all__ = ["Pid", "KovacsStepan", "ForceLaw"]
+__all__ = ["Pid", "KovacsStepan", "ForceLaw", "Moughamir"]
