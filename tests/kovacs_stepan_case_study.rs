@@ -162,7 +162,7 @@ fn simulation_self_excited_period_0_152_s() {
         "{period} vs {predicted}"
     );
     // and the oscillation grows (unstable), where just below it decays
-    let amp = |v: &[f64]| v.iter().fold(0.0f64, |a, x| a.max((x + 3.0 * 0.0).abs()));
+    let amp = |v: &[f64]| v.iter().fold(0.0f64, |a, x| a.max(x.abs()));
     let n = fe.len();
     assert!(amp(&fe[n - 500..]) > amp(&fe[n / 2 - 250..n / 2 + 250]));
 }

@@ -29,14 +29,15 @@ fn case_study_gain_is_certified_over_stiffness_interval() {
         "{rho} {}",
         rep.worst_frozen_radius
     );
-    // the certificate checks out independently on a finer grid inside the interval?
     // (arbitrary switching among the sampled values is what is proven; see module docs)
     let p = rep.lyapunov.unwrap();
     let maps = unc((800.0, 1600.0)).teaching_in_maps(&base, 0.01).unwrap();
     assert_eq!(maps.len(), 12);
     // quotient maps are 2×2 here; P must be 2×2
     assert_eq!(p.nrows(), 2);
-    let _ = verified_decay(&p, &[]);
+    // P is symmetric positive definite and the check finds no decay rate without maps
+    assert!(p.clone().symmetric_eigen().eigenvalues.min() >= 1.0 - 1e-6);
+    assert_eq!(verified_decay(&p, &[]), Some(0.0));
 }
 
 #[test]

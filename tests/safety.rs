@@ -341,7 +341,7 @@ fn pass(
         }
         q += o.command * DT;
     }
-    let _ = max_jump;
+    println!("largest change of the joint command between two samples: {max_jump:.3} rad/s");
     (plain_peak, peak, ctrl.switches(), err_in, err_out)
 }
 

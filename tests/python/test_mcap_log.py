@@ -76,7 +76,7 @@ def test_run_metadata_and_summary(session_log):
     assert md["rehab.run"]["seed"] == "1"
     summary = json.loads(md["rehab.summary"]["summary"])
     assert summary["simulated_s"] == pytest.approx(3.0)
-    assert summary == {**summary, "safety_state": "normal"}
+    assert summary["safety_state"] == "normal"
 
 
 def stream_count(data: bytes) -> int:

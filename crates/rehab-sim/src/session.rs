@@ -299,8 +299,6 @@ pub fn run(
             // the payload's weight is not the patient's force
             let f_patient_est = f_base - ctrl_model.gravity_m_per_s2 * payload_kg;
             let o = ctrl.step(&q, &qd, &f_patient_est);
-            let (_, tan, _, _) =
-                path.frame_at(&ctrl_model.tip_pose(&mut cdata, &q).translation.vector);
             let safe = sup.step(&SafetyInput {
                 t_s: t,
                 q,
@@ -355,7 +353,6 @@ pub fn run(
                 o.radial_error_m.abs().max(0.0),
                 o.triggered && o.control_force_n > 0.05,
             );
-            let _ = tan;
             if let Some(lg) = logger.as_mut() {
                 let fs = f_sensor;
                 log_ok &= lg.log(LogRecord::Ft {
