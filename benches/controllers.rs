@@ -143,5 +143,39 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+/// The Rust side of the Python batch-overhead comparison (`benches/python_overhead.py`):
+/// the same loops the bindings run in `Pid.run` and `JointId.run`, over owned buffers.
+fn batch(c: &mut Criterion) {
+    let mut g = c.benchmark_group("controller_batch");
+    g.sample_size(20);
+    let e: Vec<f64> = (0..1_000_000)
+        .map(|i| (f64::from(i) * 1e-3).sin())
+        .collect();
+    g.bench_function("pid_1e6", |b| {
+        b.iter(|| {
+            let mut pid = Pid::new(PidConfig::parallel(12.0, 6.0, 6.0, 0.05, 0.002)).unwrap();
+            let out: Vec<f64> = e.iter().map(|x| pid.step(*x).0).collect();
+            black_box(out)
+        });
+    });
+    let model =
+        Model::<6>::from_urdf_str(include_str!("../urdf/ur5.urdf"), "base_link", "orthosis")
+            .unwrap();
+    let q0 = SVector::<f64, 6>::from([1.21, -1.63, 1.58, 0.03, 1.57, 0.02]);
+    let qs: Vec<SVector<f64, 6>> = (0..10_000)
+        .map(|i| q0.add_scalar(1e-4 * f64::from(i)))
+        .collect();
+    let z = SVector::<f64, 6>::zeros();
+    g.bench_function("joint_id_1e4", |b| {
+        b.iter(|| {
+            let mut id = JointId::new(model.clone(), SVector::repeat(20.0)).unwrap();
+            let out: Vec<SVector<f64, 6>> =
+                qs.iter().map(|q| id.step(q, &z, &q0, &z, &z).0).collect();
+            black_box(out)
+        });
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench, batch);
 criterion_main!(benches);

@@ -11,8 +11,13 @@ echo "== docs";     RUSTDOCFLAGS="-D warnings" cargo doc --no-deps -p rehab-core
 echo "== tests";    cargo test --workspace
 echo "== python"
 cargo build --release -p rehab-sim
-python3 -m pip install -q --disable-pip-version-check mcap mcap-ros2-support pytest
-if [ -f crates/rehab-py/pyproject.toml ]; then
-  python3 -m pip install -q --disable-pip-version-check ./crates/rehab-py
-fi
+# test dependencies: MCAP readers (log checks), matplotlib (plots, examples), Dask (the
+# sweep on a LocalCluster), mypy (stubtest of the .pyi)
+python3 -m pip install -q --disable-pip-version-check mcap mcap-ros2-support pytest \
+  matplotlib "dask[distributed]" mypy
+python3 -m pip install -q --disable-pip-version-check .
+echo "== sdist"     # builds, and the unpacked sdist compiles on its own (shared target dir)
+rm -rf target/sdist && python3 -m maturin sdist -o target/sdist 2>/dev/null
+tar xzf target/sdist/rehab-*.tar.gz -C target/sdist
+(cd target/sdist/rehab-*/ && CARGO_TARGET_DIR="$PWD/../.." cargo check -q --offline -p rehab-py)
 python3 -m pytest -q tests/python

@@ -65,7 +65,7 @@ def test_short_session_with_its_mcap(tmp_path):
     js = res["channels"]["/joint_states"]
     assert js["data"].shape == (1000, 18)
     assert np.all(np.diff(js["t_ns"].astype(np.int64)) > 0)
-    again = rehab.io.read_mcap(out)
+    again = rehab.io.read_mcap(out, frames=False)
     np.testing.assert_array_equal(again["/joint_states"]["data"], js["data"])
 
 
@@ -95,8 +95,18 @@ def test_error_paths_are_rehab_errors_and_value_errors(call):
 
 def test_dtype_is_converted_or_refused():
     r = rehab.Robot.from_urdf(URDF)
-    with pytest.raises(TypeError):
-        r.gravity(np.zeros(6, dtype=np.int64))
+    q = np.array([1, -1, 1, 0, 1, 0])
+    # integers and lists are converted (cheap); strings are refused with the field's name
+    np.testing.assert_array_equal(r.gravity(q), r.gravity(q.astype(float)))
+    np.testing.assert_array_equal(r.gravity(list(q)), r.gravity(q.astype(float)))
+    # a non-contiguous view gives the same numbers as its copy
+    wide = np.zeros((6, 2))
+    wide[:, 0] = q
+    np.testing.assert_array_equal(r.gravity(wide[:, 0]), r.gravity(q.astype(float)))
+    with pytest.raises(InvalidInputError, match="`q`"):
+        r.gravity(np.array(["a"] * 6))
+    with pytest.raises(InvalidInputError, match=r"shape \(6,\)"):
+        r.gravity(np.zeros((2, 3)))
 
 
 def test_controllers_from_python_equal_the_rust_steps():

@@ -5,7 +5,9 @@
 
 use nalgebra::{Matrix4, SVector};
 use numpy::ndarray::{Array1, Array2};
-use numpy::{Complex64, IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{
+    Complex64, IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2,
+};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use rehab_core::analysis::chart::{Axis, Method, Param, TeachingInChart};
@@ -14,6 +16,55 @@ use rehab_core::analysis::TeachingIn as CoreTeachingIn;
 use rehab_core::robot::ur5::{inverse_kinematics_nearest, Ur5Singularity, UR5_DH};
 use rehab_core::robot::{Data, Model};
 use rehab_core::RehabError;
+
+mod config;
+mod controllers;
+
+/// An `InvalidInputError` (also a `ValueError`) with this message.
+pub(crate) fn invalid(py: Python<'_>, msg: String) -> PyErr {
+    err(py, "InvalidInputError", msg)
+}
+
+/// A length-N float vector from any sequence or 1-D array (ints are converted), finite, or an
+/// error naming the field.
+pub(crate) fn vecn<const N: usize>(ob: &Bound<'_, PyAny>, name: &str) -> PyResult<SVector<f64, N>> {
+    let py = ob.py();
+    let bad_len = |n: usize| invalid(py, format!("`{name}` must have shape ({N},), got ({n},)"));
+    let v = if let Ok(a) = ob.cast::<PyArray1<f64>>() {
+        // the fast path: a float64 array, read in place (strided views included).
+        // SAFETY: the GIL is held and the values are copied out before returning; no Rust
+        // code holds a mutable borrow of a Python array here (numpy's borrow tracking, which
+        // `readonly()` would add, costs more than the copy).
+        let view = unsafe { a.as_array() };
+        if view.len() != N {
+            return Err(bad_len(view.len()));
+        }
+        SVector::<f64, N>::from_iterator(view.iter().copied())
+    } else {
+        let list: Vec<f64> = ob.extract().map_err(|_| {
+            invalid(
+                py,
+                format!("`{name}` must be a sequence of {N} numbers (shape ({N},))"),
+            )
+        })?;
+        if list.len() != N {
+            return Err(bad_len(list.len()));
+        }
+        SVector::<f64, N>::from_column_slice(&list)
+    };
+    if v.iter().any(|x| !x.is_finite()) {
+        return Err(invalid(
+            py,
+            format!("`{name}` must be finite (no NaN or inf)"),
+        ));
+    }
+    Ok(v)
+}
+
+/// A 1-D float array.
+pub(crate) fn arr1<'py>(py: Python<'py>, v: &[f64]) -> Bound<'py, PyArray1<f64>> {
+    PyArray1::from_slice(py, v)
+}
 
 fn err(py: Python<'_>, class: &str, msg: String) -> PyErr {
     match py.import("rehab.errors").and_then(|m| m.getattr(class)) {
@@ -25,7 +76,7 @@ fn err(py: Python<'_>, class: &str, msg: String) -> PyErr {
     }
 }
 
-fn core_err(py: Python<'_>, e: RehabError) -> PyErr {
+pub(crate) fn core_err(py: Python<'_>, e: RehabError) -> PyErr {
     let class = match e {
         RehabError::Numerical { .. }
         | RehabError::Singular { .. }
@@ -33,26 +84,6 @@ fn core_err(py: Python<'_>, e: RehabError) -> PyErr {
         _ => "InvalidInputError",
     };
     err(py, class, e.to_string())
-}
-
-fn vec6(py: Python<'_>, a: &PyReadonlyArray1<'_, f64>, name: &str) -> PyResult<SVector<f64, 6>> {
-    let v = a.as_array();
-    if v.len() != 6 {
-        return Err(err(
-            py,
-            "InvalidInputError",
-            format!("`{name}` must have shape (6,), got ({},)", v.len()),
-        ));
-    }
-    let s = SVector::<f64, 6>::from_iterator(v.iter().copied());
-    if s.iter().any(|x| !x.is_finite()) {
-        return Err(err(
-            py,
-            "InvalidInputError",
-            format!("`{name}` must be finite (no NaN or inf)"),
-        ));
-    }
-    Ok(s)
 }
 
 /// The teaching-in loop of Kovács & Stépán (2002), closed form.
@@ -217,12 +248,12 @@ fn chart<'py>(
 
 /// A 6-joint serial arm from URDF.
 #[pyclass(module = "rehab._rehab")]
-struct Robot {
-    model: Model<6>,
+pub(crate) struct Robot {
+    pub(crate) model: Model<6>,
     data: Data<6>,
 }
 
-fn mat<'py, const R: usize, const C: usize>(
+pub(crate) fn mat<'py, const R: usize, const C: usize>(
     py: Python<'py>,
     m: &nalgebra::SMatrix<f64, R, C>,
 ) -> Bound<'py, PyArray2<f64>> {
@@ -244,6 +275,23 @@ impl Robot {
         let data = Data::new(&model);
         Ok(Self { model, data })
     }
+    /// Load the chain `root` → `tip` from URDF text.
+    #[staticmethod]
+    #[pyo3(signature = (text, *, tip="tool0", root="base_link"))]
+    fn from_urdf_str(py: Python<'_>, text: &str, tip: &str, root: &str) -> PyResult<Self> {
+        let model = Model::<6>::from_urdf_str(text, root, tip)
+            .map_err(|e| err(py, "InvalidInputError", e.to_string()))?;
+        let data = Data::new(&model);
+        Ok(Self { model, data })
+    }
+    /// The UR5 from its DH table (base_link → tool0, the flange), with the reference
+    /// masses and inertias: the same model the controllers use by default.
+    #[staticmethod]
+    fn ur5(py: Python<'_>) -> PyResult<Self> {
+        let model = rehab_core::robot::ur5::ur5_model().map_err(|e| core_err(py, e))?;
+        let data = Data::new(&model);
+        Ok(Self { model, data })
+    }
     /// Joint names.
     #[getter]
     fn joint_names(&self) -> Vec<String> {
@@ -253,9 +301,9 @@ impl Robot {
     fn forward_kinematics<'py>(
         &mut self,
         py: Python<'py>,
-        q: PyReadonlyArray1<'_, f64>,
+        q: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let q = vec6(py, &q, "q")?;
+        let q = vecn::<6>(q, "q")?;
         Ok(mat(
             py,
             &self.model.tip_pose(&mut self.data, &q).to_homogeneous(),
@@ -265,23 +313,23 @@ impl Robot {
     fn jacobian<'py>(
         &mut self,
         py: Python<'py>,
-        q: PyReadonlyArray1<'_, f64>,
+        q: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let q = vec6(py, &q, "q")?;
+        let q = vecn::<6>(q, "q")?;
         Ok(mat(py, self.model.jacobian(&mut self.data, &q)))
     }
     /// Inverse dynamics τ [N·m].
     fn rnea<'py>(
         &mut self,
         py: Python<'py>,
-        q: PyReadonlyArray1<'_, f64>,
-        qd: PyReadonlyArray1<'_, f64>,
-        qdd: PyReadonlyArray1<'_, f64>,
+        q: &Bound<'_, PyAny>,
+        qd: &Bound<'_, PyAny>,
+        qdd: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let (q, qd, qdd) = (
-            vec6(py, &q, "q")?,
-            vec6(py, &qd, "qd")?,
-            vec6(py, &qdd, "qdd")?,
+            vecn::<6>(q, "q")?,
+            vecn::<6>(qd, "qd")?,
+            vecn::<6>(qdd, "qdd")?,
         );
         Ok(vec_out(py, &self.model.rnea(&mut self.data, &q, &qd, &qdd)))
     }
@@ -289,42 +337,42 @@ impl Robot {
     fn mass_matrix<'py>(
         &mut self,
         py: Python<'py>,
-        q: PyReadonlyArray1<'_, f64>,
+        q: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let q = vec6(py, &q, "q")?;
+        let q = vecn::<6>(q, "q")?;
         Ok(mat(py, self.model.crba(&mut self.data, &q)))
     }
     /// Gravity torques g(q) [N·m].
     fn gravity<'py>(
         &mut self,
         py: Python<'py>,
-        q: PyReadonlyArray1<'_, f64>,
+        q: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let q = vec6(py, &q, "q")?;
+        let q = vecn::<6>(q, "q")?;
         Ok(vec_out(py, &self.model.gravity(&mut self.data, &q)))
     }
     /// Coriolis matrix C(q, q̇) (Christoffel form).
     fn coriolis<'py>(
         &mut self,
         py: Python<'py>,
-        q: PyReadonlyArray1<'_, f64>,
-        qd: PyReadonlyArray1<'_, f64>,
+        q: &Bound<'_, PyAny>,
+        qd: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let (q, qd) = (vec6(py, &q, "q")?, vec6(py, &qd, "qd")?);
+        let (q, qd) = (vecn::<6>(q, "q")?, vecn::<6>(qd, "qd")?);
         Ok(mat(py, self.model.coriolis(&mut self.data, &q, &qd)))
     }
     /// Forward dynamics q̈ [rad/s²].
     fn forward_dynamics<'py>(
         &mut self,
         py: Python<'py>,
-        q: PyReadonlyArray1<'_, f64>,
-        qd: PyReadonlyArray1<'_, f64>,
-        tau: PyReadonlyArray1<'_, f64>,
+        q: &Bound<'_, PyAny>,
+        qd: &Bound<'_, PyAny>,
+        tau: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let (q, qd, tau) = (
-            vec6(py, &q, "q")?,
-            vec6(py, &qd, "qd")?,
-            vec6(py, &tau, "tau")?,
+            vecn::<6>(q, "q")?,
+            vecn::<6>(qd, "qd")?,
+            vecn::<6>(tau, "tau")?,
         );
         let a = self
             .model
@@ -337,7 +385,7 @@ impl Robot {
         &self,
         py: Python<'py>,
         pose: PyReadonlyArray2<'_, f64>,
-        q_near: PyReadonlyArray1<'_, f64>,
+        q_near: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let p = pose.as_array();
         if p.shape() != [4, 4] {
@@ -348,7 +396,7 @@ impl Robot {
             ));
         }
         let t = Matrix4::from_fn(|r, c| p[[r, c]]);
-        let qn = vec6(py, &q_near, "q_near")?;
+        let qn = vecn::<6>(q_near, "q_near")?;
         let q = inverse_kinematics_nearest(&UR5_DH, &t, &qn).map_err(|e| core_err(py, e))?;
         Ok(vec_out(py, &q))
     }
@@ -356,15 +404,87 @@ impl Robot {
     fn singularity<'py>(
         &self,
         py: Python<'py>,
-        q: PyReadonlyArray1<'_, f64>,
+        q: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let q = vec6(py, &q, "q")?;
+        let q = vecn::<6>(q, "q")?;
         let s = Ur5Singularity::at(&UR5_DH, &q);
         let d = PyDict::new(py);
         d.set_item("shoulder_m", s.shoulder_m)?;
         d.set_item("elbow", s.elbow)?;
         d.set_item("wrist", s.wrist)?;
         Ok(d)
+    }
+    /// Tip poses of a batch: q (K, 6) → (K, 4, 4), without the GIL.
+    fn forward_kinematics_batch<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, numpy::PyArray3<f64>>> {
+        controllers::fk_batch(py, &self.model, q)
+    }
+    /// Geometric Jacobians of a batch: q (K, 6) → (K, 6, 6).
+    fn jacobian_batch<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        controllers::batch::<6, 6>(py, &self.model, &[(q, "q")], |m, d, a| {
+            Ok(*m.jacobian(d, &a[0]))
+        })
+    }
+    /// Inverse dynamics of a batch: (K, 6) each → τ (K, 6).
+    fn rnea_batch<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'_, PyAny>,
+        qd: &Bound<'_, PyAny>,
+        qdd: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        controllers::batch::<6, 1>(
+            py,
+            &self.model,
+            &[(q, "q"), (qd, "qd"), (qdd, "qdd")],
+            |m, d, a| Ok(m.rnea(d, &a[0], &a[1], &a[2])),
+        )
+    }
+    /// Mass matrices of a batch: q (K, 6) → (K, 6, 6).
+    fn mass_matrix_batch<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        controllers::batch::<6, 6>(
+            py,
+            &self.model,
+            &[(q, "q")],
+            |m, d, a| Ok(*m.crba(d, &a[0])),
+        )
+    }
+    /// Coriolis matrices of a batch: q, q̇ (K, 6) → (K, 6, 6).
+    fn coriolis_batch<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'_, PyAny>,
+        qd: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        controllers::batch::<6, 6>(py, &self.model, &[(q, "q"), (qd, "qd")], |m, d, a| {
+            Ok(*m.coriolis(d, &a[0], &a[1]))
+        })
+    }
+    /// Forward dynamics of a batch: q, q̇, τ (K, 6) → q̈ (K, 6).
+    fn forward_dynamics_batch<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'_, PyAny>,
+        qd: &Bound<'_, PyAny>,
+        tau: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        controllers::batch::<6, 1>(
+            py,
+            &self.model,
+            &[(q, "q"), (qd, "qd"), (tau, "tau")],
+            |m, d, a| m.forward_dynamics(d, &a[0], &a[1], &a[2]),
+        )
     }
     /// Gravity torques for a batch of configurations (K, 6) → (K, 6), without the GIL.
     fn gravity_batch<'py>(
@@ -401,15 +521,16 @@ impl Robot {
     }
 }
 
-/// Run a session from TOML text: returns (summary JSON text, log path).
+/// Run a session from TOML text with `--set`-style overrides; writes MCAP to `out` when given.
+/// Returns the summary as JSON text.
 #[pyfunction]
-#[pyo3(signature = (toml_text, name, overrides, out))]
+#[pyo3(signature = (toml_text, name, overrides, out=None))]
 fn run_session(
     py: Python<'_>,
     toml_text: String,
     name: String,
     overrides: Vec<String>,
-    out: String,
+    out: Option<String>,
 ) -> PyResult<String> {
     use rehab_sim::scenario::Scenario;
     let text = Scenario::apply_overrides(&toml_text, &overrides, &name)
@@ -419,7 +540,7 @@ fn run_session(
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let summary = py
         .detach(move || {
-            rehab_sim::session::run(&sc, Some(out.into()), &stop, &mut |_| {})
+            rehab_sim::session::run(&sc, out.map(Into::into), &stop, &mut |_| {})
                 .map_err(|e| e.to_string())
         })
         .map_err(|e| err(py, "SimulationError", e))?;
@@ -802,24 +923,16 @@ impl Moughamir {
     fn step<'py>(
         &mut self,
         py: Python<'py>,
-        x: PyReadonlyArray1<'_, f64>,
-        xd: PyReadonlyArray1<'_, f64>,
-        f: PyReadonlyArray1<'_, f64>,
+        x: &Bound<'_, PyAny>,
+        xd: &Bound<'_, PyAny>,
+        f: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let v3 = |a: &PyReadonlyArray1<'_, f64>, n: &str| -> PyResult<nalgebra::Vector3<f64>> {
-            let s = a.as_array();
-            if s.len() != 3 {
-                return Err(err(
-                    py,
-                    "InvalidInputError",
-                    format!("`{n}` must have shape (3,)"),
-                ));
-            }
-            Ok(nalgebra::Vector3::new(s[0], s[1], s[2]))
-        };
-        let o = self
-            .inner
-            .step(&self.traj, &v3(&x, "x")?, &v3(&xd, "xd")?, &v3(&f, "f")?);
+        let o = self.inner.step(
+            &self.traj,
+            &vecn::<3>(x, "x")?,
+            &vecn::<3>(xd, "xd")?,
+            &vecn::<3>(f, "f")?,
+        );
         let d = PyDict::new(py);
         d.set_item(
             "accel",
@@ -834,6 +947,7 @@ impl Moughamir {
 
 #[pymodule]
 fn _rehab(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    controllers::register(m)?;
     m.add_class::<Moughamir>()?;
     m.add_function(wrap_pyfunction!(sampled_loop, m)?)?;
     m.add_function(wrap_pyfunction!(certify, m)?)?;

@@ -498,7 +498,9 @@ fn writer_thread(
 pub type ChannelArrays = (Vec<u64>, Vec<Vec<f64>>);
 
 /// Read a log back into arrays per channel (the Rust reader used by tests): for every
-/// topic, the log times [ns] and, for JointState and WrenchStamped, the numeric payload.
+/// topic, the log times [ns] and, for JointState, WrenchStamped and ControllerState, the
+/// numeric payload. `/controller/state` rows are: mode code ([`MODE_CODES`]), safety-state
+/// code ([`SAFETY_CODES`]), triggered (0/1), then its ten float64 fields in message order.
 ///
 /// # Errors
 /// When the file cannot be read or is not MCAP.
@@ -541,6 +543,36 @@ fn rd_string(d: &[u8], off: &mut usize) {
     *off += n;
 }
 
+/// A CDR string's text (without its terminating NUL).
+fn rd_str<'a>(d: &'a [u8], off: &mut usize) -> &'a str {
+    let n = rd_u32(d, off) as usize;
+    let s = d
+        .get(*off..*off + n.saturating_sub(1))
+        .and_then(|b| std::str::from_utf8(b).ok())
+        .unwrap_or("");
+    *off += n;
+    s
+}
+
+/// Codes of the mode and safety-state names in `/controller/state` (−1: unknown).
+pub const MODE_CODES: [&str; 5] = [
+    "passive",
+    "active-assisted",
+    "resistive",
+    "error-amplification",
+    "counterbalance",
+];
+/// Codes of the safety states in `/controller/state`.
+pub const SAFETY_CODES: [&str; 5] = ["normal", "protective-stop", "braked", "hold", "passive"];
+
+#[allow(clippy::cast_precision_loss)]
+fn code(names: &[&str], s: &str) -> f64 {
+    names
+        .iter()
+        .position(|n| *n == s)
+        .map_or(-1.0, |i| i as f64)
+}
+
 fn decode_numbers(topic: &str, d: &[u8]) -> Vec<f64> {
     let mut off = 4;
     let mut out = Vec::new();
@@ -565,6 +597,18 @@ fn decode_numbers(topic: &str, d: &[u8]) -> Vec<f64> {
             rd_u32(d, &mut off);
             rd_string(d, &mut off);
             for _ in 0..6 {
+                out.push(rd_f64(d, &mut off));
+            }
+        }
+        "/controller/state" => {
+            rd_u32(d, &mut off);
+            rd_u32(d, &mut off);
+            rd_string(d, &mut off);
+            out.push(code(&MODE_CODES, rd_str(d, &mut off)));
+            out.push(code(&SAFETY_CODES, rd_str(d, &mut off)));
+            out.push(f64::from(d.get(off).copied().unwrap_or(0)));
+            off += 1;
+            for _ in 0..10 {
                 out.push(rd_f64(d, &mut off));
             }
         }

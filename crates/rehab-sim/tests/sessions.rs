@@ -88,6 +88,15 @@ fn a_logged_session_reads_back() {
     assert_eq!(back["/ft_sensor/wrench"].0.len(), 500);
     assert_eq!(back["/joint_states"].1[0].len(), 18);
     assert!(back["/joint_states"].0.windows(2).all(|w| w[0] < w[1]));
+    // /controller/state decodes to mode code, safety code, triggered, then the ten floats
+    let st = &back["/controller/state"].1;
+    assert_eq!(st.len(), 500);
+    let last = st.last().unwrap();
+    assert_eq!(last.len(), 13);
+    assert_eq!(last[0], 1.0, "mode: active-assisted");
+    assert_eq!(last[1], 0.0, "safety state: normal");
+    assert!(last[2] == 0.0 || last[2] == 1.0);
+    assert!((last[3] - 5.0).abs() < 1.0, "force reference {}", last[3]);
     std::fs::remove_file(out).ok();
 }
 

@@ -1,20 +1,57 @@
 """Session logs."""
 from ._rehab import read_mcap as _read_mcap
 
+#: Columns of ``/controller/state`` rows (units: N for forces, m for errors, rad, m/s, 1).
+CONTROLLER_STATE_COLUMNS = (
+    "mode",
+    "safety_state",
+    "triggered",
+    "force_reference",
+    "patient_force",
+    "control_force",
+    "total_force",
+    "radial_error",
+    "plane_error",
+    "phase",
+    "tangential_speed",
+    "alpha",
+    "stability_margin",
+)
+#: Mode codes of the ``mode`` column (−1: unknown).
+MODE_NAMES = ("passive", "active-assisted", "resistive", "error-amplification", "counterbalance")
+#: Safety-state codes of the ``safety_state`` column (−1: unknown).
+SAFETY_NAMES = ("normal", "protective-stop", "braked", "hold", "passive")
 
-def read_mcap(path):
+
+def read_mcap(path, *, frames=None):
     """Read an MCAP session log into {topic: arrays}.
 
     Each value is a dict with ``t_ns`` (simulated time [ns]) and ``data`` (one row per
     message: joint states give 18 columns — q [rad], q̇ [rad/s], τ [N·m]; wrenches give 6 —
-    force [N], torque [N·m]). With pandas installed, use ``to_frames``.
+    force [N], torque [N·m]; ``/controller/state`` gives :data:`CONTROLLER_STATE_COLUMNS`).
+    Other topics (tf, path, events) have times only.
+
+    ``frames``: None (default) gives pandas DataFrames (indexed by time [s]) when pandas is
+    installed and the dicts otherwise; True or False forces one or the other.
     """
     raw = _read_mcap(str(path))
-    return {topic: {"t_ns": t, "data": d} for topic, (t, d) in raw.items()}
+    logs = {topic: {"t_ns": t, "data": d} for topic, (t, d) in raw.items()}
+    if frames is None:
+        try:
+            import pandas  # noqa: F401
+        except ImportError:
+            frames = False
+        else:
+            frames = True
+    return to_frames(logs) if frames else logs
 
 
 def to_frames(logs):
     """The same as pandas DataFrames indexed by time [s] (needs pandas)."""
     import pandas as pd
 
-    return {topic: pd.DataFrame(v["data"], index=v["t_ns"] * 1e-9) for topic, v in logs.items()}
+    out = {}
+    for topic, v in logs.items():
+        cols = list(CONTROLLER_STATE_COLUMNS) if topic == "/controller/state" else None
+        out[topic] = pd.DataFrame(v["data"], index=v["t_ns"] * 1e-9, columns=cols if v["data"].shape[1] else None)
+    return out

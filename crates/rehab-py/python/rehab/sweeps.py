@@ -1,0 +1,93 @@
+"""Parameter sweeps that scale out over any ``concurrent.futures.Executor``.
+
+``sweep(fn_or_scenario, params, executor=None)`` evaluates one job per parameter set:
+
+- ``fn_or_scenario`` is a picklable callable ``fn(**p) -> result``, or a scenario (a path,
+  TOML text or a dict, as for :func:`rehab.sim.run`), in which case each parameter set is a
+  dict of dotted overrides (``{"controller.kp": 0.01}``) and the result is the session's
+  summary dict;
+- ``params`` is an iterable of dicts, or a dict of lists expanded as a grid (cartesian
+  product, in key order);
+- ``executor``: None runs on local processes (``ProcessPoolExecutor``, one per core);
+  anything with ``submit`` works: ``dask.distributed.Client(...).get_executor()``, a
+  ``ThreadPoolExecutor``, or Ray through :class:`RayExecutor`.
+
+The result is a list of ``(params, result)`` in the order of ``params``, whatever order the
+jobs finish in. Sessions are deterministic for a given seed, so a sweep gives the same
+numbers on one core, many processes or a cluster.
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import itertools
+import os
+from typing import Any, Callable, Iterable, Mapping
+
+
+def grid(**axes: Iterable[Any]) -> list[dict[str, Any]]:
+    """The cartesian product of named axes: ``grid(a=[1, 2], b=[3])`` → ``[{a:1,b:3}, {a:2,b:3}]``."""
+    keys = list(axes)
+    return [dict(zip(keys, vals)) for vals in itertools.product(*(list(axes[k]) for k in keys))]
+
+
+def _expand(params) -> list[dict[str, Any]]:
+    if isinstance(params, Mapping):
+        return grid(**params)
+    out = [dict(p) for p in params]
+    return out
+
+
+class _Session:
+    """A picklable job: one session of a scenario with overrides → its summary."""
+
+    def __init__(self, scenario):
+        from .sim import _scenario_text
+
+        self.text, self.name = _scenario_text(scenario)
+
+    def __call__(self, **overrides):
+        from .sim import summary
+
+        return summary(self.text, overrides=overrides)
+
+
+def _call(fn: Callable[..., Any], p: dict[str, Any]) -> Any:
+    return fn(**p)
+
+
+def sweep(fn_or_scenario, params, *, executor: cf.Executor | None = None) -> list[tuple[dict[str, Any], Any]]:
+    """Run one job per parameter set and return ``[(params, result), ...]`` in input order."""
+    jobs = _expand(params)
+    fn = fn_or_scenario if callable(fn_or_scenario) else _Session(fn_or_scenario)
+    own = executor is None
+    ex = cf.ProcessPoolExecutor(max_workers=os.cpu_count() or 1) if own else executor
+    try:
+        futures = [ex.submit(_call, fn, p) for p in jobs]
+        results = [f.result() for f in futures]
+    finally:
+        if own:
+            ex.shutdown()
+    return list(zip(jobs, results))
+
+
+class RayExecutor(cf.Executor):
+    """An ``Executor`` over Ray tasks, so :func:`sweep` runs on a Ray cluster::
+
+        import ray
+        ray.init()
+        results = rehab.sweep(fn, params, executor=RayExecutor())
+
+    Each ``submit`` becomes a ``ray.remote`` task; the returned future is Ray's own
+    ``ObjectRef.future()``. Ray is not a dependency of rehab: import it yourself.
+    """
+
+    def __init__(self, **remote_options: Any) -> None:
+        import ray  # noqa: F401  (fails early with a clear ImportError)
+
+        self._opts = remote_options
+
+    def submit(self, fn, /, *args, **kwargs):  # type: ignore[override]
+        import ray
+
+        task = ray.remote(**self._opts)(fn) if self._opts else ray.remote(fn)
+        return task.remote(*args, **kwargs).future()

@@ -1,0 +1,50 @@
+"""The thesis's four patients on the UR5 (Blokkum §6.1), as measured numbers and plots.
+
+Runs each patient (1 weak, 2 strong, 3 spastic, 4 too weak) on the circle with the hybrid
+controller and both force laws (PID, low-pass), prints the summaries and draws forces along
+the path and the trigger for each.
+
+    python examples/four_patients.py [OUT_DIR]
+
+``REHAB_QUICK=1`` shortens each session to 2 s (the smoke test uses it).
+"""
+import os
+import pathlib
+import sys
+
+import matplotlib
+
+matplotlib.use(os.environ.get("MPLBACKEND", "Agg"))
+import matplotlib.pyplot as plt  # noqa: E402
+
+import rehab  # noqa: E402
+from rehab.io import CONTROLLER_STATE_COLUMNS as COLS  # noqa: E402
+
+out_dir = sys.argv[1] if len(sys.argv) > 1 else "."
+scenarios = pathlib.Path(__file__).resolve().parent.parent / "scenarios"
+overrides = {"session.duration_s": 2.0} if os.environ.get("REHAB_QUICK") else {}
+patients = ["weak", "strong", "spastic", "too_weak"]
+
+fig, axes = plt.subplots(4, 2, figsize=(11, 10), sharex=True)
+print(f"{'patient':10} {'law':8} {'score':>6} {'F_err rms':>9} {'assist':>7} {'trig':>5} {'r_err rms':>9}")
+for i, patient in enumerate(patients):
+    for j, law in enumerate(["pid", "lowpass"]):
+        res = rehab.sim.run(scenarios / f"{patient}_circle_{law}.toml", overrides=overrides)
+        s = res["summary"]
+        print(f"{patient:10} {law:8} {s['score']:6.1f} {s['force_error_rms_n']:9.3f} "
+              f"{s['assistance_ratio']:7.3f} {s['triggered_fraction']:5.2f} {s['radial_error_rms_m'] * 1e3:7.2f}mm")
+        st = res["channels"]["/controller/state"]
+        t, d = st["t_ns"] * 1e-9, st["data"]
+        ax = axes[i, j]
+        for name in ("force_reference", "patient_force", "control_force", "total_force"):
+            ax.plot(t, d[:, COLS.index(name)], lw=0.7, label=name)
+        ax.fill_between(t, 0, d[:, COLS.index("triggered")] * 6, color="0.85", step="post", label="triggered")
+        ax.set_title(f"patient {i + 1} ({patient}), {law}", fontsize=9)
+        ax.set_ylabel("N along path")
+axes[0, 0].legend(fontsize=6)
+axes[-1, 0].set_xlabel("t [s]")
+axes[-1, 1].set_xlabel("t [s]")
+fig.tight_layout()
+path = os.path.join(out_dir, "four_patients.png")
+fig.savefig(path, dpi=110)
+print(f"wrote {path}")

@@ -1,0 +1,203 @@
+"""Every controller of rehab-core from Python: configured from kwargs or a dict, stepped and
+run in batch, checked against the robot model (its Rust twin) and closed forms, and every
+error path typed."""
+import numpy as np
+import pytest
+
+import rehab
+from rehab import InvalidInputError
+from rehab.control import from_dict
+
+UR5 = rehab.Robot.ur5()
+Q = np.array([0.3, -1.2, 1.4, -0.6, 1.2, 0.2])
+RNG = np.random.default_rng(7)
+
+
+def test_robot_batch_forms_equal_single_calls():
+    q = RNG.uniform(-3, 3, (50, 6))
+    qd = RNG.uniform(-1, 1, (50, 6))
+    qdd = RNG.uniform(-2, 2, (50, 6))
+    fk, jac = UR5.forward_kinematics_batch(q), UR5.jacobian_batch(q)
+    tau, m = UR5.rnea_batch(q, qd, qdd), UR5.mass_matrix_batch(q)
+    c, a = UR5.coriolis_batch(q, qd), UR5.forward_dynamics_batch(q, qd, tau)
+    for k in (0, 17, 49):
+        np.testing.assert_array_equal(fk[k], UR5.forward_kinematics(q[k]))
+        np.testing.assert_array_equal(jac[k], UR5.jacobian(q[k]))
+        np.testing.assert_array_equal(tau[k], UR5.rnea(q[k], qd[k], qdd[k]))
+        np.testing.assert_array_equal(m[k], UR5.mass_matrix(q[k]))
+        np.testing.assert_array_equal(c[k], UR5.coriolis(q[k], qd[k]))
+    np.testing.assert_allclose(a, qdd, atol=1e-8)  # FD(RNEA(qdd)) = qdd over the batch
+    with pytest.raises(InvalidInputError, match="`qd` has 3 rows"):
+        UR5.rnea_batch(q, qd[:3], qdd)
+    bad = q.copy()
+    bad[4, 2] = np.nan
+    with pytest.raises(InvalidInputError, match="row 4"):
+        UR5.mass_matrix_batch(bad)
+
+
+def test_joint_inverse_dynamics_at_rest_is_gravity():
+    c = rehab.control.JointId(omega_rad_per_s=[20.0] * 6, robot=UR5)
+    z = np.zeros(6)
+    np.testing.assert_allclose(c.step(Q, z, Q, z, z), UR5.gravity(Q), atol=1e-9)
+    # a position error e gives M(q)·ω²e + g(q) (Blokkum eq. 4.35 with κ0 = ω²)
+    e = np.array([0.01, -0.02, 0.0, 0.01, 0.0, 0.0])
+    np.testing.assert_allclose(c.step(Q, z, Q + e, z, z), UR5.mass_matrix(Q) @ (400.0 * e) + UR5.gravity(Q), atol=1e-9)
+    k = 200
+    qs = np.tile(Q, (k, 1)) + RNG.normal(0, 0.01, (k, 6))
+    zs = np.zeros((k, 6))
+    batch = rehab.control.JointId(omega_rad_per_s=[20.0] * 6).run(qs, zs, np.tile(Q, (k, 1)), zs, zs)
+    single = rehab.control.JointId(omega_rad_per_s=[20.0] * 6)
+    np.testing.assert_array_equal(batch, np.array([single.step(qs[i], z, Q, z, z) for i in range(k)]))
+
+
+def test_task_inverse_dynamics_holding_its_pose_is_gravity():
+    pose = UR5.forward_kinematics(Q)
+    c = rehab.control.TaskId(omega_rad_per_s=[15.0] * 6)
+    z6 = np.zeros(6)
+    np.testing.assert_allclose(c.step(Q, z6, pose[:3, 3], pose[:3, :3], z6, z6), UR5.gravity(Q), atol=1e-8)
+    k = 5
+    out = rehab.control.TaskId(omega_rad_per_s=[15.0] * 6).run(
+        np.tile(Q, (k, 1)), np.zeros((k, 6)), np.tile(pose[:3, 3], (k, 1)), np.tile(pose[:3, :3], (k, 1, 1)), np.zeros((k, 6)), np.zeros((k, 6))
+    )
+    np.testing.assert_allclose(out, np.tile(UR5.gravity(Q), (k, 1)), atol=1e-8)
+
+
+def test_hybrid_controllers_map_the_force_error_through_the_jacobian():
+    pose = UR5.forward_kinematics(Q)
+    z6 = np.zeros(6)
+    wd = np.array([0.0, 0.0, 10.0, 0.0, 0.0, 0.0])
+    # Raibert–Craig with z force-controlled, kf = 0: τ = g + Jᵀ(S̄ F_d) at rest on its pose
+    rc = rehab.control.RaibertCraig(omega_rad_per_s=[10.0] * 6, kf=0.0, select=[1, 1, 0, 1, 1, 1])
+    tau = rc.step(Q, z6, pose[:3, 3], pose[:3, :3], z6, z6, wd, z6)
+    np.testing.assert_allclose(tau, UR5.gravity(Q) + UR5.jacobian(Q).T @ wd, atol=1e-8)
+    ws = rehab.control.WedelSaridis(omega_rad_per_s=[10.0] * 6, kf=0.0)
+    assert np.all(np.isfinite(ws.step(Q, z6, Q, z6, z6, wd, z6)))
+
+
+def test_thesis_hybrid_from_kwargs_dict_and_batch():
+    cfg = rehab.control.ThesisHybrid.default_config(0.002)
+    assert cfg["trigger"]["threshold_n"] == 0.5 and cfg["force_law"]["kind"] == "pid"
+    a = rehab.control.ThesisHybrid(dt_s=0.002, trigger={"threshold_n": 1.0}, mode="resistive")
+    assert a.config["trigger"]["threshold_n"] == 1.0 and a.config["mode"] == "resistive"
+    b = from_dict(rehab.control.ThesisHybrid, {"dt_s": 0.002, "trigger": {"threshold_n": 1.0}, "mode": "resistive"})
+    k = 300
+    q = np.tile(Q, (k, 1))
+    f = np.tile([0.0, 0.0, 3.0], (k, 1))
+    batch = a.run(q, np.zeros((k, 6)), f)
+    single = [b.step(Q, np.zeros(6), [0.0, 0.0, 3.0]) for _ in range(k)]
+    np.testing.assert_array_equal(batch["tau_nm"], np.array([s["tau_nm"] for s in single]))
+    np.testing.assert_array_equal(batch["triggered"], [s["triggered"] for s in single])
+    # the whole config round-trips through its dict
+    c = rehab.control.ThesisHybrid(**{**a.config, "robot": UR5})
+    assert c.config["mode"] == "resistive"
+    lp = rehab.control.ThesisHybrid(dt_s=0.002, force_law={"kind": "lowpass", "gain": 2.0, "tau_s": 0.5})
+    assert lp.config["force_law"] == {"kind": "lowpass", "gain": 2.0, "tau_s": 0.5}
+
+
+def test_impedance_and_admittance_closed_forms():
+    m, d, k = np.array([2.0] * 3), np.array([30.0] * 3), np.array([400.0] * 3)
+    imp = rehab.control.Impedance(mass_kg=m, damping_n_s_per_m=d, stiffness_n_per_m=k)
+    z = np.zeros(3)
+    f = imp.step([0.01, 0, 0], z, z, z, z, z)
+    assert np.all(np.isfinite(f)) and f[0] != 0.0
+    # admittance: a constant force settles the reference at x0 + F/K
+    adm = rehab.control.Admittance(mass_kg=m, damping_n_s_per_m=d, stiffness_n_per_m=k, dt_s=0.001, x0_m=[0.1, 0.2, 0.3])
+    x, v = adm.run(np.tile([4.0, -8.0, 0.0], (5000, 1)))
+    np.testing.assert_allclose(x[-1], [0.1 + 0.01, 0.2 - 0.02, 0.3], atol=1e-6)
+    assert abs(v[-1]).max() < 1e-5
+
+
+def test_stability_guard_estimates_the_stiffness_and_schedules_under_kp_crit():
+    g = rehab.control.StabilityGuard(m2_kg=3.0, tau_s=0.03, kp_nominal_s_per_kg=0.02, margin=0.7, s_initial_n_per_m=500.0)
+    x = 0.002 * np.sin(np.linspace(0, 40, 3000))
+    out = g.run(list(4000.0 * x + 1.0), list(x))
+    s_hat = out["stiffness_n_per_m"][-1]
+    assert s_hat == pytest.approx(4000.0, rel=1e-3)
+    crit = rehab.analysis.TeachingIn(m2=3.0, s2=4000.0, tau=0.03).critical_gain
+    assert out["kp_crit_s_per_kg"][-1] == pytest.approx(crit, rel=1e-3)
+    assert out["kp_s_per_kg"][-1] == pytest.approx(min(0.02, 0.7 * crit), rel=1e-3)
+    with pytest.raises(InvalidInputError, match="margin"):
+        rehab.control.StabilityGuard(m2_kg=3.0, tau_s=0.03, kp_nominal_s_per_kg=0.02, margin=1.5)
+
+
+def test_trigger_and_supervisor():
+    t = rehab.control.Trigger(dt_s=0.002, mean_window=25)
+    active, ref, thr = t.run([0.2] * 100 + [3.0] * 100)
+    # below the 0.5 N trigger nothing happens (patient 4); above it (after the 25-sample
+    # moving mean has filled) the robot engages
+    assert not active[:100].any() and active[-1] and ref[-1] == 5.0 and thr[-1] == 0.5
+    s = rehab.control.Supervisor(dt_s=0.002, torque_limit_nm=[10.0] * 6, torque_action="clip", sensor_range_n=1000.0)
+    z = np.zeros(6)
+    o = s.step(0.0, Q, z, np.full(6, 50.0), z, 1)
+    assert o["clipped"] and np.all(np.abs(o["tau_nm"]) <= 10.0 + 1e-12) and o["state"] == "normal"
+    o = s.step(0.002, Q, z, z, np.array([400.0, 0, 0, 0, 0, 0]), 2)
+    assert o["state"] == "protective-stop"
+    assert any(e["kind"] == "contact-force" for e in s.events)
+    with pytest.raises(InvalidInputError, match="torque_action"):
+        rehab.control.Supervisor(dt_s=0.002, torque_action="ignore")
+
+
+def test_singularity_robust_switches_regions_near_the_elbow_singularity():
+    sr = rehab.control.SingularityRobust(dt_s=0.002, omega_task=[10.0] * 6, omega_joint=[10.0] * 6)
+    z6 = np.zeros(6)
+    pose = UR5.forward_kinematics(Q)
+    o = sr.step(Q, z6, pose[:3, 3], pose[:3, :3], z6, z6)
+    assert o["region"] == 0 and np.all(np.isfinite(o["command"]))
+    stretched = np.array([0.3, -1.2, 0.0, -0.6, 1.2, 0.2])  # s3 = 0: elbow singular
+    o = sr.step(stretched, z6, pose[:3, 3], pose[:3, :3], z6, z6)
+    assert o["region"] == 2 and np.all(np.isfinite(o["command"]))
+    rate = rehab.control.SingularityRobustRate(dt_s=0.002, k_task=5.0, k_joint=5.0, alpha=0.1)
+    assert rate.step(Q, pose[:3, 3], pose[:3, :3], z6)["region"] == 0
+    assert rehab.control.SingularityRobust.default_regions()["alpha"] > 0
+
+
+def test_sliding_impedance_and_6d_kovacs_stepan():
+    sl = rehab.control.SlidingImpedance(dt_s=0.002, k=[20.0] * 6)
+    tau = sl.step(Q, np.zeros(6), Q, np.zeros(6), np.zeros(6))
+    assert np.all(np.isfinite(tau))
+    with pytest.raises(InvalidInputError, match="kd"):
+        rehab.control.SlidingImpedance(dt_s=0.002, kd=[1.0] * 6, kp=[100.0] * 6)
+    # the 6-D law on a rotated sensor equals the 1-D law on each base axis
+    rz = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    k6 = rehab.control.KovacsStepan6(gains=[0.01] * 6, delay_samples=1)
+    k6.step([5.0, 0, 0, 0, 0, 0], rz, np.zeros(6))
+    v = k6.step(np.zeros(6), rz, np.zeros(6))
+    one = rehab.control.KovacsStepan(kp_s_per_kg=0.01)
+    one.step(5.0, 0.0)
+    np.testing.assert_allclose(v[:3], rz @ [one.step(0.0, 0.0), 0, 0], atol=1e-15)
+
+
+def test_lowpass_is_blokkum_eq_5_8():
+    lp = rehab.control.LowPass(gain=2.0, tau_s=1.0, dt_s=0.01)
+    y = lp.run([1.0] * 2000)
+    a = 0.01 / 1.01
+    assert y[0] == pytest.approx(2.0 * a, abs=1e-15)
+    assert y[-1] == pytest.approx(2.0, abs=1e-6)
+
+
+@pytest.mark.parametrize(
+    "call, field",
+    [
+        (lambda: rehab.control.ThesisHybrid(dt_s=0.002, trigger={"thresh": 1.0}), "trigger.thresh"),
+        (lambda: rehab.control.ThesisHybrid(dt_s=0.002, nope=1), "nope"),
+        (lambda: rehab.control.ThesisHybrid(dt_s=0.002, mode="lazy"), "mode"),
+        (lambda: rehab.control.ThesisHybrid(dt_s=0.002, deadband_m="x"), "deadband_m"),
+        (lambda: rehab.control.ThesisHybrid(dt_s=0.002, deadband_m=float("nan")), "deadband_m"),
+        (lambda: rehab.control.ThesisHybrid(dt_s=0.002, path={"radius_m": -1.0}), "radius_m"),
+        (lambda: rehab.control.ThesisHybrid(dt_s=0.002, force_law={"kind": "bang"}), "force_law.kind"),
+        (lambda: rehab.control.Supervisor(dt_s=0.002, torque_limit_nm=[1, 2, 3]), "torque_limit_nm"),
+        (lambda: rehab.control.Supervisor(dt_s=0.002, workspace={"kind": "box", "min_m": [0, 0]}), "workspace.min_m"),
+        (lambda: rehab.control.Trigger(dt_s=0.002, mean_window=1000), "mean_window"),
+        (lambda: rehab.control.Trigger(dt_s=0.002, enabled=1), "enabled"),
+        (lambda: rehab.control.JointId(omega_rad_per_s=[1.0] * 5), "omega_rad_per_s"),
+        (lambda: rehab.control.JointId(omega_rad_per_s=[1.0] * 6).step(Q, Q, Q, Q, [np.nan] * 6), "qdd_ref"),
+        (lambda: rehab.control.JointId(omega_rad_per_s=[1.0] * 6).run(np.zeros((3, 6)), np.zeros((3, 5)), np.zeros((3, 6)), np.zeros((3, 6)), np.zeros((3, 6))), "qd"),
+        (lambda: rehab.control.TaskId(omega_rad_per_s=[1.0] * 6).step(Q, Q, [0, 0, 0], np.eye(2), np.zeros(6), np.zeros(6)), "rotation"),
+        (lambda: rehab.control.Admittance(mass_kg=[0.0] * 3, damping_n_s_per_m=[1.0] * 3, stiffness_n_per_m=[1.0] * 3, dt_s=0.001, x0_m=[0, 0, 0]), "mass_kg"),
+    ],
+)
+def test_configuration_errors_name_the_field(call, field):
+    with pytest.raises(InvalidInputError) as e:
+        call()
+    assert field in str(e.value), str(e.value)
+    assert isinstance(e.value, ValueError)
