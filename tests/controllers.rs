@@ -582,3 +582,36 @@ fn mode_switch_is_bumpless_on_the_robot() {
         next.control_force_n
     );
 }
+
+/// The task-space rotation error stays finite for rotations a few ulps from the identity,
+/// where acos((tr R − 1)/2) of nalgebra's `scaled_axis` gives NaN (found by the elbow
+/// singularity pass once the UR5 placements were exact permutations), and is right at π.
+#[test]
+fn rotation_error_is_finite_at_rounding_noise_and_exact_at_pi() {
+    use rehab::core::control::inverse_dynamics::rotation_vector;
+    let mut r = nalgebra::Matrix3::<f64>::identity();
+    r[(0, 0)] = 1.0 + 4.0 * f64::EPSILON;
+    r[(1, 1)] = 1.0 + 4.0 * f64::EPSILON;
+    r[(0, 1)] = -1e-12;
+    r[(1, 0)] = 1e-12;
+    let naive = nalgebra::Rotation3::from_matrix_unchecked(r).scaled_axis();
+    let ours = rotation_vector(&r);
+    assert!(ours.iter().all(|x| x.is_finite()), "{ours}");
+    assert!(
+        (ours - nalgebra::Vector3::new(0.0, 0.0, 1e-12)).norm() < 1e-15,
+        "{ours}"
+    );
+    println!("near identity: nalgebra scaled_axis {naive:?}, ours {ours:?}");
+    for axis in [
+        nalgebra::Vector3::new(1.0, 2.0, -0.5).normalize(),
+        nalgebra::Vector3::x(),
+    ] {
+        for angle in [0.3, 2.0, std::f64::consts::PI - 1e-9, std::f64::consts::PI] {
+            let rot =
+                nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), angle);
+            let v = rotation_vector(rot.matrix());
+            assert!((v.norm() - angle).abs() < 1e-9, "{angle}: {v}");
+            assert!(v.normalize().cross(&axis).norm() < 1e-6, "{angle}: {v}");
+        }
+    }
+}

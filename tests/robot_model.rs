@@ -593,3 +593,54 @@ fn every_bad_urdf_gets_its_error() {
         UrdfError::Io { .. }
     ));
 }
+
+/// The body-frame fast paths the UR5 takes (CRBA, gravity, RNEA, forward dynamics for z
+/// joints behind signed-permutation placements) equal the base-frame forms: the mass matrix
+/// of the closed-form ∂M/∂q pass, the bias C q̇ + g from the Christoffel C and ∇P.
+#[test]
+fn structured_fast_paths_equal_the_base_frame_forms() {
+    let m = ur5();
+    let mut d = Data::new(&m);
+    let mut rng = Rng(31);
+    for _ in 0..200 {
+        let q = rng.q::<6>(3.0);
+        let qd = rng.q::<6>(2.0);
+        let tau = rng.q::<6>(20.0);
+        let fast_m = *m.crba(&mut d, &q);
+        m.mass_matrix_derivatives(&mut d, &q); // FK + base-frame inertias + base-frame CRBA
+        let base_m = d.mass_matrix;
+        assert!(
+            (fast_m - base_m).abs().max() < 1e-12,
+            "{}",
+            (fast_m - base_m).abs().max()
+        );
+        let c = *m.coriolis(&mut d, &q, &qd);
+        let g = m.gravity(&mut d, &q);
+        let bias = c * qd + g;
+        let rnea_bias = m.rnea(&mut d, &q, &qd, &SVector::zeros());
+        assert!(
+            (rnea_bias - bias).abs().max() < 1e-9,
+            "{}",
+            (rnea_bias - bias).abs().max()
+        );
+        let qdd = m.forward_dynamics(&mut d, &q, &qd, &tau).unwrap();
+        let base_qdd = base_m.cholesky().unwrap().solve(&(tau - bias));
+        // relative: the wrist's small inertias make q̈ reach 10³ rad/s² for random τ
+        let scale = base_qdd.abs().max().max(1.0);
+        assert!(
+            (qdd - base_qdd).abs().max() < 1e-8 * scale,
+            "{} of {scale}",
+            (qdd - base_qdd).abs().max()
+        );
+        // gravity = the generic Newton–Euler force balance of the potential
+        let h = 1e-6;
+        for i in 0..6 {
+            let mut dq = SVector::<f64, 6>::zeros();
+            dq[i] = h;
+            let grad = (m.potential_energy(&mut d, &(q + dq))
+                - m.potential_energy(&mut d, &(q - dq)))
+                / (2.0 * h);
+            assert!((g[i] - grad).abs() < 1e-6, "g[{i}] {} vs ∇P {grad}", g[i]);
+        }
+    }
+}

@@ -5,6 +5,7 @@
 use nalgebra::{Matrix3, SVector, UnitQuaternion, Vector3};
 use proptest::prelude::*;
 use rehab::core::control::inverse_dynamics::TaskReference;
+use rehab::core::control::Status;
 use rehab::core::robot::ur5::UR5_DH;
 use rehab::core::robot::{Data, Model};
 use rehab::core::safety::singularity::{
@@ -330,6 +331,10 @@ fn pass(
     for k in 0..n {
         let r = path(f64::from(k) / f64::from(n), ds);
         let o = ctrl.step(&q, &r);
+        assert!(
+            o.command.iter().all(|x| x.is_finite()) && o.status != Status::NonFiniteInput,
+            "non-finite command at sample {k}"
+        );
         peak = peak.max(o.command.abs().max());
         if k > 0 {
             max_jump = max_jump.max((o.command - last_cmd).abs().max());

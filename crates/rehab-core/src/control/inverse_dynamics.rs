@@ -13,7 +13,7 @@
 use nalgebra::ComplexField as _;
 #[allow(unused_imports)]
 use nalgebra::RealField as _;
-use nalgebra::{Matrix3, Rotation3, SMatrix, SVector, Vector3};
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 use super::{all_finite, Status};
 use crate::error::{positive, RehabError};
@@ -98,6 +98,55 @@ pub struct TaskReference {
     pub accel: SVector<f64, 6>,
 }
 
+/// The rotation vector θ·k of a rotation matrix R (the log map), robust to rounding: with
+/// v = vee(R − Rᵀ)/2 = sin θ·k and cos θ = (tr R − 1)/2, θ = atan2(|v|, cos θ). An acos of
+/// (tr R − 1)/2 turns into NaN when rounding pushes it past 1 (nalgebra's `scaled_axis` does
+/// that for rotations a few ulps from the identity). Near θ = π the axis comes from the
+/// symmetric part instead.
+#[must_use]
+pub fn rotation_vector(r: &Matrix3<f64>) -> Vector3<f64> {
+    let v = Vector3::new(
+        r[(2, 1)] - r[(1, 2)],
+        r[(0, 2)] - r[(2, 0)],
+        r[(1, 0)] - r[(0, 1)],
+    ) * 0.5;
+    let sin = v.norm();
+    let cos = 0.5 * (r[(0, 0)] + r[(1, 1)] + r[(2, 2)] - 1.0);
+    let theta = sin.atan2(cos);
+    if sin > 1e-6 {
+        return v * (theta / sin);
+    }
+    if cos > 0.0 {
+        // θ ≈ 0: θ/sin θ → 1
+        return v;
+    }
+    // θ ≈ π: R ≈ 2kkᵀ − I; take the largest diagonal entry for k
+    let d = [r[(0, 0)], r[(1, 1)], r[(2, 2)]];
+    let i = if d[0] >= d[1] && d[0] >= d[2] {
+        0
+    } else if d[1] >= d[2] {
+        1
+    } else {
+        2
+    };
+    let mut k = Vector3::zeros();
+    k[i] = (0.5 * (d[i] + 1.0)).max(0.0).sqrt();
+    for j in 0..3 {
+        if j != i && k[i] > 0.0 {
+            k[j] = (r[(i, j)] + r[(j, i)]) / (4.0 * k[i]);
+        }
+    }
+    let kn = k.norm();
+    if kn > 0.0 {
+        k /= kn;
+    }
+    // keep the sign consistent with v where it is informative
+    if k.dot(&v) < 0.0 {
+        k = -k;
+    }
+    k * theta
+}
+
 /// The 6-D task error e = (p − p_d; −log(R_d Rᵀ)) used by the task-space laws.
 #[must_use]
 pub fn task_error(
@@ -106,7 +155,7 @@ pub fn task_error(
     p_d: &Vector3<f64>,
     r_d: &Matrix3<f64>,
 ) -> SVector<f64, 6> {
-    let rot = Rotation3::from_matrix_unchecked(r_d * r.transpose()).scaled_axis();
+    let rot = rotation_vector(&(r_d * r.transpose()));
     let e = p - p_d;
     SVector::from([e.x, e.y, e.z, -rot.x, -rot.y, -rot.z])
 }

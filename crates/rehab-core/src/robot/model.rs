@@ -207,6 +207,48 @@ impl PermZ {
         Vector3::new(c * x[0] + s * x[1], -s * x[0] + c * x[1], x[2])
     }
 
+    /// A spatial inertia of the child (about its origin, child axes) in the parent frame,
+    /// whose origin is `r` away: m, h' = E h + m r and
+    /// Ī' = E Ī Eᵀ + (m r·r + 2 r·h') I − m r rᵀ − r h'ᵀ − h' rᵀ with h' taken before m r.
+    #[inline]
+    fn inertia_to_parent(&self, a: &SpatialInertia, r: &Vector3<f64>) -> SpatialInertia {
+        let (c, s) = (self.c, self.s);
+        let b = &a.ibar;
+        // Rz Ī Rzᵀ (symmetric)
+        let (xx, yy, xy) = (b[(0, 0)], b[(1, 1)], b[(0, 1)]);
+        let (xz, yz, zz) = (b[(0, 2)], b[(1, 2)], b[(2, 2)]);
+        let cc = c * c;
+        let ss = s * s;
+        let cs = c * s;
+        let rxx = cc * xx - 2.0 * cs * xy + ss * yy;
+        let ryy = ss * xx + 2.0 * cs * xy + cc * yy;
+        let rxy = cs * (xx - yy) + (cc - ss) * xy;
+        let rxz = c * xz - s * yz;
+        let ryz = s * xz + c * yz;
+        let rz = [[rxx, rxy, rxz], [rxy, ryy, ryz], [rxz, ryz, zz]];
+        // then P (·) Pᵀ: entry (idx_a, idx_b) = s_a s_b (·)_ab
+        let p = &self.perm;
+        let mut ib = Matrix3::zeros();
+        for a in 0..3 {
+            for bb in 0..3 {
+                ib[(p[a].0, p[bb].0)] = p[a].1 * p[bb].1 * rz[a][bb];
+            }
+        }
+        let hh = self.apply(&a.h);
+        let m = a.mass;
+        let rh = r.dot(&hh);
+        let d = m * r.dot(r) + 2.0 * rh;
+        let mut out = ib - (r * r.transpose()) * m - r * hh.transpose() - hh * r.transpose();
+        out[(0, 0)] += d;
+        out[(1, 1)] += d;
+        out[(2, 2)] += d;
+        SpatialInertia {
+            mass: m,
+            h: hh + r * m,
+            ibar: out,
+        }
+    }
+
     /// E x = P Rz(q) x.
     #[inline]
     fn apply(&self, x: &Vector3<f64>) -> Vector3<f64> {
@@ -285,7 +327,21 @@ impl<const N: usize> Model<N> {
             core::array::from_fn(|i| joints[i].parent_from_joint.translation.vector);
         let axis_is_z =
             core::array::from_fn(|i| (joints[i].axis.into_inner() - Vector3::z()).norm() < 1e-15);
-        let perm = core::array::from_fn(|i| signed_permutation(&placement_rot[i]));
+        let perm: [Option<[(usize, f64); 3]>; N] =
+            core::array::from_fn(|i| signed_permutation(&placement_rot[i]));
+        // a placement within 1e-12 of a signed permutation (URDF rpy of ±π/2 leaves 6e-17 where
+        // a 0 belongs) is stored as that exact permutation, so the generic and the structured
+        // paths compute the same numbers
+        let mut placement_rot = placement_rot;
+        for i in 0..N {
+            if let Some(pm) = perm[i] {
+                let mut e = Matrix3::zeros();
+                for (j, (idx, sign)) in pm.iter().enumerate() {
+                    e[(*idx, j)] = *sign;
+                }
+                placement_rot[i] = e;
+            }
+        }
         let local_inertia = core::array::from_fn(|i| {
             SpatialInertia::from_com(bodies[i].mass_kg, &bodies[i].com_m, &bodies[i].inertia_com)
         });
@@ -329,19 +385,43 @@ impl<const N: usize> Model<N> {
     /// Forward kinematics of every body frame and the tip (Blokkum eq. (4.2)); fills
     /// `rot`, `pos`, `tip_rot`, `tip_pos`, `axis`, `origin` and `s`.
     pub fn forward_kinematics(&self, data: &mut Data<N>, q: &SVector<f64, N>) {
+        self.frames(data, q);
+        for i in 0..N {
+            data.s[i] = Motion::revolute(&data.axis[i], &data.origin[i]);
+        }
+    }
+
+    /// The frames of [`Model::forward_kinematics`] without the motion subspaces `s`.
+    /// A z joint behind a signed-permutation placement (every UR5 joint) costs a column
+    /// shuffle and one plane rotation: R_j = R_parent·P has columns ±R_parent e_k.
+    fn frames(&self, data: &mut Data<N>, q: &SVector<f64, N>) {
         let mut r = Matrix3::identity();
         let mut p = Vector3::zeros();
         for i in 0..N {
             let j = &self.joints[i];
             // joint frame in the base: (R_parent·R_placement, p_parent + R_parent·p_placement)
             let pj = p + r * self.placement_pos[i];
-            let rj = r * self.placement_rot[i];
-            let z = rj * j.axis.into_inner();
-            r = rotate_about(&rj, &j.axis, self.axis_is_z[i], q[i].sin_cos());
+            let (sn, cs) = q[i].sin_cos();
+            let z;
+            match (self.perm[i], self.axis_is_z[i]) {
+                (Some(pm), true) => {
+                    let c0 = r.column(pm[0].0) * pm[0].1;
+                    let c1 = r.column(pm[1].0) * pm[1].1;
+                    let c2 = r.column(pm[2].0) * pm[2].1;
+                    z = c2;
+                    r.set_column(0, &(c0 * cs + c1 * sn));
+                    r.set_column(1, &(c1 * cs - c0 * sn));
+                    r.set_column(2, &c2);
+                }
+                _ => {
+                    let rj = r * self.placement_rot[i];
+                    z = rj * j.axis.into_inner();
+                    r = rotate_about(&rj, &j.axis, self.axis_is_z[i], (sn, cs));
+                }
+            }
             p = pj;
             data.axis[i] = z;
             data.origin[i] = pj;
-            data.s[i] = Motion::revolute(&z, &pj);
             data.rot[i] = r;
             data.pos[i] = p;
         }
@@ -351,7 +431,7 @@ impl<const N: usize> Model<N> {
 
     /// The tip pose in the base frame.
     pub fn tip_pose(&self, data: &mut Data<N>, q: &SVector<f64, N>) -> Isometry3<f64> {
-        self.forward_kinematics(data, q);
+        self.frames(data, q);
         data.base_from_tip()
     }
 
@@ -371,12 +451,13 @@ impl<const N: usize> Model<N> {
     }
 
     /// Geometric Jacobian of the tip in the base frame, linear rows first (eqs. (4.7)–(4.10)).
+    /// Fills the frames of [`Model::forward_kinematics`] except the motion subspaces `s`.
     pub fn jacobian<'d>(
         &self,
         data: &'d mut Data<N>,
         q: &SVector<f64, N>,
     ) -> &'d SMatrix<f64, 6, N> {
-        self.forward_kinematics(data, q);
+        self.frames(data, q);
         let pe = data.tip_pos;
         for i in 0..N {
             let z = data.axis[i];
@@ -421,6 +502,7 @@ impl<const N: usize> Model<N> {
         self.jacobian(data, q);
         let mut v = Motion::zero();
         for i in 0..N {
+            data.s[i] = Motion::revolute(&data.axis[i], &data.origin[i]);
             v = v.add_scaled(&data.s[i], qd[i]);
             data.v[i] = v;
         }
@@ -493,7 +575,7 @@ impl<const N: usize> Model<N> {
         qd: &SVector<f64, N>,
         qdd: &SVector<f64, N>,
     ) -> SVector<f64, N> {
-        if (0..N).all(|i| self.axis_is_z[i] && self.perm[i].is_some()) {
+        if self.all_perm_z() {
             return self.rnea_perm_z(data, q, qd, qdd);
         }
         let mut v = Motion::zero();
@@ -569,24 +651,25 @@ impl<const N: usize> Model<N> {
         qd: &SVector<f64, N>,
         qdd: &SVector<f64, N>,
     ) -> SVector<f64, N> {
-        let mut rel = [PermZ {
-            perm: [(0, 1.0), (1, 1.0), (2, 1.0)],
-            s: 0.0,
-            c: 1.0,
-        }; N];
+        let rel: [PermZ; N] = core::array::from_fn(|i| self.perm_z(i, q[i]));
+        self.rnea_perm_z_rel(data, &rel, qd, qdd)
+    }
+
+    /// [`Model::rnea_perm_z`] on precomputed relative transforms.
+    fn rnea_perm_z_rel(
+        &self,
+        data: &mut Data<N>,
+        rel: &[PermZ; N],
+        qd: &SVector<f64, N>,
+        qdd: &SVector<f64, N>,
+    ) -> SVector<f64, N> {
         let mut v = Motion::zero();
         let mut a = Motion {
             w: Vector3::zeros(),
             v: -self.gravity_m_per_s2,
         };
         for i in 0..N {
-            let (sn, cs) = q[i].sin_cos();
-            let e = PermZ {
-                perm: self.perm[i].unwrap_or([(0, 1.0), (1, 1.0), (2, 1.0)]),
-                s: sn,
-                c: cs,
-            };
-            rel[i] = e;
+            let e = rel[i];
             let r = &self.placement_pos[i];
             let mut vw = e.apply_t(&v.w);
             let vv = e.apply_t(&(v.v - r.cross(&v.w)));
@@ -646,11 +729,73 @@ impl<const N: usize> Model<N> {
 
     /// Mass matrix D(q) by the composite-rigid-body algorithm (Featherstone §6.2;
     /// Blokkum eq. (4.25)).
+    ///
+    /// Chains of z joints behind signed-permutation placements (the UR5) take the body-frame
+    /// recursion of Featherstone Table 6.2, which needs no base-frame kinematics: the
+    /// composite inertias are carried to each parent frame by X_iᵀ I^c X_i and the columns
+    /// I^c_j S_j up the chain by X_iᵀ, all as shuffles and plane rotations. Other chains, and
+    /// [`Model::forward_dynamics`], use the base-frame form.
     pub fn crba<'d>(&self, data: &'d mut Data<N>, q: &SVector<f64, N>) -> &'d SMatrix<f64, N, N> {
-        self.forward_kinematics(data, q);
-        self.update_inertias(data);
-        self.crba_filled(data);
+        if self.all_perm_z() {
+            self.crba_perm_z(data, q);
+        } else {
+            self.forward_kinematics(data, q);
+            self.update_inertias(data);
+            self.crba_filled(data);
+        }
         &data.mass_matrix
+    }
+
+    /// Every joint turns about its local z behind a signed-permutation placement.
+    #[inline]
+    fn all_perm_z(&self) -> bool {
+        (0..N).all(|i| self.axis_is_z[i] && self.perm[i].is_some())
+    }
+
+    /// The relative transform of body i (rotation E = P·Rz(q_i) and placement offset r).
+    #[inline]
+    fn perm_z(&self, i: usize, q: f64) -> PermZ {
+        let (s, c) = q.sin_cos();
+        PermZ {
+            perm: self.perm[i].unwrap_or([(0, 1.0), (1, 1.0), (2, 1.0)]),
+            s,
+            c,
+        }
+    }
+
+    /// Body-frame CRBA for [`Model::all_perm_z`] chains.
+    fn crba_perm_z(&self, data: &mut Data<N>, q: &SVector<f64, N>) {
+        let rel: [PermZ; N] = core::array::from_fn(|i| self.perm_z(i, q[i]));
+        self.crba_perm_z_rel(data, &rel);
+    }
+
+    /// [`Model::crba_perm_z`] on precomputed relative transforms.
+    fn crba_perm_z_rel(&self, data: &mut Data<N>, rel: &[PermZ; N]) {
+        let mut ic = self.local_inertia;
+        for i in (0..N).rev() {
+            // F = I^c_i S_i with S_i = (e_z, 0): (Ī e_z, −h × e_z) = (Ī[:, 2], (−h_y, h_x, 0))
+            let c = &ic[i];
+            let mut f = Force {
+                n: c.ibar.column(2).into_owned(),
+                f: Vector3::new(-c.h.y, c.h.x, 0.0),
+            };
+            data.mass_matrix[(i, i)] = f.n.z;
+            for j in (0..i).rev() {
+                // to the frame of body j: (E n + r × E f, E f) with body j+1's transform
+                let e = &rel[j + 1];
+                let ff = e.apply(&f.f);
+                f = Force {
+                    n: e.apply(&f.n) + self.placement_pos[j + 1].cross(&ff),
+                    f: ff,
+                };
+                data.mass_matrix[(i, j)] = f.n.z;
+                data.mass_matrix[(j, i)] = f.n.z;
+            }
+            if i > 0 {
+                let up = rel[i].inertia_to_parent(&ic[i], &self.placement_pos[i]);
+                ic[i - 1] = ic[i - 1].add(&up);
+            }
+        }
     }
 
     fn crba_filled(&self, data: &mut Data<N>) {
@@ -665,7 +810,14 @@ impl<const N: usize> Model<N> {
     }
 
     /// Gravity vector g(q) = ∂P/∂q (Blokkum eqs. (4.26)–(4.28)) [N·m].
+    ///
+    /// [`Model::all_perm_z`] chains (the UR5) take the Newton–Euler recursion in body
+    /// frames with q̇ = q̈ = 0: only the gravity acceleration travels out and the static
+    /// forces back, no base-frame kinematics.
     pub fn gravity(&self, data: &mut Data<N>, q: &SVector<f64, N>) -> SVector<f64, N> {
+        if self.all_perm_z() {
+            return self.gravity_perm_z(q);
+        }
         self.forward_kinematics(data, q);
         let a = -self.gravity_m_per_s2;
         let mut m = 0.0;
@@ -681,6 +833,34 @@ impl<const N: usize> Model<N> {
                 f: a * m,
             };
             g[i] = data.s[i].dot(&f);
+        }
+        g
+    }
+
+    /// g(q) for [`Model::all_perm_z`] chains: a_0 = −g, a_i = E_iᵀ a_{i−1} (no rotation
+    /// rates, so no transport terms), f_i = (h_i × a_i, m_i a_i), then f_{i−1} += X_iᵀ f_i and
+    /// τ_i = n_i·e_z.
+    fn gravity_perm_z(&self, q: &SVector<f64, N>) -> SVector<f64, N> {
+        let rel: [PermZ; N] = core::array::from_fn(|i| self.perm_z(i, q[i]));
+        let mut acc = [Vector3::zeros(); N];
+        let mut a = -self.gravity_m_per_s2;
+        for i in 0..N {
+            a = rel[i].apply_t(&a);
+            acc[i] = a;
+        }
+        let mut g = SVector::<f64, N>::zeros();
+        let mut f = Force::zero();
+        for i in (0..N).rev() {
+            let inertia = &self.local_inertia[i];
+            f.n += inertia.h.cross(&acc[i]);
+            f.f += acc[i] * inertia.mass;
+            g[i] = f.n.z;
+            let e = &rel[i];
+            let ff = e.apply(&f.f);
+            f = Force {
+                n: e.apply(&f.n) + self.placement_pos[i].cross(&ff),
+                f: ff,
+            };
         }
         g
     }
@@ -797,9 +977,18 @@ impl<const N: usize> Model<N> {
         qd: &SVector<f64, N>,
         tau: &SVector<f64, N>,
     ) -> Result<SVector<f64, N>, RehabError> {
-        // one pass of kinematics and base-frame inertias serves both D(q) and the bias
-        self.crba(data, q);
-        let bias = self.bias_base_frame(data, qd);
+        let bias = if self.all_perm_z() {
+            // body frames: one set of relative transforms for the CRBA and the bias RNEA
+            let rel: [PermZ; N] = core::array::from_fn(|i| self.perm_z(i, q[i]));
+            self.crba_perm_z_rel(data, &rel);
+            self.rnea_perm_z_rel(data, &rel, qd, &SVector::zeros())
+        } else {
+            // one pass of kinematics and base-frame inertias serves both D(q) and the bias
+            self.forward_kinematics(data, q);
+            self.update_inertias(data);
+            self.crba_filled(data);
+            self.bias_base_frame(data, qd)
+        };
         let chol = data.mass_matrix.cholesky().ok_or(RehabError::Numerical {
             what: "Cholesky factorisation of the mass matrix",
         })?;
