@@ -3,6 +3,7 @@
 //!
 //! - [`world`]: the Rapier multibody UR5 with the compliant orthosis;
 //! - [`patient`]: force-profile patients;
+//! - [`human_arm`]: the articulated human arm tied to the handle by a cuff;
 //! - [`scenario`]: TOML scenarios, validated;
 //! - [`session`]: the sampled session loop (physics at dt, controller at τ with ZOH and delay);
 //! - [`log`] and [`cdr`]: MCAP logs with the ROS 2 profile;
@@ -10,6 +11,7 @@
 //! - [`report`]: JSON reports of the analysis for the command line.
 
 pub mod cdr;
+pub mod human_arm;
 pub mod log;
 pub mod patient;
 pub mod plot;

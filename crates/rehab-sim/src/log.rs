@@ -79,6 +79,14 @@ pub enum LogRecord {
     },
     /// /tf: every moving link at configuration q [rad], computed by the writer.
     Tf { t_ns: u64, q: [f64; 6] },
+    /// /patient/arm: the articulated arm's shoulder and elbow flexion q [rad], q̇ [rad/s]
+    /// and the patient's joint torques [N·m].
+    Arm {
+        t_ns: u64,
+        q: [f64; 2],
+        qd: [f64; 2],
+        tau: [f64; 2],
+    },
     /// End of the session, with the summary as JSON text (in a static buffer-free form:
     /// sent once, after the loop).
     Finish,
@@ -103,6 +111,8 @@ pub struct LogOptions {
     pub path_points: Vec<[f64; 3]>,
     /// Fixed frames for /tf_static: (parent, child, translation [m], rotation xyzw).
     pub static_frames: Vec<(String, String, [f64; 3], [f64; 4])>,
+    /// Write /patient/arm (the articulated arm's joints).
+    pub arm: bool,
 }
 
 /// The log writer: a bounded queue and a thread.
@@ -203,6 +213,16 @@ impl Logger {
                 "rehab_msgs/msg/SafetyEvent",
                 &empty,
             )?,
+            arm: if opts.arm {
+                Some(ch(
+                    &mut w,
+                    "/patient/arm",
+                    "sensor_msgs/msg/JointState",
+                    &empty,
+                )?)
+            } else {
+                None
+            },
         };
         let mut md = BTreeMap::new();
         md.insert("scenario".to_string(), opts.scenario_toml.clone());
@@ -272,6 +292,7 @@ struct Channels {
     state: u16,
     path: u16,
     events: u16,
+    arm: Option<u16>,
 }
 
 fn quat_xyzw(q: &UnitQuaternion<f64>) -> [f64; 4] {
@@ -374,6 +395,17 @@ fn writer_thread(
                 }
                 e.f64_seq(&q).f64_seq(&qd).f64_seq(&tau);
                 put(&mut w, c.joints, "/joint_states", t_ns, &buf, &mut stats)?;
+            }
+            LogRecord::Arm { t_ns, q, qd, tau } => {
+                if let Some(ch) = c.arm {
+                    let mut e = Cdr::new(&mut buf);
+                    e.header(t_ns, "base_link").u32(2);
+                    for n in ["shoulder_flexion", "elbow_flexion"] {
+                        e.string(n);
+                    }
+                    e.f64_seq(&q).f64_seq(&qd).f64_seq(&tau);
+                    put(&mut w, ch, "/patient/arm", t_ns, &buf, &mut stats)?;
+                }
             }
             LogRecord::Command { t_ns, tau } => {
                 let mut e = Cdr::new(&mut buf);
@@ -577,7 +609,7 @@ fn decode_numbers(topic: &str, d: &[u8]) -> Vec<f64> {
     let mut off = 4;
     let mut out = Vec::new();
     match topic {
-        "/joint_states" | "/controller/joint_command" => {
+        "/joint_states" | "/controller/joint_command" | "/patient/arm" => {
             rd_u32(d, &mut off);
             rd_u32(d, &mut off);
             rd_string(d, &mut off);

@@ -17,6 +17,73 @@ pub enum PatientKind {
     TooWeak,
     /// A therapist's constant force F0 from t = 0 (Kovács & Stépán Fig. 9).
     Constant,
+    /// A therapist's force profile: steps and ramps through breakpoints (t [s], F [N]),
+    /// linear between them, held after the last (`patient.profile`).
+    Profile,
+    /// The articulated arm of `[arm]` ([`crate::human_arm`]): the force on the handle is the
+    /// cuff's, from the arm's own dynamics and the patient's joint torques.
+    Articulated,
+}
+
+/// Breakpoints (t [s], F [N]) of a force profile: linear between consecutive points (two
+/// points at the same time make a step), F of the first point before it, of the last after
+/// it. At most [`Profile::CAPACITY`] points, stored inline so the session loop allocates
+/// nothing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Profile {
+    points: [(f64, f64); Self::CAPACITY],
+    len: usize,
+}
+
+impl Profile {
+    /// Largest number of breakpoints.
+    pub const CAPACITY: usize = 32;
+
+    /// From breakpoints; `None` when there are none, too many, a non-finite value or a time
+    /// that goes backwards.
+    #[must_use]
+    pub fn new(points: &[[f64; 2]]) -> Option<Self> {
+        if points.is_empty() || points.len() > Self::CAPACITY {
+            return None;
+        }
+        let mut out = Self {
+            points: [(0.0, 0.0); Self::CAPACITY],
+            len: points.len(),
+        };
+        for (i, p) in points.iter().enumerate() {
+            if !(p[0].is_finite() && p[1].is_finite()) || (i > 0 && p[0] < points[i - 1][0]) {
+                return None;
+            }
+            out.points[i] = (p[0], p[1]);
+        }
+        Some(out)
+    }
+
+    /// Time of the last breakpoint [s]: the force is constant after it.
+    #[must_use]
+    pub fn last_time(&self) -> f64 {
+        self.points[self.len - 1].0
+    }
+
+    /// F(t) [N].
+    #[must_use]
+    pub fn at(&self, t: f64) -> f64 {
+        let pts = &self.points[..self.len];
+        if t < pts[0].0 {
+            return pts[0].1;
+        }
+        for w in pts.windows(2) {
+            let ((t0, f0), (t1, f1)) = (w[0], w[1]);
+            if t < t1 {
+                return if t1 > t0 {
+                    f0 + (f1 - f0) * (t - t0) / (t1 - t0)
+                } else {
+                    f1
+                };
+            }
+        }
+        pts[self.len - 1].1
+    }
 }
 
 /// A patient model with its seeded noise.
@@ -30,6 +97,8 @@ pub struct Patient {
     pub ramp_s: f64,
     /// Force noise standard deviation [N].
     pub noise_n: f64,
+    /// The breakpoints of a `profile` patient.
+    pub profile: Option<Profile>,
     rng: u64,
 }
 
@@ -42,8 +111,16 @@ impl Patient {
             force_n,
             ramp_s,
             noise_n,
+            profile: None,
             rng: seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1,
         }
+    }
+
+    /// With a force profile (for [`PatientKind::Profile`]).
+    #[must_use]
+    pub const fn with_profile(mut self, p: Option<Profile>) -> Self {
+        self.profile = p;
+        self
     }
 
     fn gauss(&mut self) -> f64 {
@@ -63,6 +140,14 @@ impl Patient {
 
     /// The force along the path tangent at time t [N].
     pub fn force(&mut self, t: f64) -> f64 {
+        if self.kind == PatientKind::Profile {
+            let noise = if self.noise_n > 0.0 {
+                self.noise_n * self.gauss()
+            } else {
+                0.0
+            };
+            return self.profile.map_or(0.0, |p| p.at(t)) + noise;
+        }
         let ramp = if self.ramp_s > 0.0 {
             (t / self.ramp_s).min(1.0)
         } else {
@@ -77,7 +162,7 @@ impl Patient {
                     + 0.8 * (tau * 9.0 * t).sin()
             }
             PatientKind::TooWeak => 0.3,
-            PatientKind::Constant => 1.0,
+            PatientKind::Constant | PatientKind::Profile | PatientKind::Articulated => 1.0,
         };
         let scale = if self.kind == PatientKind::Constant {
             self.force_n
@@ -101,6 +186,6 @@ pub const fn default_force(k: PatientKind) -> f64 {
         PatientKind::Strong => 9.0,
         PatientKind::Spastic => 5.0,
         PatientKind::TooWeak => 0.3,
-        PatientKind::Constant => 5.0,
+        PatientKind::Constant | PatientKind::Profile | PatientKind::Articulated => 5.0,
     }
 }

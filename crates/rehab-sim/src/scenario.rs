@@ -26,6 +26,9 @@ pub struct Scenario {
     pub path: PathCfg,
     /// The controller.
     pub controller: ControllerCfg,
+    /// The articulated arm (with `patient.kind = "articulated"`; defaults otherwise).
+    #[serde(default)]
+    pub arm: crate::human_arm::ArmCfg,
     /// Logging.
     #[serde(default)]
     pub log: LogCfg,
@@ -125,6 +128,20 @@ pub struct PatientCfg {
     /// The force is applied for t < `until_s` [s] (default: the whole session).
     #[serde(default)]
     pub until_s: Option<f64>,
+    /// `kind = "profile"`: breakpoints [[t_s, force_n], ...], times non-decreasing, at most
+    /// 32; linear between points (a repeated time is a step), held after the last.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub profile: Option<Vec<[f64; 2]>>,
+}
+
+impl PatientCfg {
+    /// The profile of a `profile` patient (validated when the scenario loads).
+    #[must_use]
+    pub fn force_profile(&self) -> Option<crate::patient::Profile> {
+        self.profile
+            .as_deref()
+            .and_then(crate::patient::Profile::new)
+    }
 }
 
 /// `[path]`: the circle in the xz plane (Blokkum §5.1).
@@ -466,6 +483,43 @@ impl Scenario {
             if !f.is_finite() {
                 return bad("patient.force_n", f.to_string(), "a finite force");
             }
+        }
+        if self.patient.kind == PatientKind::Articulated {
+            if let Some((field, v, expected)) = self.arm.invalid() {
+                return bad(field, v.to_string(), expected);
+            }
+            if self.controller.kind == "kovacs-stepan" {
+                return bad(
+                    "patient.kind",
+                    "articulated".to_string(),
+                    "a force patient for the teaching-in controller (the arm rides the circle)",
+                );
+            }
+        }
+        let is_profile = self.patient.kind == PatientKind::Profile;
+        match (&self.patient.profile, is_profile) {
+            (None, true) => {
+                return bad(
+                    "patient.profile",
+                    "missing".to_string(),
+                    "breakpoints [[t_s, force_n], ...] for kind = \"profile\"",
+                )
+            }
+            (Some(p), true) if self.patient.force_profile().is_none() => {
+                return bad(
+                    "patient.profile",
+                    format!("{p:?}"),
+                    "1..=32 finite [t_s, force_n] points with non-decreasing times",
+                )
+            }
+            (Some(_), false) => {
+                return bad(
+                    "patient.profile",
+                    format!("kind = {:?}", self.patient.kind),
+                    "only with kind = \"profile\"",
+                )
+            }
+            _ => {}
         }
         Ok(())
     }

@@ -18,8 +18,9 @@ use rehab_core::robot::{Data, Model};
 use rehab_core::safety::supervisor::{SafetyInput, SafetyState, Supervisor, SupervisorConfig};
 use serde::Serialize;
 
+use crate::human_arm::HumanArm;
 use crate::log::{LogOptions, LogRecord, Logger};
-use crate::patient::{default_force, Patient};
+use crate::patient::{default_force, Patient, PatientKind};
 use crate::scenario::Scenario;
 use crate::world::{OrthosisParams, Ur5World};
 
@@ -146,6 +147,17 @@ pub fn run(
         s.substeps,
         s.joint_damping_nm_s_per_rad,
     )?;
+    // the articulated arm, its wrist in the cuff at the handle's start
+    let mut human = if sc.patient.kind == PatientKind::Articulated {
+        let (hp, _) = world.handle_state();
+        let shoulder = sc
+            .arm
+            .shoulder_m
+            .map_or(path.center_m + Vector3::new(-0.3, 0.0, 0.0), Vector3::from);
+        Some(HumanArm::new(sc.arm, shoulder, &hp, s.dt_s)?)
+    } else {
+        None
+    };
     let tau = s.tau_s;
     let law = if sc.controller.force_law == "pid" {
         ForceLaw::Pid(PidConfig::parallel(12.0, 6.0, 6.0, 0.05, tau))
@@ -196,7 +208,8 @@ pub fn run(
         sc.patient.ramp_s,
         sc.patient.noise_n,
         s.seed,
-    );
+    )
+    .with_profile(sc.patient.force_profile());
     let mut sensor_rng = s.seed ^ 0xA5A5_5A5A;
     let mut gauss = move || {
         let mut u = || {
@@ -246,6 +259,7 @@ pub fn run(
                     seed: s.seed,
                     path_points: pts,
                     static_frames: frames,
+                    arm: human.is_some(),
                 },
                 arm.clone(),
             )?)
@@ -399,10 +413,20 @@ pub fn run(
             }
             last_state = safe.state;
         }
-        // the patient pushes along the tangent at the handle
-        let (hp, _) = world.handle_state();
-        let (_, tan_h, _, _) = path.frame_at(&hp);
-        let f_pat = tan_h * patient.force(t);
+        // the patient: a force along the tangent at the handle, or the articulated arm's
+        // cuff (the arm aims a little ahead of its wrist on the circle)
+        let (hp, hv) = world.handle_state();
+        let f_pat = if let Some(a) = human.as_mut() {
+            let f = a.cuff_force_on_handle(&hp, &hv);
+            let (_, wrist, _) = a.points();
+            let (_, _, _, phase) = path.frame_at(&wrist);
+            let target = path.point(phase + sc.arm.lead_rad * path.direction);
+            a.step(t, &target, &f);
+            f
+        } else {
+            let (_, tan_h, _, _) = path.frame_at(&hp);
+            tan_h * patient.force(t)
+        };
         world.set_patient_force(&f_pat);
         if let Some(lg) = logger.as_mut() {
             log_ok &= lg.log(LogRecord::Joint {
@@ -415,6 +439,14 @@ pub fn run(
                 t_ns,
                 force: [f_pat.x, f_pat.y, f_pat.z],
             });
+            if let Some(a) = human.as_ref() {
+                log_ok &= lg.log(LogRecord::Arm {
+                    t_ns,
+                    q: a.q.into(),
+                    qd: a.qd.into(),
+                    tau: a.tau_patient.into(),
+                });
+            }
             if k % tf_every == 0 {
                 log_ok &= lg.log(LogRecord::Tf { t_ns, q: q.into() });
             }
@@ -493,6 +525,7 @@ fn run_teaching(
         delay_samples: s.delay_samples,
         force_n: f0,
         force_until_s: until,
+        profile: sc.patient.force_profile(),
         duration_s: s.duration_s,
         dt_s: s.dt_s,
         orthosis: OrthosisParams {
@@ -522,6 +555,7 @@ fn run_teaching(
                     [0.0; 3],
                     [0.0, 0.0, 0.0, 1.0],
                 )],
+                arm: false,
             },
             arm,
         )?),
@@ -592,15 +626,30 @@ fn run_teaching(
     let wall = started.elapsed().as_secs_f64();
     #[allow(clippy::cast_precision_loss)]
     let simulated = k as f64 * s.dt_s;
-    let end = until.min(simulated);
+    // the steady phase: the last third of the constant force (after a profile's last
+    // breakpoint, at its final level)
+    let (start, end, f_end) = match r.profile {
+        Some(p) => {
+            let t0 = p.last_time().min(simulated);
+            (
+                t0 + (simulated - t0) * 2.0 / 3.0,
+                simulated,
+                p.at(simulated),
+            )
+        }
+        None => {
+            let e = until.min(simulated);
+            (e * 2.0 / 3.0, e, f0)
+        }
+    };
     let mut ferr = Stats::default();
     for (ti, fi) in t.iter().zip(&f) {
-        if *ti > end * 2.0 / 3.0 && *ti < end {
+        if *ti > start && *ti < end {
             ferr.add(*fi);
         }
     }
-    let ratio = if f0 != 0.0 {
-        -ferr.mean() / f0
+    let ratio = if f_end != 0.0 {
+        -ferr.mean() / f_end
     } else {
         f64::NAN
     };
@@ -627,7 +676,7 @@ fn run_teaching(
         messages: std::collections::BTreeMap::new(),
         log: out.as_ref().map(|p| p.display().to_string()),
         interrupted,
-        force_error_ratio: Some(ratio),
+        force_error_ratio: (ferr.count() > 0).then_some(ratio),
         vibration_hz: period.map(|p| 1.0 / p),
     };
     if let Some(lg) = logger {

@@ -31,6 +31,8 @@ pub struct TeachingInRun {
     pub force_n: f64,
     /// F0 is applied for t < `force_until_s` [s].
     pub force_until_s: f64,
+    /// A therapist's profile of steps and ramps instead of F0 (overrides `force_n`/`until`).
+    pub profile: Option<crate::patient::Profile>,
     /// Duration [s].
     pub duration_s: f64,
     /// Physics step [s].
@@ -49,6 +51,7 @@ impl TeachingInRun {
             delay_samples: 1,
             force_n: 1.0,
             force_until_s: f64::INFINITY,
+            profile: None,
             duration_s: 2.0,
             dt_s: 0.0001,
             // the analysis' device: a massless node between sensor and relaxer (0.01 kg here)
@@ -157,7 +160,12 @@ pub fn run_with(
         let jt = arm.jacobian(&mut d, &q).transpose();
         let tau = m * ((qd_cmd - qd) / r.dt_s) + bias - jt * f_on_flange;
         w.set_joint_torques(&tau);
-        let f_ther = axis * if t < r.force_until_s { r.force_n } else { 0.0 };
+        let f_ther = axis
+            * match r.profile {
+                Some(p) => p.at(t),
+                None if t < r.force_until_s => r.force_n,
+                None => 0.0,
+            };
         w.set_patient_force(&f_ther);
         let step = Step {
             t_s: t,

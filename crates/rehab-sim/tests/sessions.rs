@@ -157,3 +157,138 @@ fn teaching_in_scenarios_confirm_the_analysis() {
     println!("teaching-in scenarios: ratio {ratio:.4} (eq. 7: 0.6), vibration {f:.3} Hz (NS {f_ns:.3} Hz)");
     assert!((f - f_ns).abs() / f_ns < 0.03, "{f}");
 }
+
+/// The therapist of the case study with steps and ramps (`kind = "profile"`): the profile
+/// interpolates as written, and at its final level the UR5 gives eq. (7)'s ratio again.
+#[test]
+fn therapist_steps_and_ramps() {
+    use rehab_sim::patient::Profile;
+    let p = Profile::new(&[[0.0, 0.0], [0.2, 0.0], [0.2, 1.0], [0.8, 1.0], [1.1, 2.0]]).unwrap();
+    assert_eq!(p.at(-1.0), 0.0);
+    assert_eq!(p.at(0.1999), 0.0);
+    assert_eq!(p.at(0.2), 1.0); // the step
+    assert!((p.at(0.95) - 1.5).abs() < 1e-12); // half-way up the ramp
+    assert_eq!(p.at(5.0), 2.0);
+    assert!(Profile::new(&[[1.0, 0.0], [0.5, 1.0]]).is_none());
+    assert!(Profile::new(&[]).is_none());
+    assert!(Profile::new(&[[0.0, f64::NAN]]).is_none());
+    let sc = scenario("teaching_in_steps.toml", &[]);
+    let s = session::run(&sc, None, &Arc::new(AtomicBool::new(false)), &mut |_| {}).unwrap();
+    let ratio = s.force_error_ratio.unwrap();
+    let ti = rehab_core::analysis::TeachingIn::case_study(true);
+    println!("steps and ramps: ratio at the final 1.5 N level {ratio:.4} (eq. 7: 0.6)");
+    assert!(
+        (ratio - ti.force_error_ratio(0.01)).abs() / 0.6 < 0.02,
+        "{ratio}"
+    );
+    // a profile needs its points, and only a profile patient takes them
+    let text = std::fs::read_to_string(format!(
+        "{}/../../scenarios/teaching_in_steps.toml",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap();
+    let e = Scenario::from_toml(
+        &text.replace("kind = \"profile\"", "kind = \"constant\""),
+        "p.toml",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("patient.profile"), "{e}");
+    let e = Scenario::from_toml(&text.replace("[0.8, 1.5]]", "[0.1, 1.5]]"), "p.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("patient.profile") && e.contains("non-decreasing"),
+        "{e}"
+    );
+}
+
+/// The articulated arm: Winter's segments, the stretch reflex with its threshold and delay,
+/// and on the UR5 the thesis's qualitative outcome by strength (a strong arm is resisted, a
+/// weak one assisted); the spastic scenario runs with the reflex engaged and logs
+/// /patient/arm.
+#[test]
+fn articulated_arm_on_the_ur5() {
+    use nalgebra::Vector3;
+    use rehab_sim::human_arm::{ArmCfg, HumanArm, Segments};
+    let seg = Segments::winter(75.0, 1.75);
+    assert!((seg.upper_kg - 2.1).abs() < 1e-12 && (seg.forearm_kg - 1.65).abs() < 1e-12);
+    assert!((seg.upper_m - 0.3255).abs() < 1e-12 && (seg.forearm_m - 0.2555).abs() < 1e-12);
+    // the reflex: nothing below threshold, K_s (ω − ω_th) after the delay above it
+    let cfg = ArmCfg {
+        spasticity_gain_nm_s_per_rad: 5.0,
+        spasticity_threshold_rad_per_s: 0.5,
+        spasticity_delay_s: 0.04,
+        ..ArmCfg::default()
+    };
+    let shoulder = Vector3::new(-0.3, 0.45, 0.35);
+    let wrist = Vector3::new(0.1, 0.45, 0.35);
+    let mut a = HumanArm::new(cfg, shoulder, &wrist, 0.001).unwrap();
+    let mut onset = None;
+    for k in 0..100 {
+        a.qd = nalgebra::SVector::from([0.0, if k < 10 { -0.3 } else { -1.0 }]);
+        let target = a.points().1;
+        a.step(f64::from(k) * 0.001, &target, &Vector3::zeros());
+        if onset.is_none() && a.reflex_nm[1] > 0.0 {
+            onset = Some(k);
+        }
+    }
+    // extension at 1 rad/s from sample 10 on: the reflex starts 40 samples later at 2.5 N·m
+    assert_eq!(onset, Some(50), "reflex onset");
+    assert!((a.reflex_nm[1] - 2.5).abs() < 1e-9, "{}", a.reflex_nm[1]);
+    assert_eq!(a.reflex_nm[0], 0.0);
+    assert!(HumanArm::new(cfg, shoulder, &Vector3::new(1.0, 0.45, 0.35), 0.001).is_err());
+    // on the UR5: a strong arm gets resistance, a weak one assistance
+    let stop = Arc::new(AtomicBool::new(false));
+    let run_with = |sets: &[&str]| {
+        let mut all = vec!["session.duration_s=6.0"];
+        all.extend_from_slice(sets);
+        session::run(
+            &scenario("articulated_spastic_circle.toml", &all),
+            None,
+            &stop,
+            &mut |_| {},
+        )
+        .unwrap()
+    };
+    let strong = run_with(&[
+        "arm.strength=1.0",
+        "arm.spasticity_gain_nm_s_per_rad=0.0",
+        "arm.tremor_nm=0.0",
+    ]);
+    let weak = run_with(&[
+        "arm.strength=0.2",
+        "arm.spasticity_gain_nm_s_per_rad=0.0",
+        "arm.tremor_nm=0.0",
+    ]);
+    println!(
+        "articulated arm, strength 1.0: robot force {:.2} N, assistance {:.3}, triggered {:.2}, {:.2} turns; strength 0.2: robot force {:.2} N, assistance {:.3}, triggered {:.2}, {:.2} turns",
+        strong.control_force_mean_n, strong.assistance_ratio, strong.triggered_fraction, strong.turns,
+        weak.control_force_mean_n, weak.assistance_ratio, weak.triggered_fraction, weak.turns
+    );
+    assert!(
+        strong.control_force_mean_n < -1.0 && strong.triggered_fraction > 0.9,
+        "{strong:?}"
+    );
+    assert!(
+        weak.assistance_ratio > 0.3 && weak.turns < strong.turns,
+        "{weak:?}"
+    );
+    for s in [&strong, &weak] {
+        assert!(s.radial_error_rms_m < 0.01 && s.safety_events == 0, "{s:?}");
+    }
+    // the spastic scenario with its log
+    let out = std::env::temp_dir().join(format!("rehab-arm-{}.mcap", std::process::id()));
+    let sc = scenario(
+        "articulated_spastic_circle.toml",
+        &["session.duration_s=4.0"],
+    );
+    let s = session::run(&sc, Some(out.clone()), &stop, &mut |_| {}).unwrap();
+    assert!(s.turns > 0.2 && s.radial_error_rms_m < 0.01, "{s:?}");
+    let back = rehab_sim::log::read_counts(&out).unwrap();
+    let arm = &back["/patient/arm"];
+    assert_eq!(arm.0.len(), 4000);
+    assert_eq!(arm.1[0].len(), 6);
+    assert!(arm.1.iter().flatten().all(|x| x.is_finite()));
+    std::fs::remove_file(out).ok();
+}
