@@ -214,38 +214,53 @@ impl PermZ {
     fn inertia_to_parent(&self, a: &SpatialInertia, r: &Vector3<f64>) -> SpatialInertia {
         let (c, s) = (self.c, self.s);
         let b = &a.ibar;
-        // Rz Ī Rzᵀ (symmetric)
+        // Rz Ī Rzᵀ on the six entries of the symmetric matrix
         let (xx, yy, xy) = (b[(0, 0)], b[(1, 1)], b[(0, 1)]);
         let (xz, yz, zz) = (b[(0, 2)], b[(1, 2)], b[(2, 2)]);
         let cc = c * c;
         let ss = s * s;
-        let cs = c * s;
-        let rxx = cc * xx - 2.0 * cs * xy + ss * yy;
-        let ryy = ss * xx + 2.0 * cs * xy + cc * yy;
-        let rxy = cs * (xx - yy) + (cc - ss) * xy;
-        let rxz = c * xz - s * yz;
-        let ryz = s * xz + c * yz;
-        let rz = [[rxx, rxy, rxz], [rxy, ryy, ryz], [rxz, ryz, zz]];
+        let cs2 = 2.0 * c * s;
+        let d = xx - yy;
+        let rxx = xx - ss * d - cs2 * xy;
+        let ryy = yy + ss * d + cs2 * xy;
+        let rxy = 0.5 * cs2 * d + (cc - ss) * xy;
+        let rz = [
+            [rxx, rxy, c * xz - s * yz],
+            [rxy, ryy, s * xz + c * yz],
+            [c * xz - s * yz, s * xz + c * yz, zz],
+        ];
         // then P (·) Pᵀ: entry (idx_a, idx_b) = s_a s_b (·)_ab
         let p = &self.perm;
-        let mut ib = Matrix3::zeros();
-        for a in 0..3 {
-            for bb in 0..3 {
-                ib[(p[a].0, p[bb].0)] = p[a].1 * p[bb].1 * rz[a][bb];
+        let mut e = [[0.0; 3]; 3];
+        for (ra, row) in rz.iter().enumerate() {
+            let (ia, sa) = p[ra];
+            for (cb, v) in row.iter().enumerate() {
+                let (ib, sb) = p[cb];
+                e[ia][ib] = sa * sb * v;
             }
         }
         let hh = self.apply(&a.h);
         let m = a.mass;
-        let rh = r.dot(&hh);
-        let d = m * r.dot(r) + 2.0 * rh;
-        let mut out = ib - (r * r.transpose()) * m - r * hh.transpose() - hh * r.transpose();
-        out[(0, 0)] += d;
-        out[(1, 1)] += d;
-        out[(2, 2)] += d;
+        // + (m r·r + 2 r·h') I − m r rᵀ − r h'ᵀ − h' rᵀ, six entries
+        let diag = m * r.dot(r) + 2.0 * r.dot(&hh);
+        let mr = r * m;
+        let off = |i: usize, j: usize| -(mr[i] * r[j] + r[i] * hh[j] + hh[i] * r[j]);
+        let (o01, o02, o12) = (off(0, 1), off(0, 2), off(1, 2));
+        let ibar = Matrix3::new(
+            e[0][0] + diag + off(0, 0),
+            e[0][1] + o01,
+            e[0][2] + o02,
+            e[1][0] + o01,
+            e[1][1] + diag + off(1, 1),
+            e[1][2] + o12,
+            e[2][0] + o02,
+            e[2][1] + o12,
+            e[2][2] + diag + off(2, 2),
+        );
         SpatialInertia {
             mass: m,
-            h: hh + r * m,
-            ibar: out,
+            h: hh + mr,
+            ibar,
         }
     }
 
@@ -401,7 +416,7 @@ impl<const N: usize> Model<N> {
             let j = &self.joints[i];
             // joint frame in the base: (R_parent·R_placement, p_parent + R_parent·p_placement)
             let pj = p + r * self.placement_pos[i];
-            let (sn, cs) = q[i].sin_cos();
+            let (sn, cs) = libm::sincos(q[i]);
             let z;
             match (self.perm[i], self.axis_is_z[i]) {
                 (Some(pm), true) => {
@@ -566,8 +581,9 @@ impl<const N: usize> Model<N> {
 
     /// Inverse dynamics τ = D(q) q̈ + C(q, q̇) q̇ + g(q) by the recursive Newton–Euler
     /// algorithm in body coordinates (Featherstone 2008, Table 5.1; Blokkum eq. (4.19)) [N·m].
-    /// Gravity enters as a base acceleration −g. Fills `rel_rot`, `v`, `a` and `f` (body
-    /// coordinates) but not the base-frame kinematics.
+    /// Gravity enters as a base acceleration −g. Fills the body forces `f` (body
+    /// coordinates; on chains without the structured fast path also `rel_rot`, `v` and `a`)
+    /// but not the base-frame kinematics.
     pub fn rnea(
         &self,
         data: &mut Data<N>,
@@ -589,7 +605,7 @@ impl<const N: usize> Model<N> {
                 &self.placement_rot[i],
                 &j.axis,
                 self.axis_is_z[i],
-                q[i].sin_cos(),
+                libm::sincos(q[i]),
             );
             data.rel_rot[i] = e;
             let r = self.placement_pos[i];
@@ -685,8 +701,6 @@ impl<const N: usize> Model<N> {
             v = Motion { w: vw, v: vv };
             a = Motion { w: aw, v: av };
             data.f[i] = self.body_force(i, &v, &a);
-            data.v[i] = v;
-            data.a[i] = a;
         }
         let mut tau = SVector::<f64, N>::zeros();
         let mut f = Force::zero();
@@ -755,7 +769,8 @@ impl<const N: usize> Model<N> {
     /// The relative transform of body i (rotation E = P·Rz(q_i) and placement offset r).
     #[inline]
     fn perm_z(&self, i: usize, q: f64) -> PermZ {
-        let (s, c) = q.sin_cos();
+        // one call for both (libm's sincos shares the argument reduction)
+        let (s, c) = libm::sincos(q);
         PermZ {
             perm: self.perm[i].unwrap_or([(0, 1.0), (1, 1.0), (2, 1.0)]),
             s,
