@@ -11,6 +11,7 @@
 //! - [`report`]: JSON reports of the analysis for the command line.
 
 pub mod cdr;
+pub mod flexion;
 pub mod human_arm;
 pub mod log;
 pub mod patient;

@@ -181,6 +181,24 @@ fn run(a: &RunArgs) -> Result<()> {
             summary.triggered_fraction * 100.0,
             summary.alpha_index
         );
+        if let Some(e) = summary.mean_position_error_m {
+            println!(
+                "  flexion: mean position error {:.2} cm, {}",
+                e * 100.0,
+                summary.completed_s.map_or_else(
+                    || "not completed".to_string(),
+                    |t| format!("completed in {t:.2} s")
+                )
+            );
+        }
+        if let Some(r) = summary.force_error_ratio {
+            println!(
+                "  teaching-in: force-error ratio {r:.4}{}",
+                summary
+                    .vibration_hz
+                    .map_or_else(String::new, |f| format!(", vibration {f:.3} Hz"))
+            );
+        }
         println!(
             "  safety: {} events, final state {}",
             summary.safety_events, summary.safety_state

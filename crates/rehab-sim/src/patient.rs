@@ -23,6 +23,9 @@ pub enum PatientKind {
     /// The articulated arm of `[arm]` ([`crate::human_arm`]): the force on the handle is the
     /// cuff's, from the arm's own dynamics and the patient's joint torques.
     Articulated,
+    /// Moughamir et al.'s subject (eq. 11): 1 N toward the next trajectory point, the
+    /// ideal weight machine's gravity compensated, plus a vertical `disturbance_n`·sin(2πft).
+    Moughamir,
 }
 
 /// Breakpoints (t [s], F [N]) of a force profile: linear between consecutive points (two
@@ -162,7 +165,10 @@ impl Patient {
                     + 0.8 * (tau * 9.0 * t).sin()
             }
             PatientKind::TooWeak => 0.3,
-            PatientKind::Constant | PatientKind::Profile | PatientKind::Articulated => 1.0,
+            PatientKind::Constant
+            | PatientKind::Profile
+            | PatientKind::Articulated
+            | PatientKind::Moughamir => 1.0,
         };
         let scale = if self.kind == PatientKind::Constant {
             self.force_n
@@ -186,6 +192,9 @@ pub const fn default_force(k: PatientKind) -> f64 {
         PatientKind::Strong => 9.0,
         PatientKind::Spastic => 5.0,
         PatientKind::TooWeak => 0.3,
-        PatientKind::Constant | PatientKind::Profile | PatientKind::Articulated => 5.0,
+        PatientKind::Constant
+        | PatientKind::Profile
+        | PatientKind::Articulated
+        | PatientKind::Moughamir => 5.0,
     }
 }

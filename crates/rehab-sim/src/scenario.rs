@@ -128,6 +128,12 @@ pub struct PatientCfg {
     /// The force is applied for t < `until_s` [s] (default: the whole session).
     #[serde(default)]
     pub until_s: Option<f64>,
+    /// `kind = "moughamir"`: the vertical disturbance of eq. (11) [N] (default 20).
+    #[serde(default = "d_dist")]
+    pub disturbance_n: f64,
+    /// `kind = "moughamir"`: its frequency [Hz] (default 3, i.e. sin(6πt)).
+    #[serde(default = "d_dist_hz")]
+    pub disturbance_hz: f64,
     /// `kind = "profile"`: breakpoints [[t_s, force_n], ...], times non-decreasing, at most
     /// 32; linear between points (a repeated time is a step), held after the last.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -144,25 +150,44 @@ impl PatientCfg {
     }
 }
 
-/// `[path]`: the circle in the xz plane (Blokkum §5.1).
+/// `[path]`: the circle in the xz plane (Blokkum §5.1, `kind = "circle"`, default) or
+/// Moughamir et al.'s sagittal flexion (§4, `kind = "flexion"`): N points from
+/// `start_deg` to `end_deg` about `center_m` (the shoulder) in the xz plane, the radius
+/// growing linearly from `radius_m` to `radius_end_m` (shoulder-axis misalignment).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PathCfg {
-    /// Centre [m] in the base frame.
+    /// circle | flexion (default circle).
+    #[serde(default = "d_circle")]
+    pub kind: String,
+    /// Centre [m] in the base frame (flexion: the shoulder).
     pub center_m: [f64; 3],
-    /// Radius [m].
+    /// Radius [m] (flexion: at the start).
     pub radius_m: f64,
-    /// +1 or −1.
+    /// +1 or −1 (circle).
     #[serde(default = "d_dir")]
     pub direction: f64,
+    /// Flexion: radius at the end [m] (default 0.6).
+    #[serde(default = "d_r_end")]
+    pub radius_end_m: f64,
+    /// Flexion: start angle [deg] from the horizontal, + up (default −90).
+    #[serde(default = "d_start_deg")]
+    pub start_deg: f64,
+    /// Flexion: end angle [deg] (default 45).
+    #[serde(default = "d_end_deg")]
+    pub end_deg: f64,
+    /// Flexion: number of points N (default 1000).
+    #[serde(default = "d_points")]
+    pub points: usize,
 }
 
-/// `[controller]`: the thesis hybrid controller (`kind = "thesis-hybrid"`, default) or the
-/// Kovács–Stépán teaching-in law (`kind = "kovacs-stepan"`).
+/// `[controller]`: the thesis hybrid controller (`kind = "thesis-hybrid"`, default), the
+/// Kovács–Stépán teaching-in law (`kind = "kovacs-stepan"`) or Moughamir et al.'s hybrid
+/// force/impedance law on the flexion path (`kind = "moughamir"`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerCfg {
-    /// thesis-hybrid | kovacs-stepan.
+    /// thesis-hybrid | kovacs-stepan | moughamir.
     #[serde(default = "d_kind")]
     pub kind: String,
     /// Kovács–Stépán gain kp [s/kg] (default 0.01).
@@ -201,6 +226,15 @@ pub struct ControllerCfg {
     /// Gravity-aware reference arm mass [kg] (0: off; thesis 5.7).
     #[serde(default)]
     pub arm_mass_kg: f64,
+    /// Moughamir: x̃max [m], the position error at which α reaches 0 (default 0.1).
+    #[serde(default = "d_max_err")]
+    pub max_error_m: f64,
+    /// Moughamir: f_max [N] for the tuning rules k = f_max/x̃max (default 100).
+    #[serde(default = "d_fmax")]
+    pub max_force_n: f64,
+    /// Moughamir: the ideal weight machine's mass M_d [kg] (default 1).
+    #[serde(default = "d_md")]
+    pub mass_kg: f64,
 }
 
 /// `[log]`.
@@ -223,6 +257,37 @@ impl Default for LogCfg {
             chunk_size: 1 << 20,
         }
     }
+}
+
+fn d_circle() -> String {
+    "circle".to_string()
+}
+const fn d_r_end() -> f64 {
+    0.6
+}
+const fn d_start_deg() -> f64 {
+    -90.0
+}
+const fn d_end_deg() -> f64 {
+    45.0
+}
+const fn d_points() -> usize {
+    1000
+}
+const fn d_max_err() -> f64 {
+    0.1
+}
+const fn d_fmax() -> f64 {
+    100.0
+}
+const fn d_md() -> f64 {
+    1.0
+}
+const fn d_dist() -> f64 {
+    20.0
+}
+const fn d_dist_hz() -> f64 {
+    3.0
 }
 
 fn d_kind() -> String {
@@ -423,12 +488,72 @@ impl Scenario {
                 "range > 0 N, noise >= 0 N",
             );
         }
-        if !(self.path.radius_m > 0.0 && self.path.radius_m < 0.4) {
+        let pth = &self.path;
+        match pth.kind.as_str() {
+            "circle" => {
+                if !(pth.radius_m > 0.0 && pth.radius_m < 0.4) {
+                    return bad("path.radius_m", pth.radius_m.to_string(), "0 < r < 0.4 m");
+                }
+            }
+            "flexion" => {
+                for (f, v) in [
+                    ("path.radius_m", pth.radius_m),
+                    ("path.radius_end_m", pth.radius_end_m),
+                ] {
+                    if !(v > 0.0 && v < 1.0) {
+                        return bad(f, v.to_string(), "0 < r < 1 m");
+                    }
+                }
+                if !(pth.start_deg.is_finite()
+                    && pth.end_deg.is_finite()
+                    && pth.end_deg > pth.start_deg)
+                {
+                    return bad(
+                        "path.end_deg",
+                        pth.end_deg.to_string(),
+                        "finite angles with end_deg > start_deg",
+                    );
+                }
+                if pth.points < 2 || pth.points > 100_000 {
+                    return bad("path.points", pth.points.to_string(), "2..=100000");
+                }
+            }
+            other => return bad("path.kind", other.to_string(), "\"circle\" or \"flexion\""),
+        }
+        let moughamir = self.controller.kind == "moughamir";
+        if moughamir != (pth.kind == "flexion") {
             return bad(
-                "path.radius_m",
-                self.path.radius_m.to_string(),
-                "0 < r < 0.4 m",
+                "path.kind",
+                pth.kind.clone(),
+                "\"flexion\" exactly when controller.kind = \"moughamir\"",
             );
+        }
+        if moughamir {
+            let c = &self.controller;
+            for (f, v) in [
+                ("controller.max_error_m", c.max_error_m),
+                ("controller.max_force_n", c.max_force_n),
+                ("controller.mass_kg", c.mass_kg),
+                ("patient.disturbance_hz", self.patient.disturbance_hz),
+            ] {
+                if !(v.is_finite() && v > 0.0) {
+                    return bad(f, v.to_string(), "a finite value > 0");
+                }
+            }
+            if !self.patient.disturbance_n.is_finite() {
+                return bad(
+                    "patient.disturbance_n",
+                    self.patient.disturbance_n.to_string(),
+                    "a finite force [N]",
+                );
+            }
+            if self.patient.kind != PatientKind::Moughamir {
+                return bad(
+                    "patient.kind",
+                    format!("{:?}", self.patient.kind),
+                    "\"moughamir\" (the subject of eq. 11) with controller.kind = \"moughamir\"",
+                );
+            }
         }
         if !(self.path.direction == 1.0 || self.path.direction == -1.0) {
             return bad(
@@ -438,11 +563,14 @@ impl Scenario {
             );
         }
         let c = &self.controller;
-        if c.kind != "thesis-hybrid" && c.kind != "kovacs-stepan" {
+        if !matches!(
+            c.kind.as_str(),
+            "thesis-hybrid" | "kovacs-stepan" | "moughamir"
+        ) {
             return bad(
                 "controller.kind",
                 c.kind.clone(),
-                "\"thesis-hybrid\" or \"kovacs-stepan\"",
+                "\"thesis-hybrid\", \"kovacs-stepan\" or \"moughamir\"",
             );
         }
         if !c.kp_s_per_kg.is_finite() {

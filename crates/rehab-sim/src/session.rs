@@ -76,6 +76,79 @@ pub struct Summary {
     pub force_error_ratio: Option<f64>,
     /// Teaching-in: the frequency of the force signal's oscillation [Hz], if it oscillates.
     pub vibration_hz: Option<f64>,
+    /// Moughamir flexion: mean distance of the flange to the desired point [m].
+    pub mean_position_error_m: Option<f64>,
+    /// Moughamir flexion: time to reach the last point [s] (None: not reached).
+    pub completed_s: Option<f64>,
+}
+
+impl Summary {
+    /// A summary with the clock filled in and every measure at its neutral value (the
+    /// teaching-in and flexion sessions fill in their own).
+    fn timed(simulated_s: f64, wall_s: f64, out: Option<&PathBuf>, interrupted: bool) -> Self {
+        Self {
+            simulated_s,
+            wall_s,
+            real_time_factor: if wall_s > 0.0 {
+                simulated_s / wall_s
+            } else {
+                0.0
+            },
+            score: 0.0,
+            turns: 0.0,
+            force_error_mean_n: 0.0,
+            force_error_rms_n: 0.0,
+            force_error_peak_n: 0.0,
+            total_force_variance_n2: 0.0,
+            total_force_mean_n: 0.0,
+            control_force_mean_n: 0.0,
+            assistance_ratio: 0.0,
+            radial_error_rms_m: 0.0,
+            radial_error_peak_m: 0.0,
+            alpha_index: 1.0,
+            triggered_fraction: 0.0,
+            safety_events: 0,
+            safety_state: "normal".to_string(),
+            messages: std::collections::BTreeMap::new(),
+            log: out.map(|p| p.display().to_string()),
+            interrupted,
+            force_error_ratio: None,
+            vibration_hz: None,
+            mean_position_error_m: None,
+            completed_s: None,
+        }
+    }
+}
+
+/// The log of a session without a therapy circle: the URDF, the scenario, a path to draw.
+fn plain_logger(
+    sc: &Scenario,
+    out: Option<&PathBuf>,
+    path_points: Vec<[f64; 3]>,
+    model: Model<6>,
+) -> anyhow::Result<Option<Logger>> {
+    out.map(|p| {
+        Logger::start(
+            LogOptions {
+                path: p.clone(),
+                zstd: sc.log.zstd,
+                chunk_size: sc.log.chunk_size,
+                urdf: UR5_URDF.to_string(),
+                scenario_toml: sc.to_toml(),
+                seed: sc.session.seed,
+                path_points,
+                static_frames: vec![(
+                    "world".to_string(),
+                    "base_link".to_string(),
+                    [0.0; 3],
+                    [0.0, 0.0, 0.0, 1.0],
+                )],
+                arm: false,
+            },
+            model,
+        )
+    })
+    .transpose()
 }
 
 fn rotation_ref() -> Matrix3<f64> {
@@ -98,6 +171,9 @@ pub fn run(
 ) -> anyhow::Result<Summary> {
     if sc.controller.kind == "kovacs-stepan" {
         return run_teaching(sc, out, stop, progress);
+    }
+    if sc.controller.kind == "moughamir" {
+        return run_flexion(sc, out, stop, progress);
     }
     let s = &sc.session;
     let arm = Model::<6>::from_urdf_str(UR5_URDF, "base_link", "tool0")?;
@@ -493,6 +569,8 @@ pub fn run(
         interrupted,
         force_error_ratio: None,
         vibration_hz: None,
+        mean_position_error_m: None,
+        completed_s: None,
     };
     if let Some(lg) = logger {
         let json = serde_json::to_string(&summary).unwrap_or_default();
@@ -539,28 +617,7 @@ fn run_teaching(
         },
     };
     let arm = Model::<6>::from_urdf_str(UR5_URDF, "base_link", "tool0")?;
-    let mut logger = match &out {
-        Some(p) => Some(Logger::start(
-            LogOptions {
-                path: p.clone(),
-                zstd: sc.log.zstd,
-                chunk_size: sc.log.chunk_size,
-                urdf: UR5_URDF.to_string(),
-                scenario_toml: sc.to_toml(),
-                seed: s.seed,
-                path_points: Vec::new(),
-                static_frames: vec![(
-                    "world".to_string(),
-                    "base_link".to_string(),
-                    [0.0; 3],
-                    [0.0, 0.0, 0.0, 1.0],
-                )],
-                arm: false,
-            },
-            arm,
-        )?),
-        None => None,
-    };
+    let mut logger = plain_logger(sc, out.as_ref(), Vec::new(), arm)?;
     #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
     let tf_every = ((1.0 / sc.log.tf_rate_hz) / s.dt_s).round().max(1.0) as u64;
     let started = Instant::now();
@@ -655,29 +712,138 @@ fn run_teaching(
     };
     let period = rehab_core::analysis::sim::measure_period(&t, &f, simulated / 3.0);
     let mut summary = Summary {
-        simulated_s: simulated,
-        wall_s: wall,
-        real_time_factor: if wall > 0.0 { simulated / wall } else { 0.0 },
-        score: 0.0,
-        turns: 0.0,
         force_error_mean_n: ferr.mean(),
         force_error_rms_n: ferr.rms(),
         force_error_peak_n: f.iter().fold(0.0f64, |a, x| a.max(x.abs())),
-        total_force_variance_n2: 0.0,
-        total_force_mean_n: 0.0,
-        control_force_mean_n: 0.0,
-        assistance_ratio: 0.0,
-        radial_error_rms_m: 0.0,
-        radial_error_peak_m: 0.0,
-        alpha_index: 1.0,
-        triggered_fraction: 0.0,
-        safety_events: 0,
-        safety_state: "normal".to_string(),
-        messages: std::collections::BTreeMap::new(),
-        log: out.as_ref().map(|p| p.display().to_string()),
-        interrupted,
         force_error_ratio: (ferr.count() > 0).then_some(ratio),
         vibration_hz: period.map(|p| 1.0 / p),
+        ..Summary::timed(simulated, wall, out.as_ref(), interrupted)
+    };
+    if let Some(lg) = logger {
+        let json = serde_json::to_string(&summary).unwrap_or_default();
+        summary.messages = lg.finish(&json)?.counts;
+    }
+    if !log_ok {
+        anyhow::bail!("the log could not be written; the session stopped at t = {simulated:.3} s");
+    }
+    Ok(summary)
+}
+
+/// Moughamir et al.'s flexion (`controller.kind = "moughamir"`, `path.kind = "flexion"`):
+/// see [`crate::flexion`]. The session ends when the desired point reaches the last point
+/// or at `session.duration_s`. The summary gives the mean position error, the mean α and
+/// the completion time.
+#[allow(clippy::too_many_lines)]
+fn run_flexion(
+    sc: &Scenario,
+    out: Option<PathBuf>,
+    stop: &Arc<AtomicBool>,
+    progress: &mut dyn FnMut(f64),
+) -> anyhow::Result<Summary> {
+    use crate::flexion::{run_with, FlexionPath, FlexionRun};
+    let s = &sc.session;
+    let p = &sc.path;
+    let r = FlexionRun {
+        max_error_m: sc.controller.max_error_m,
+        max_force_n: sc.controller.max_force_n,
+        mass_kg: sc.controller.mass_kg,
+        path: FlexionPath {
+            center_m: Vector3::from(p.center_m),
+            radius_start_m: p.radius_m,
+            radius_end_m: p.radius_end_m,
+            start_deg: p.start_deg,
+            end_deg: p.end_deg,
+            points: p.points,
+        },
+        dt_s: s.dt_s,
+        tau_s: s.tau_s,
+        delay_samples: s.delay_samples,
+        max_duration_s: s.duration_s,
+        disturbance_n: sc.patient.disturbance_n,
+        disturbance_hz: sc.patient.disturbance_hz,
+        orthosis: OrthosisParams {
+            s1_n_per_m: sc.orthosis.s1_n_per_m,
+            s2_n_per_m: sc.orthosis.s2_n_per_m,
+            m2_kg: sc.orthosis.m2_kg,
+            d2_n_s_per_m: sc.orthosis.d2_n_s_per_m,
+            ..FlexionRun::cuff()
+        },
+    };
+    let arm = Model::<6>::from_urdf_str(UR5_URDF, "base_link", "tool0")?;
+    let traj = r.path.trajectory();
+    let points = traj
+        .iter()
+        .step_by((traj.len() / 100).max(1))
+        .map(|x| [x.x, x.y, x.z])
+        .collect();
+    let mut logger = plain_logger(sc, out.as_ref(), points, arm)?;
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let tf_every = ((1.0 / sc.log.tf_rate_hz) / s.dt_s).round().max(1.0) as u64;
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let n_steps = (s.duration_s / s.dt_s).round().max(1.0) as u64;
+    let started = Instant::now();
+    let (mut k, mut log_ok, mut interrupted) = (0u64, true, false);
+    let res = run_with(&r, &mut |st| {
+        if stop.load(Ordering::Relaxed) {
+            interrupted = true;
+            return false;
+        }
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let t_ns = (st.t_s * 1e9).round() as u64;
+        if let Some(lg) = logger.as_mut() {
+            log_ok &= lg.log(LogRecord::Joint {
+                t_ns,
+                q: st.q,
+                qd: st.qd,
+                tau: st.tau,
+            });
+            log_ok &= lg.log(LogRecord::Patient {
+                t_ns,
+                force: st.subject_n,
+            });
+            if let Some((o, dist)) = st.sample {
+                log_ok &= lg.log(LogRecord::Command { t_ns, tau: st.tau });
+                log_ok &= lg.log(LogRecord::State {
+                    t_ns,
+                    mode: "active-assisted",
+                    safety: "normal",
+                    triggered: false,
+                    v: [
+                        0.0,
+                        0.0,
+                        0.0,
+                        0.0,
+                        dist,
+                        0.0,
+                        #[allow(clippy::cast_precision_loss)]
+                        {
+                            o.index as f64
+                        },
+                        0.0,
+                        o.alpha_index,
+                        f64::NAN,
+                    ],
+                });
+            }
+            if k % tf_every == 0 {
+                log_ok &= lg.log(LogRecord::Tf { t_ns, q: st.q });
+            }
+        }
+        k += 1;
+        if k % 1000 == 0 {
+            #[allow(clippy::cast_precision_loss)]
+            progress(k as f64 / n_steps as f64);
+        }
+        log_ok
+    })?;
+    let wall = started.elapsed().as_secs_f64();
+    #[allow(clippy::cast_precision_loss)]
+    let simulated = k as f64 * s.dt_s;
+    let mut summary = Summary {
+        alpha_index: res.mean_alpha,
+        mean_position_error_m: Some(res.mean_error_m),
+        completed_s: res.completed_s,
+        ..Summary::timed(simulated, wall, out.as_ref(), interrupted)
     };
     if let Some(lg) = logger {
         let json = serde_json::to_string(&summary).unwrap_or_default();
