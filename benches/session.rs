@@ -11,15 +11,16 @@ use rehab::sim::scenario::{Scenario, DEFAULT_SCENARIO};
 use rehab::sim::session;
 
 fn scenario(duration: f64, substeps: usize) -> Scenario {
-    let text = Scenario::apply_overrides(
-        DEFAULT_SCENARIO,
-        &[
-            format!("session.duration_s={duration}"),
-            format!("session.substeps={substeps}"),
-        ],
-        "bench",
-    )
-    .unwrap();
+    scenario_from(DEFAULT_SCENARIO, duration, substeps, &[])
+}
+
+fn scenario_from(text: &str, duration: f64, substeps: usize, extra: &[&str]) -> Scenario {
+    let mut sets = vec![
+        format!("session.duration_s={duration}"),
+        format!("session.substeps={substeps}"),
+    ];
+    sets.extend(extra.iter().map(|s| (*s).to_string()));
+    let text = Scenario::apply_overrides(text, &sets, "bench").unwrap();
     Scenario::from_toml(&text, "bench").unwrap()
 }
 
@@ -40,6 +41,75 @@ fn bench(c: &mut Criterion) {
     g.bench_function("no_log_4_substeps", |b| {
         b.iter(|| session::run(&sc4, None, &stop, &mut |_| {}).unwrap())
     });
+    // how the cost grows: with a finer physics step, and with the articulated arm
+    let fine = scenario(10.0, 1);
+    let fine = scenario_from(
+        &fine.to_toml(),
+        10.0,
+        1,
+        &["session.dt_s=0.0005", "session.tau_s=0.002"],
+    );
+    g.bench_function("no_log_dt_0.5ms", |b| {
+        b.iter(|| session::run(&fine, None, &stop, &mut |_| {}).unwrap())
+    });
+    let arm = scenario_from(
+        include_str!("../scenarios/articulated_spastic_circle.toml"),
+        10.0,
+        1,
+        &[],
+    );
+    g.bench_function("no_log_articulated_arm", |b| {
+        b.iter(|| session::run(&arm, None, &stop, &mut |_| {}).unwrap())
+    });
+    g.finish();
+    let mut g = c.benchmark_group("session_duration");
+    g.sample_size(10);
+    for d in [2.0, 20.0] {
+        let sc = scenario(d, 1);
+        g.bench_function(format!("no_log_{d}s"), |b| {
+            b.iter(|| session::run(&sc, None, &stop, &mut |_| {}).unwrap())
+        });
+    }
+    g.finish();
+    // Rapier's own share: the same world (UR5 + sensor + relaxer + handle, 12 DOF) stepped
+    // 10 000 times under constant gravity torques, nothing else
+    let arm = rehab::core::robot::Model::<6>::from_urdf_str(
+        rehab::sim::session::UR5_URDF,
+        "base_link",
+        "tool0",
+    )
+    .unwrap();
+    let q0 = nalgebra::SVector::<f64, 6>::from([1.2, -1.6, 1.6, 0.0, 1.57, 0.0]);
+    let mut d = rehab::core::robot::Data::new(&arm);
+    let g0 = arm.gravity(&mut d, &q0);
+    let mut g = c.benchmark_group("rapier_only_10s");
+    g.sample_size(10);
+    for (name, substeps) in [("world_step_1_substep", 1), ("world_step_4_substeps", 4)] {
+        g.bench_function(name, |b| {
+            b.iter_batched(
+                || {
+                    let mut w = rehab::sim::world::Ur5World::new(
+                        &arm,
+                        rehab::sim::world::OrthosisParams::default(),
+                        &q0,
+                        0.001,
+                        substeps,
+                        0.0,
+                    )
+                    .unwrap();
+                    w.set_joint_torques(&g0);
+                    w
+                },
+                |mut w| {
+                    for _ in 0..10_000 {
+                        w.step();
+                    }
+                    w
+                },
+                criterion::BatchSize::PerIteration,
+            );
+        });
+    }
     g.finish();
     let size = std::fs::metadata(&out).map(|m| m.len()).unwrap_or(0);
     #[allow(clippy::cast_precision_loss)]
