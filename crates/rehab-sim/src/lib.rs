@@ -5,6 +5,7 @@
 //! - [`patient`]: force-profile patients;
 //! - [`human_arm`]: the articulated human arm tied to the handle by a cuff;
 //! - [`scenario`]: TOML scenarios, validated;
+//! - [`flexion`] and [`replay`]: Moughamir's flexion, and teaching-in then replay;
 //! - [`session`]: the sampled session loop (physics at dt, controller at τ with ZOH and delay);
 //! - [`log`] and [`cdr`]: MCAP logs with the ROS 2 profile;
 //! - [`plot`]: stability charts drawn as PNG in the style of Kovács & Stépán Fig. 7;
@@ -16,6 +17,7 @@ pub mod human_arm;
 pub mod log;
 pub mod patient;
 pub mod plot;
+pub mod replay;
 pub mod report;
 pub mod scenario;
 pub mod session;

@@ -128,6 +128,12 @@ pub struct PatientCfg {
     /// The force is applied for t < `until_s` [s] (default: the whole session).
     #[serde(default)]
     pub until_s: Option<f64>,
+    /// Teach-replay: a push on the handle along base x during the replay [N] (default 0).
+    #[serde(default)]
+    pub push_n: f64,
+    /// Teach-replay: when the 0.2 s push starts [s into the replay] (default 1).
+    #[serde(default = "d_push_at")]
+    pub push_at_s: f64,
     /// `kind = "moughamir"`: the vertical disturbance of eq. (11) [N] (default 20).
     #[serde(default = "d_dist")]
     pub disturbance_n: f64,
@@ -153,11 +159,13 @@ impl PatientCfg {
 /// `[path]`: the circle in the xz plane (Blokkum §5.1, `kind = "circle"`, default) or
 /// Moughamir et al.'s sagittal flexion (§4, `kind = "flexion"`): N points from
 /// `start_deg` to `end_deg` about `center_m` (the shoulder) in the xz plane, the radius
-/// growing linearly from `radius_m` to `radius_end_m` (shoulder-axis misalignment).
+/// growing linearly from `radius_m` to `radius_end_m` (shoulder-axis misalignment), or the
+/// path recorded during teaching-in (`kind = "recorded"`, with `controller.kind =
+/// "teach-replay"`; `center_m` and `radius_m` are then unused).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PathCfg {
-    /// circle | flexion (default circle).
+    /// circle | flexion | recorded (default circle).
     #[serde(default = "d_circle")]
     pub kind: String,
     /// Centre [m] in the base frame (flexion: the shoulder).
@@ -183,11 +191,12 @@ pub struct PathCfg {
 
 /// `[controller]`: the thesis hybrid controller (`kind = "thesis-hybrid"`, default), the
 /// Kovács–Stépán teaching-in law (`kind = "kovacs-stepan"`) or Moughamir et al.'s hybrid
-/// force/impedance law on the flexion path (`kind = "moughamir"`).
+/// force/impedance law on the flexion path (`kind = "moughamir"`), or teaching-in followed by
+/// the replay of the recorded path under a position servo (`kind = "teach-replay"`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerCfg {
-    /// thesis-hybrid | kovacs-stepan | moughamir.
+    /// thesis-hybrid | kovacs-stepan | moughamir | teach-replay.
     #[serde(default = "d_kind")]
     pub kind: String,
     /// Kovács–Stépán gain kp [s/kg] (default 0.01).
@@ -235,6 +244,18 @@ pub struct ControllerCfg {
     /// Moughamir: the ideal weight machine's mass M_d [kg] (default 1).
     #[serde(default = "d_md")]
     pub mass_kg: f64,
+    /// Teach-replay: the replay's largest speed along the path [m/s] (default 0.05).
+    #[serde(default = "d_replay_speed")]
+    pub replay_speed_m_per_s: f64,
+    /// Teach-replay: forward-and-back legs (default 2).
+    #[serde(default = "d_two")]
+    pub replay_repeats: usize,
+    /// Teach-replay: position-servo bandwidth [rad/s] (default 30).
+    #[serde(default = "d_servo")]
+    pub servo_omega_rad_per_s: f64,
+    /// Teach-replay: margin on the recorded peak forces for the thresholds (default 0.5).
+    #[serde(default = "d_margin")]
+    pub threshold_margin: f64,
 }
 
 /// `[log]`.
@@ -273,6 +294,21 @@ const fn d_end_deg() -> f64 {
 }
 const fn d_points() -> usize {
     1000
+}
+const fn d_replay_speed() -> f64 {
+    0.05
+}
+const fn d_two() -> usize {
+    2
+}
+const fn d_servo() -> f64 {
+    30.0
+}
+const fn d_margin() -> f64 {
+    0.5
+}
+const fn d_push_at() -> f64 {
+    1.0
 }
 const fn d_max_err() -> f64 {
     0.1
@@ -495,6 +531,7 @@ impl Scenario {
                     return bad("path.radius_m", pth.radius_m.to_string(), "0 < r < 0.4 m");
                 }
             }
+            "recorded" => {}
             "flexion" => {
                 for (f, v) in [
                     ("path.radius_m", pth.radius_m),
@@ -519,6 +556,13 @@ impl Scenario {
                 }
             }
             other => return bad("path.kind", other.to_string(), "\"circle\" or \"flexion\""),
+        }
+        if (self.controller.kind == "teach-replay") != (pth.kind == "recorded") {
+            return bad(
+                "path.kind",
+                pth.kind.clone(),
+                "\"recorded\" exactly when controller.kind = \"teach-replay\"",
+            );
         }
         let moughamir = self.controller.kind == "moughamir";
         if moughamir != (pth.kind == "flexion") {
@@ -565,13 +609,44 @@ impl Scenario {
         let c = &self.controller;
         if !matches!(
             c.kind.as_str(),
-            "thesis-hybrid" | "kovacs-stepan" | "moughamir"
+            "thesis-hybrid" | "kovacs-stepan" | "moughamir" | "teach-replay"
         ) {
             return bad(
                 "controller.kind",
                 c.kind.clone(),
-                "\"thesis-hybrid\", \"kovacs-stepan\" or \"moughamir\"",
+                "\"thesis-hybrid\", \"kovacs-stepan\", \"moughamir\" or \"teach-replay\"",
             );
+        }
+        if c.kind == "teach-replay" {
+            for (f, v) in [
+                ("controller.replay_speed_m_per_s", c.replay_speed_m_per_s),
+                ("controller.servo_omega_rad_per_s", c.servo_omega_rad_per_s),
+            ] {
+                if !(v.is_finite() && v > 0.0) {
+                    return bad(f, v.to_string(), "a finite value > 0");
+                }
+            }
+            if c.replay_repeats == 0 || c.replay_repeats > 100 {
+                return bad(
+                    "controller.replay_repeats",
+                    c.replay_repeats.to_string(),
+                    "1..=100 legs",
+                );
+            }
+            if !(c.threshold_margin >= 0.0 && c.threshold_margin.is_finite()) {
+                return bad(
+                    "controller.threshold_margin",
+                    c.threshold_margin.to_string(),
+                    "a finite margin >= 0",
+                );
+            }
+            if !(self.patient.push_n.is_finite() && self.patient.push_at_s >= 0.0) {
+                return bad(
+                    "patient.push_n",
+                    self.patient.push_n.to_string(),
+                    "a finite force, push_at_s >= 0",
+                );
+            }
         }
         if !c.kp_s_per_kg.is_finite() {
             return bad(

@@ -175,6 +175,9 @@ pub fn run(
     if sc.controller.kind == "moughamir" {
         return run_flexion(sc, out, stop, progress);
     }
+    if sc.controller.kind == "teach-replay" {
+        return run_replay(sc, out, stop, progress);
+    }
     let s = &sc.session;
     let arm = Model::<6>::from_urdf_str(UR5_URDF, "base_link", "tool0")?;
     let ctrl_model = Model::<6>::from_urdf_str(UR5_URDF, "base_link", "orthosis")?;
@@ -410,6 +413,7 @@ pub fn run(
             });
             tau_applied = delay.step(safe.tau_nm);
             world.set_joint_torques(&tau_applied);
+            world.set_brakes(safe.brake);
             // statistics
             samples += 1;
             let mut dphi = o.phase_rad - last_phase;
@@ -583,21 +587,13 @@ pub fn run(
     Ok(summary)
 }
 
-/// The teaching-in session (`controller.kind = "kovacs-stepan"`): the therapist's force along
-/// base x on the handle, the Kovács–Stépán law at τ with d samples of delay, the inner joint
-/// velocity servo at dt (see [`crate::teaching`]). The summary reports the steady force-error
-/// ratio over the last third of the force phase and the vibration frequency.
-fn run_teaching(
-    sc: &Scenario,
-    out: Option<PathBuf>,
-    stop: &Arc<AtomicBool>,
-    progress: &mut dyn FnMut(f64),
-) -> anyhow::Result<Summary> {
-    use crate::teaching::{run_with, TeachingInRun};
+/// The teaching-in phase a scenario describes.
+fn teaching_run(sc: &Scenario) -> crate::teaching::TeachingInRun {
+    use crate::teaching::TeachingInRun;
     let s = &sc.session;
     let f0 = sc.patient.force_n.unwrap_or(default_force(sc.patient.kind));
     let until = sc.patient.until_s.unwrap_or(f64::INFINITY);
-    let r = TeachingInRun {
+    TeachingInRun {
         kp_s_per_kg: sc.controller.kp_s_per_kg,
         tau_s: s.tau_s,
         delay_samples: s.delay_samples,
@@ -615,7 +611,24 @@ fn run_teaching(
             sensor_mass_kg: 0.01,
             ..OrthosisParams::default()
         },
-    };
+    }
+}
+
+/// The teaching-in session (`controller.kind = "kovacs-stepan"`): the therapist's force along
+/// base x on the handle, the Kovács–Stépán law at τ with d samples of delay, the inner joint
+/// velocity servo at dt (see [`crate::teaching`]). The summary reports the steady force-error
+/// ratio over the last third of the force phase and the vibration frequency.
+fn run_teaching(
+    sc: &Scenario,
+    out: Option<PathBuf>,
+    stop: &Arc<AtomicBool>,
+    progress: &mut dyn FnMut(f64),
+) -> anyhow::Result<Summary> {
+    use crate::teaching::run_with;
+    let s = &sc.session;
+    let f0 = sc.patient.force_n.unwrap_or(default_force(sc.patient.kind));
+    let until = sc.patient.until_s.unwrap_or(f64::INFINITY);
+    let r = teaching_run(sc);
     let arm = Model::<6>::from_urdf_str(UR5_URDF, "base_link", "tool0")?;
     let mut logger = plain_logger(sc, out.as_ref(), Vec::new(), arm)?;
     #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
@@ -843,6 +856,101 @@ fn run_flexion(
         alpha_index: res.mean_alpha,
         mean_position_error_m: Some(res.mean_error_m),
         completed_s: res.completed_s,
+        ..Summary::timed(simulated, wall, out.as_ref(), interrupted)
+    };
+    if let Some(lg) = logger {
+        let json = serde_json::to_string(&summary).unwrap_or_default();
+        summary.messages = lg.finish(&json)?.counts;
+    }
+    if !log_ok {
+        anyhow::bail!("the log could not be written; the session stopped at t = {simulated:.3} s");
+    }
+    Ok(summary)
+}
+
+/// Teaching-in, then the replay of the recorded path (`controller.kind = "teach-replay"`):
+/// see [`crate::replay`]. The summary gives the teaching-in force-error ratio, the replay's
+/// tracking error (`mean_position_error_m`, `radial_error_peak_m` for its peak), the end of
+/// the replay (`completed_s`) and the supervisor's events under the taught thresholds.
+fn run_replay(
+    sc: &Scenario,
+    out: Option<PathBuf>,
+    stop: &Arc<AtomicBool>,
+    progress: &mut dyn FnMut(f64),
+) -> anyhow::Result<Summary> {
+    use crate::replay::{run_with, PhaseStep, TeachReplayRun};
+    let c = &sc.controller;
+    let r = TeachReplayRun {
+        teach: teaching_run(sc),
+        speed_m_per_s: c.replay_speed_m_per_s,
+        repeats: c.replay_repeats,
+        servo_omega_rad_per_s: c.servo_omega_rad_per_s,
+        threshold_margin: c.threshold_margin,
+        push_n: sc.patient.push_n,
+        push_at_s: sc.patient.push_at_s,
+    };
+    let s = &sc.session;
+    let arm = Model::<6>::from_urdf_str(UR5_URDF, "base_link", "tool0")?;
+    let mut logger = plain_logger(sc, out.as_ref(), Vec::new(), arm)?;
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let tf_every = ((1.0 / sc.log.tf_rate_hz) / s.dt_s).round().max(1.0) as u64;
+    let started = Instant::now();
+    let (mut k, mut log_ok, mut interrupted) = (0u64, true, false);
+    let (mut ts, mut fs) = (Vec::new(), Vec::new());
+    let res = run_with(&r, &mut |st| {
+        if stop.load(Ordering::Relaxed) {
+            interrupted = true;
+            return false;
+        }
+        let (t_s, q, qd, tau, force) = match st {
+            PhaseStep::Teach(t) => {
+                if let Some((f, _)) = t.sample {
+                    ts.push(t.t_s);
+                    fs.push(f);
+                }
+                (t.t_s, t.q, t.qd, t.tau, t.therapist_n)
+            }
+            PhaseStep::Replay(p) => (p.t_s, p.q, p.qd, p.tau, p.handle_force_n),
+        };
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let t_ns = (t_s * 1e9).round() as u64;
+        if let Some(lg) = logger.as_mut() {
+            log_ok &= lg.log(LogRecord::Joint { t_ns, q, qd, tau });
+            log_ok &= lg.log(LogRecord::Patient { t_ns, force });
+            if k % tf_every == 0 {
+                log_ok &= lg.log(LogRecord::Tf { t_ns, q });
+            }
+        }
+        k += 1;
+        if k % 5000 == 0 {
+            progress(0.5);
+        }
+        log_ok
+    })?;
+    let wall = started.elapsed().as_secs_f64();
+    let simulated = res.teach_s + res.replay_s;
+    // the teaching-in force-error ratio over the last third of its constant force
+    let mut ferr = Stats::default();
+    let f_end = r
+        .teach
+        .profile
+        .map_or(r.teach.force_n, |p| p.at(res.teach_s));
+    let start = r.teach.profile.map_or(res.teach_s * 2.0 / 3.0, |p| {
+        let t0 = p.last_time().min(res.teach_s);
+        t0 + (res.teach_s - t0) * 2.0 / 3.0
+    });
+    for (t, f) in ts.iter().zip(&fs) {
+        if *t > start {
+            ferr.add(*f);
+        }
+    }
+    let mut summary = Summary {
+        force_error_ratio: (ferr.count() > 0 && f_end != 0.0).then(|| -ferr.mean() / f_end),
+        mean_position_error_m: Some(res.mean_tracking_error_m),
+        radial_error_peak_m: res.peak_tracking_error_m,
+        completed_s: (res.legs_completed == r.repeats).then_some(simulated),
+        safety_events: res.safety_events,
+        safety_state: res.safety_state.name().to_string(),
         ..Summary::timed(simulated, wall, out.as_ref(), interrupted)
     };
     if let Some(lg) = logger {

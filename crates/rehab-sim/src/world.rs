@@ -107,7 +107,14 @@ pub struct Ur5World {
     f_patient: Vector3<f64>,
     orthosis: OrthosisParams,
     mb_link_of_sensor: usize,
+    joint_damping: f64,
+    braked: bool,
 }
+
+/// Viscous coefficient of an engaged brake [N·m·s/rad]: Rapier applies joint damping
+/// implicitly, so a large value is stable and holds the arm (under the UR5's gravity load
+/// it creeps at about 1e-3 rad/s).
+pub const BRAKE_DAMPING_NM_S_PER_RAD: f64 = 1e5;
 
 impl Ur5World {
     /// Build at configuration `q0` [rad] from the arm model (chain base_link → tool0) with
@@ -218,6 +225,8 @@ impl Ur5World {
             f_patient: Vector3::zeros(),
             orthosis,
             mb_link_of_sensor: 0,
+            joint_damping,
+            braked: false,
         };
         me.configure(q0, joint_damping)?;
         Ok(me)
@@ -405,6 +414,52 @@ impl Ur5World {
                 )
             },
         )
+    }
+
+    /// Engage or release the joint brakes (the supervisor's `brake` output): engaged, the six
+    /// arm joints get [`BRAKE_DAMPING_NM_S_PER_RAD`] of implicit damping; released, their
+    /// configured damping again.
+    pub fn set_brakes(&mut self, on: bool) {
+        if on == self.braked {
+            return;
+        }
+        self.braked = on;
+        let c = if on {
+            BRAKE_DAMPING_NM_S_PER_RAD
+        } else {
+            self.joint_damping
+        };
+        let Some(link) = self
+            .world
+            .multibody_joints
+            .rigid_body_link(self.links[0])
+            .copied()
+        else {
+            return;
+        };
+        let ids: [Option<usize>; 6] = core::array::from_fn(|i| {
+            self.world
+                .multibody_joints
+                .rigid_body_link(self.links[i])
+                .map(|l| l.id)
+        });
+        if let Some(mb) = self
+            .world
+            .multibody_joints
+            .get_multibody_mut(link.multibody)
+        {
+            for id in ids.into_iter().flatten() {
+                if let Some(dof) = mb.link(id).map(|l| l.assembly_id()) {
+                    mb.damping_mut()[dof] = c;
+                }
+            }
+        }
+    }
+
+    /// Whether the brakes are engaged.
+    #[must_use]
+    pub const fn braked(&self) -> bool {
+        self.braked
     }
 
     /// Set the joint torques for the next steps [N·m].

@@ -1,0 +1,70 @@
+//! Teaching-in, then therapy replay, on the Rapier UR5 from the shipped scenario: the
+//! teaching-in phase gives eq. (7)'s force-error ratio, the replay follows the recorded path
+//! under the position servo, and a push beyond the taught threshold stops the robot, which
+//! then holds and brakes.
+#![allow(clippy::unwrap_used, missing_docs)]
+
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+use rehab_sim::scenario::Scenario;
+use rehab_sim::session;
+
+fn run(sets: &[&str]) -> session::Summary {
+    let path = format!(
+        "{}/../../scenarios/teaching_then_replay.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let text = std::fs::read_to_string(&path).unwrap();
+    let sets: Vec<String> = sets.iter().map(|s| (*s).to_string()).collect();
+    let text = Scenario::apply_overrides(&text, &sets, &path).unwrap();
+    let sc = Scenario::from_toml(&text, &path).unwrap();
+    session::run(&sc, None, &Arc::new(AtomicBool::new(false)), &mut |_| {}).unwrap()
+}
+
+#[test]
+fn teaching_in_then_replay() {
+    let ti = rehab_core::analysis::TeachingIn::case_study(true);
+    let calm = run(&[]);
+    let ratio = calm.force_error_ratio.unwrap();
+    let (mean, peak) = (
+        calm.mean_position_error_m.unwrap(),
+        calm.radial_error_peak_m,
+    );
+    println!(
+        "teach-replay: teaching-in ratio {ratio:.4} (eq. 7: 0.6); replay tracking mean {:.2} mm, peak {:.2} mm over {:.2} s, {} safety events",
+        mean * 1e3,
+        peak * 1e3,
+        calm.simulated_s,
+        calm.safety_events
+    );
+    assert!(
+        (ratio - ti.force_error_ratio(0.01)).abs() / 0.6 < 0.02,
+        "{ratio}"
+    );
+    assert!(mean < 0.002 && peak < 0.005, "{mean} {peak}");
+    assert!(
+        calm.completed_s.is_some() && calm.safety_events == 0,
+        "{calm:?}"
+    );
+    assert_eq!(calm.safety_state, "normal");
+    // an 8 N push during the replay exceeds the taught threshold (≈ 1.3 N along x): stop,
+    // hold where it is, brake
+    let pushed = run(&["patient.push_n=8.0"]);
+    println!(
+        "with an 8 N push: {} event(s), final state {}, peak distance to the held point {:.1} mm",
+        pushed.safety_events,
+        pushed.safety_state,
+        pushed.radial_error_peak_m * 1e3
+    );
+    assert!(
+        pushed.safety_events >= 1 && pushed.safety_state == "braked",
+        "{pushed:?}"
+    );
+    assert!(pushed.completed_s.is_none());
+    assert!(
+        pushed.radial_error_peak_m < 0.02,
+        "{}",
+        pushed.radial_error_peak_m
+    );
+}
