@@ -21,5 +21,6 @@ pub mod replay;
 pub mod report;
 pub mod scenario;
 pub mod session;
+pub mod singular_pass;
 pub mod teaching;
 pub mod world;

@@ -165,7 +165,7 @@ impl PatientCfg {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PathCfg {
-    /// circle | flexion | recorded (default circle).
+    /// circle | flexion | recorded | joint-line (default circle).
     #[serde(default = "d_circle")]
     pub kind: String,
     /// Centre [m] in the base frame (flexion: the shoulder).
@@ -187,6 +187,13 @@ pub struct PathCfg {
     /// Flexion: number of points N (default 1000).
     #[serde(default = "d_points")]
     pub points: usize,
+    /// Joint line (`kind = "joint-line"`): the configuration whose tip pose starts the line
+    /// [rad].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub q_start_rad: Option<[f64; 6]>,
+    /// Joint line: the configuration whose tip pose ends it [rad].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub q_end_rad: Option<[f64; 6]>,
 }
 
 /// `[controller]`: the thesis hybrid controller (`kind = "thesis-hybrid"`, default), the
@@ -196,7 +203,7 @@ pub struct PathCfg {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerCfg {
-    /// thesis-hybrid | kovacs-stepan | moughamir | teach-replay.
+    /// thesis-hybrid | kovacs-stepan | moughamir | teach-replay | singularity-robust.
     #[serde(default = "d_kind")]
     pub kind: String,
     /// Kovács–Stépán gain kp [s/kg] (default 0.01).
@@ -256,6 +263,15 @@ pub struct ControllerCfg {
     /// Teach-replay: margin on the recorded peak forces for the thresholds (default 0.5).
     #[serde(default = "d_margin")]
     pub threshold_margin: f64,
+    /// Singularity-robust: task-space natural frequency [rad/s] (default 10).
+    #[serde(default = "d_w_task")]
+    pub omega_task_rad_per_s: f64,
+    /// Singularity-robust: joint-level natural frequency [rad/s] (default 20).
+    #[serde(default = "d_w_joint")]
+    pub omega_joint_rad_per_s: f64,
+    /// Singularity-robust: the switching on (false: plain J⁻¹, for comparison; default true).
+    #[serde(default = "d_true")]
+    pub robust: bool,
 }
 
 /// `[log]`.
@@ -294,6 +310,15 @@ const fn d_end_deg() -> f64 {
 }
 const fn d_points() -> usize {
     1000
+}
+const fn d_w_task() -> f64 {
+    10.0
+}
+const fn d_w_joint() -> f64 {
+    20.0
+}
+const fn d_true() -> bool {
+    true
 }
 const fn d_replay_speed() -> f64 {
     0.05
@@ -531,7 +556,7 @@ impl Scenario {
                     return bad("path.radius_m", pth.radius_m.to_string(), "0 < r < 0.4 m");
                 }
             }
-            "recorded" => {}
+            "recorded" | "joint-line" => {}
             "flexion" => {
                 for (f, v) in [
                     ("path.radius_m", pth.radius_m),
@@ -562,6 +587,13 @@ impl Scenario {
                 "path.kind",
                 pth.kind.clone(),
                 "\"recorded\" exactly when controller.kind = \"teach-replay\"",
+            );
+        }
+        if (self.controller.kind == "singularity-robust") != (pth.kind == "joint-line") {
+            return bad(
+                "path.kind",
+                pth.kind.clone(),
+                "\"joint-line\" exactly when controller.kind = \"singularity-robust\"",
             );
         }
         let moughamir = self.controller.kind == "moughamir";
@@ -609,13 +641,35 @@ impl Scenario {
         let c = &self.controller;
         if !matches!(
             c.kind.as_str(),
-            "thesis-hybrid" | "kovacs-stepan" | "moughamir" | "teach-replay"
+            "thesis-hybrid" | "kovacs-stepan" | "moughamir" | "teach-replay" | "singularity-robust"
         ) {
             return bad(
                 "controller.kind",
                 c.kind.clone(),
-                "\"thesis-hybrid\", \"kovacs-stepan\", \"moughamir\" or \"teach-replay\"",
+                "\"thesis-hybrid\", \"kovacs-stepan\", \"moughamir\", \"teach-replay\" or \"singularity-robust\"",
             );
+        }
+        if c.kind == "singularity-robust" {
+            for (f, v) in [
+                ("controller.omega_task_rad_per_s", c.omega_task_rad_per_s),
+                ("controller.omega_joint_rad_per_s", c.omega_joint_rad_per_s),
+            ] {
+                if !(v.is_finite() && v > 0.0) {
+                    return bad(f, v.to_string(), "a finite value > 0");
+                }
+            }
+            for (f, v) in [
+                ("path.q_start_rad", self.path.q_start_rad),
+                ("path.q_end_rad", self.path.q_end_rad),
+            ] {
+                match v {
+                    None => return bad(f, "missing".to_string(), "six joint angles [rad]"),
+                    Some(q) if q.iter().any(|x| !x.is_finite()) => {
+                        return bad(f, format!("{q:?}"), "six finite joint angles [rad]")
+                    }
+                    _ => {}
+                }
+            }
         }
         if c.kind == "teach-replay" {
             for (f, v) in [

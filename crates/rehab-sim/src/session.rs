@@ -80,6 +80,10 @@ pub struct Summary {
     pub mean_position_error_m: Option<f64>,
     /// Moughamir flexion: time to reach the last point [s] (None: not reached).
     pub completed_s: Option<f64>,
+    /// Peak joint speed [rad/s] (singularity pass).
+    pub peak_joint_speed_rad_per_s: Option<f64>,
+    /// Singularity-robust region switches (singularity pass).
+    pub region_switches: Option<u32>,
 }
 
 impl Summary {
@@ -116,6 +120,8 @@ impl Summary {
             vibration_hz: None,
             mean_position_error_m: None,
             completed_s: None,
+            peak_joint_speed_rad_per_s: None,
+            region_switches: None,
         }
     }
 }
@@ -177,6 +183,9 @@ pub fn run(
     }
     if sc.controller.kind == "teach-replay" {
         return run_replay(sc, out, stop, progress);
+    }
+    if sc.controller.kind == "singularity-robust" {
+        return run_singular_pass(sc, out, stop, progress);
     }
     let s = &sc.session;
     let arm = Model::<6>::from_urdf_str(UR5_URDF, "base_link", "tool0")?;
@@ -575,6 +584,8 @@ pub fn run(
         vibration_hz: None,
         mean_position_error_m: None,
         completed_s: None,
+        peak_joint_speed_rad_per_s: None,
+        region_switches: None,
     };
     if let Some(lg) = logger {
         let json = serde_json::to_string(&summary).unwrap_or_default();
@@ -949,6 +960,99 @@ fn run_replay(
         mean_position_error_m: Some(res.mean_tracking_error_m),
         radial_error_peak_m: res.peak_tracking_error_m,
         completed_s: (res.legs_completed == r.repeats).then_some(simulated),
+        safety_events: res.safety_events,
+        safety_state: res.safety_state.name().to_string(),
+        ..Summary::timed(simulated, wall, out.as_ref(), interrupted)
+    };
+    if let Some(lg) = logger {
+        let json = serde_json::to_string(&summary).unwrap_or_default();
+        summary.messages = lg.finish(&json)?.counts;
+    }
+    if !log_ok {
+        anyhow::bail!("the log could not be written; the session stopped at t = {simulated:.3} s");
+    }
+    Ok(summary)
+}
+
+/// A singularity pass (`controller.kind = "singularity-robust"`, `path.kind = "joint-line"`):
+/// see [`crate::singular_pass`]. The summary gives the mean and peak tracking error
+/// (`mean_position_error_m`, `radial_error_peak_m`), the peak joint speed, the region
+/// switches and the supervisor's events.
+fn run_singular_pass(
+    sc: &Scenario,
+    out: Option<PathBuf>,
+    stop: &Arc<AtomicBool>,
+    progress: &mut dyn FnMut(f64),
+) -> anyhow::Result<Summary> {
+    use crate::singular_pass::{run_with, SingularPassRun};
+    let s = &sc.session;
+    let c = &sc.controller;
+    let r = SingularPassRun {
+        q_start: SVector::from(sc.path.q_start_rad.unwrap_or_default()),
+        q_end: SVector::from(sc.path.q_end_rad.unwrap_or_default()),
+        duration_s: s.duration_s,
+        dt_s: s.dt_s,
+        tau_s: s.tau_s,
+        omega_task: c.omega_task_rad_per_s,
+        omega_joint: c.omega_joint_rad_per_s,
+        orthosis: OrthosisParams {
+            s1_n_per_m: sc.orthosis.s1_n_per_m,
+            s2_n_per_m: sc.orthosis.s2_n_per_m,
+            m2_kg: sc.orthosis.m2_kg,
+            d2_n_s_per_m: sc.orthosis.d2_n_s_per_m,
+            ..OrthosisParams::default()
+        },
+        robust: c.robust,
+    };
+    let arm = Model::<6>::from_urdf_str(UR5_URDF, "base_link", "tool0")?;
+    let mut logger = plain_logger(sc, out.as_ref(), Vec::new(), arm)?;
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let tf_every = ((1.0 / sc.log.tf_rate_hz) / s.dt_s).round().max(1.0) as u64;
+    let started = Instant::now();
+    let (mut k, mut log_ok, mut interrupted) = (0u64, true, false);
+    let res = run_with(&r, &mut |st| {
+        if stop.load(Ordering::Relaxed) {
+            interrupted = true;
+            return false;
+        }
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let t_ns = (st.t_s * 1e9).round() as u64;
+        if let Some(lg) = logger.as_mut() {
+            log_ok &= lg.log(LogRecord::Joint {
+                t_ns,
+                q: st.q,
+                qd: st.qd,
+                tau: st.tau,
+            });
+            if let Some((region, err)) = st.sample {
+                log_ok &= lg.log(LogRecord::Command { t_ns, tau: st.tau });
+                log_ok &= lg.log(LogRecord::State {
+                    t_ns,
+                    mode: ["omega0", "omega1", "omega2"][usize::from(region.min(2))],
+                    safety: "normal",
+                    triggered: false,
+                    v: [0.0, 0.0, 0.0, 0.0, err, 0.0, 0.0, 0.0, 1.0, f64::NAN],
+                });
+            }
+            if k % tf_every == 0 {
+                log_ok &= lg.log(LogRecord::Tf { t_ns, q: st.q });
+            }
+        }
+        k += 1;
+        if k % 1000 == 0 {
+            #[allow(clippy::cast_precision_loss)]
+            progress(k as f64 * s.dt_s / s.duration_s);
+        }
+        log_ok
+    })?;
+    let wall = started.elapsed().as_secs_f64();
+    #[allow(clippy::cast_precision_loss)]
+    let simulated = k as f64 * s.dt_s;
+    let mut summary = Summary {
+        mean_position_error_m: Some(res.mean_error_m),
+        radial_error_peak_m: res.peak_error_m,
+        peak_joint_speed_rad_per_s: Some(res.peak_joint_speed_rad_per_s),
+        region_switches: Some(res.switches),
         safety_events: res.safety_events,
         safety_state: res.safety_state.name().to_string(),
         ..Summary::timed(simulated, wall, out.as_ref(), interrupted)

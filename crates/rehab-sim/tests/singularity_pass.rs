@@ -1,0 +1,51 @@
+//! The singularity pass on the Rapier UR5 from the shipped scenario: Sharifi et al.'s
+//! singularity-robust law takes the orthosis through the wrist singularity twice within the
+//! UR5's joint speed limit and a few millimetres of the line; the plain task-space inverse
+//! dynamics on the same pass does not.
+#![allow(clippy::unwrap_used, missing_docs)]
+
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+use rehab_sim::scenario::Scenario;
+use rehab_sim::session;
+
+fn run(sets: &[&str]) -> session::Summary {
+    let path = format!(
+        "{}/../../scenarios/singularity_pass_wrist.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let text = std::fs::read_to_string(&path).unwrap();
+    let sets: Vec<String> = sets.iter().map(|s| (*s).to_string()).collect();
+    let text = Scenario::apply_overrides(&text, &sets, &path).unwrap();
+    let sc = Scenario::from_toml(&text, &path).unwrap();
+    session::run(&sc, None, &Arc::new(AtomicBool::new(false)), &mut |_| {}).unwrap()
+}
+
+#[test]
+fn wrist_singularity_pass_on_the_ur5() {
+    let ours = run(&[]);
+    let plain = run(&["controller.robust=false"]);
+    let (speed, mean, peak) = (
+        ours.peak_joint_speed_rad_per_s.unwrap(),
+        ours.mean_position_error_m.unwrap(),
+        ours.radial_error_peak_m,
+    );
+    let switches = ours.region_switches.unwrap();
+    println!(
+        "wrist pass on the UR5: singularity-robust peak joint speed {speed:.3} rad/s, tracking mean {:.2} mm, peak {:.2} mm, {switches} region switches; plain J⁻¹ peak {:.1} rad/s, peak error {:.1} mm",
+        mean * 1e3,
+        peak * 1e3,
+        plain.peak_joint_speed_rad_per_s.unwrap(),
+        plain.radial_error_peak_m * 1e3
+    );
+    assert!(speed < std::f64::consts::PI, "{speed}");
+    assert!(mean < 0.003 && peak < 0.01, "{mean} {peak}");
+    // two passes through the singular region, each in and out through Ω1 and Ω2
+    assert!(
+        (4..=8).contains(&switches) && switches % 2 == 0,
+        "{switches}"
+    );
+    assert_eq!(ours.safety_events, 0);
+    assert!(plain.peak_joint_speed_rad_per_s.unwrap() > std::f64::consts::PI);
+}
