@@ -157,6 +157,40 @@ fn plain_logger(
     .transpose()
 }
 
+/// Close the log with the summary (its message counts go into the summary); a log that
+/// could not be written is an error, after the file has been finished cleanly.
+fn finish(mut summary: Summary, logger: Option<Logger>, log_ok: bool) -> anyhow::Result<Summary> {
+    if let Some(lg) = logger {
+        let json = serde_json::to_string(&summary).unwrap_or_default();
+        summary.messages = lg.finish(&json)?.counts;
+    }
+    if !log_ok {
+        anyhow::bail!(
+            "the log could not be written; the session stopped at t = {:.3} s",
+            summary.simulated_s
+        );
+    }
+    Ok(summary)
+}
+
+/// The per-physics-step records every session writes: joint states, the force on the handle,
+/// and /tf every `tf_every` steps.
+fn log_step(
+    lg: &mut Logger,
+    k: u64,
+    tf_every: u64,
+    t_ns: u64,
+    (q, qd, tau): ([f64; 6], [f64; 6], [f64; 6]),
+    force: [f64; 3],
+) -> bool {
+    let mut ok = lg.log(LogRecord::Joint { t_ns, q, qd, tau });
+    ok &= lg.log(LogRecord::Patient { t_ns, force });
+    if k % tf_every == 0 {
+        ok &= lg.log(LogRecord::Tf { t_ns, q });
+    }
+    ok
+}
+
 fn rotation_ref() -> Matrix3<f64> {
     // tool z along +y of the base (the orthosis axis horizontal, perpendicular to the circle)
     ThesisHybridConfig::ur5_circle(0.001).rotation_ref
@@ -553,7 +587,7 @@ pub fn run(
     let wall = started.elapsed().as_secs_f64();
     #[allow(clippy::cast_precision_loss)]
     let simulated = k as f64 * s.dt_s;
-    let mut summary = Summary {
+    let summary = Summary {
         simulated_s: simulated,
         wall_s: wall,
         real_time_factor: if wall > 0.0 { simulated / wall } else { 0.0 },
@@ -587,15 +621,7 @@ pub fn run(
         peak_joint_speed_rad_per_s: None,
         region_switches: None,
     };
-    if let Some(lg) = logger {
-        let json = serde_json::to_string(&summary).unwrap_or_default();
-        let stats = lg.finish(&json)?;
-        summary.messages = stats.counts;
-    }
-    if !log_ok {
-        anyhow::bail!("the log could not be written; the session stopped at t = {simulated:.3} s");
-    }
-    Ok(summary)
+    finish(summary, logger, log_ok)
 }
 
 /// The teaching-in phase a scenario describes.
@@ -658,16 +684,7 @@ fn run_teaching(
         #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
         let t_ns = (st.t_s * 1e9).round() as u64;
         if let Some(lg) = logger.as_mut() {
-            log_ok &= lg.log(LogRecord::Joint {
-                t_ns,
-                q: st.q,
-                qd: st.qd,
-                tau: st.tau,
-            });
-            log_ok &= lg.log(LogRecord::Patient {
-                t_ns,
-                force: st.therapist_n,
-            });
+            log_ok &= log_step(lg, k, tf_every, t_ns, (st.q, st.qd, st.tau), st.therapist_n);
             if let Some((force, v)) = st.sample {
                 log_ok &= lg.log(LogRecord::Ft {
                     t_ns,
@@ -692,9 +709,6 @@ fn run_teaching(
                         f64::NAN,
                     ],
                 });
-            }
-            if k % tf_every == 0 {
-                log_ok &= lg.log(LogRecord::Tf { t_ns, q: st.q });
             }
         }
         k += 1;
@@ -735,7 +749,7 @@ fn run_teaching(
         f64::NAN
     };
     let period = rehab_core::analysis::sim::measure_period(&t, &f, simulated / 3.0);
-    let mut summary = Summary {
+    let summary = Summary {
         force_error_mean_n: ferr.mean(),
         force_error_rms_n: ferr.rms(),
         force_error_peak_n: f.iter().fold(0.0f64, |a, x| a.max(x.abs())),
@@ -743,14 +757,7 @@ fn run_teaching(
         vibration_hz: period.map(|p| 1.0 / p),
         ..Summary::timed(simulated, wall, out.as_ref(), interrupted)
     };
-    if let Some(lg) = logger {
-        let json = serde_json::to_string(&summary).unwrap_or_default();
-        summary.messages = lg.finish(&json)?.counts;
-    }
-    if !log_ok {
-        anyhow::bail!("the log could not be written; the session stopped at t = {simulated:.3} s");
-    }
-    Ok(summary)
+    finish(summary, logger, log_ok)
 }
 
 /// Moughamir et al.'s flexion (`controller.kind = "moughamir"`, `path.kind = "flexion"`):
@@ -815,16 +822,7 @@ fn run_flexion(
         #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
         let t_ns = (st.t_s * 1e9).round() as u64;
         if let Some(lg) = logger.as_mut() {
-            log_ok &= lg.log(LogRecord::Joint {
-                t_ns,
-                q: st.q,
-                qd: st.qd,
-                tau: st.tau,
-            });
-            log_ok &= lg.log(LogRecord::Patient {
-                t_ns,
-                force: st.subject_n,
-            });
+            log_ok &= log_step(lg, k, tf_every, t_ns, (st.q, st.qd, st.tau), st.subject_n);
             if let Some((o, dist)) = st.sample {
                 log_ok &= lg.log(LogRecord::Command { t_ns, tau: st.tau });
                 log_ok &= lg.log(LogRecord::State {
@@ -849,9 +847,6 @@ fn run_flexion(
                     ],
                 });
             }
-            if k % tf_every == 0 {
-                log_ok &= lg.log(LogRecord::Tf { t_ns, q: st.q });
-            }
         }
         k += 1;
         if k % 1000 == 0 {
@@ -863,20 +858,13 @@ fn run_flexion(
     let wall = started.elapsed().as_secs_f64();
     #[allow(clippy::cast_precision_loss)]
     let simulated = k as f64 * s.dt_s;
-    let mut summary = Summary {
+    let summary = Summary {
         alpha_index: res.mean_alpha,
         mean_position_error_m: Some(res.mean_error_m),
         completed_s: res.completed_s,
         ..Summary::timed(simulated, wall, out.as_ref(), interrupted)
     };
-    if let Some(lg) = logger {
-        let json = serde_json::to_string(&summary).unwrap_or_default();
-        summary.messages = lg.finish(&json)?.counts;
-    }
-    if !log_ok {
-        anyhow::bail!("the log could not be written; the session stopped at t = {simulated:.3} s");
-    }
-    Ok(summary)
+    finish(summary, logger, log_ok)
 }
 
 /// Teaching-in, then the replay of the recorded path (`controller.kind = "teach-replay"`):
@@ -926,11 +914,7 @@ fn run_replay(
         #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
         let t_ns = (t_s * 1e9).round() as u64;
         if let Some(lg) = logger.as_mut() {
-            log_ok &= lg.log(LogRecord::Joint { t_ns, q, qd, tau });
-            log_ok &= lg.log(LogRecord::Patient { t_ns, force });
-            if k % tf_every == 0 {
-                log_ok &= lg.log(LogRecord::Tf { t_ns, q });
-            }
+            log_ok &= log_step(lg, k, tf_every, t_ns, (q, qd, tau), force);
         }
         k += 1;
         if k % 5000 == 0 {
@@ -955,7 +939,7 @@ fn run_replay(
             ferr.add(*f);
         }
     }
-    let mut summary = Summary {
+    let summary = Summary {
         force_error_ratio: (ferr.count() > 0 && f_end != 0.0).then(|| -ferr.mean() / f_end),
         mean_position_error_m: Some(res.mean_tracking_error_m),
         radial_error_peak_m: res.peak_tracking_error_m,
@@ -964,14 +948,7 @@ fn run_replay(
         safety_state: res.safety_state.name().to_string(),
         ..Summary::timed(simulated, wall, out.as_ref(), interrupted)
     };
-    if let Some(lg) = logger {
-        let json = serde_json::to_string(&summary).unwrap_or_default();
-        summary.messages = lg.finish(&json)?.counts;
-    }
-    if !log_ok {
-        anyhow::bail!("the log could not be written; the session stopped at t = {simulated:.3} s");
-    }
-    Ok(summary)
+    finish(summary, logger, log_ok)
 }
 
 /// A singularity pass (`controller.kind = "singularity-robust"`, `path.kind = "joint-line"`):
@@ -1018,12 +995,7 @@ fn run_singular_pass(
         #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
         let t_ns = (st.t_s * 1e9).round() as u64;
         if let Some(lg) = logger.as_mut() {
-            log_ok &= lg.log(LogRecord::Joint {
-                t_ns,
-                q: st.q,
-                qd: st.qd,
-                tau: st.tau,
-            });
+            log_ok &= log_step(lg, k, tf_every, t_ns, (st.q, st.qd, st.tau), [0.0; 3]);
             if let Some((region, err)) = st.sample {
                 log_ok &= lg.log(LogRecord::Command { t_ns, tau: st.tau });
                 log_ok &= lg.log(LogRecord::State {
@@ -1033,9 +1005,6 @@ fn run_singular_pass(
                     triggered: false,
                     v: [0.0, 0.0, 0.0, 0.0, err, 0.0, 0.0, 0.0, 1.0, f64::NAN],
                 });
-            }
-            if k % tf_every == 0 {
-                log_ok &= lg.log(LogRecord::Tf { t_ns, q: st.q });
             }
         }
         k += 1;
@@ -1048,7 +1017,7 @@ fn run_singular_pass(
     let wall = started.elapsed().as_secs_f64();
     #[allow(clippy::cast_precision_loss)]
     let simulated = k as f64 * s.dt_s;
-    let mut summary = Summary {
+    let summary = Summary {
         mean_position_error_m: Some(res.mean_error_m),
         radial_error_peak_m: res.peak_error_m,
         peak_joint_speed_rad_per_s: Some(res.peak_joint_speed_rad_per_s),
@@ -1057,12 +1026,5 @@ fn run_singular_pass(
         safety_state: res.safety_state.name().to_string(),
         ..Summary::timed(simulated, wall, out.as_ref(), interrupted)
     };
-    if let Some(lg) = logger {
-        let json = serde_json::to_string(&summary).unwrap_or_default();
-        summary.messages = lg.finish(&json)?.counts;
-    }
-    if !log_ok {
-        anyhow::bail!("the log could not be written; the session stopped at t = {simulated:.3} s");
-    }
-    Ok(summary)
+    finish(summary, logger, log_ok)
 }

@@ -4,16 +4,10 @@
 //! error.
 #![allow(clippy::unwrap_used, missing_docs)]
 
-use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
+mod common;
 
-use rehab_sim::scenario::Scenario;
-use rehab_sim::session;
-
-fn run(file: &str) -> session::Summary {
-    let path = format!("{}/../../scenarios/{file}", env!("CARGO_MANIFEST_DIR"));
-    let sc = Scenario::from_toml(&std::fs::read_to_string(&path).unwrap(), &path).unwrap();
-    session::run(&sc, None, &Arc::new(AtomicBool::new(false)), &mut |_| {}).unwrap()
+fn run(file: &str) -> rehab_sim::session::Summary {
+    common::run(file, &[])
 }
 
 #[test]

@@ -4,22 +4,10 @@
 //! dynamics on the same pass does not.
 #![allow(clippy::unwrap_used, missing_docs)]
 
-use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
+mod common;
 
-use rehab_sim::scenario::Scenario;
-use rehab_sim::session;
-
-fn run(sets: &[&str]) -> session::Summary {
-    let path = format!(
-        "{}/../../scenarios/singularity_pass_wrist.toml",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let text = std::fs::read_to_string(&path).unwrap();
-    let sets: Vec<String> = sets.iter().map(|s| (*s).to_string()).collect();
-    let text = Scenario::apply_overrides(&text, &sets, &path).unwrap();
-    let sc = Scenario::from_toml(&text, &path).unwrap();
-    session::run(&sc, None, &Arc::new(AtomicBool::new(false)), &mut |_| {}).unwrap()
+fn run(sets: &[&str]) -> rehab_sim::session::Summary {
+    common::run("singularity_pass_wrist.toml", sets)
 }
 
 #[test]
