@@ -22,5 +22,6 @@ pub mod report;
 pub mod scenario;
 pub mod session;
 pub mod singular_pass;
+pub mod sweep;
 pub mod teaching;
 pub mod world;

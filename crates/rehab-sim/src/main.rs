@@ -44,6 +44,27 @@ enum Cmd {
         /// Scenario file.
         scenario: PathBuf,
     },
+    /// Run every combination of a grid of overrides as sessions in parallel (no logs):
+    /// a JSON array of {overrides, summary}, and a table on the terminal.
+    Sweep {
+        /// Scenario file (default: the embedded one).
+        scenario: Option<PathBuf>,
+        /// Overrides for every session, path.to.field=value.
+        #[arg(long = "set", value_name = "PATH=VALUE")]
+        set: Vec<String>,
+        /// One axis of the grid, path.to.field=v1,v2,... (repeat for more axes).
+        #[arg(long = "grid", value_name = "PATH=V1,V2,...", required = true)]
+        grid: Vec<String>,
+        /// Threads (default: one per core).
+        #[arg(long, default_value_t = 0)]
+        jobs: usize,
+        /// Write the results as JSON here (default: stdout).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// No table.
+        #[arg(short, long)]
+        quiet: bool,
+    },
     /// Robot model queries on `urdf/ur5.urdf` (JSON out).
     Robot {
         /// What to compute: gravity | fk.
@@ -109,6 +130,70 @@ struct RunArgs {
     /// Quiet: no progress bar.
     #[arg(short, long)]
     quiet: bool,
+}
+
+fn sweep(
+    scenario: Option<&PathBuf>,
+    set: &[String],
+    grid: &[String],
+    jobs: usize,
+    out: Option<&PathBuf>,
+    quiet: bool,
+) -> Result<()> {
+    use rehab_sim::sweep::{run, Axis};
+    let (text, name) = match scenario {
+        Some(p) => (
+            std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read scenario {}", p.display()))?,
+            p.display().to_string(),
+        ),
+        None => (
+            rehab_sim::scenario::DEFAULT_SCENARIO.to_string(),
+            "<embedded default>".to_string(),
+        ),
+    };
+    let axes = grid
+        .iter()
+        .map(|g| Axis::parse(g))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(anyhow::Error::msg)?;
+    let started = std::time::Instant::now();
+    let results = run(&text, &name, set, &axes, jobs)?;
+    let json: Vec<serde_json::Value> = results
+        .iter()
+        .map(|(c, s)| serde_json::json!({ "overrides": c, "summary": s }))
+        .collect();
+    let text = serde_json::to_string_pretty(&json)?;
+    match out {
+        Some(p) => {
+            std::fs::write(p, &text).with_context(|| format!("cannot write {}", p.display()))?
+        }
+        None => println!("{text}"),
+    }
+    if !quiet {
+        eprintln!(
+            "{} sessions in {:.2} s on {} threads",
+            results.len(),
+            started.elapsed().as_secs_f64(),
+            if jobs == 0 { rayon_threads() } else { jobs }
+        );
+        for (c, s) in &results {
+            eprintln!(
+                "  {:<48} score {:5.1}  turns {:5.2}  robot force {:6.2} N  α {:.3}  events {}",
+                c.join(" "),
+                s.score,
+                s.turns,
+                s.control_force_mean_n,
+                s.alpha_index,
+                s.safety_events
+            );
+        }
+    }
+    Ok(())
+}
+
+fn rayon_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
 }
 
 fn load_scenario(path: Option<&PathBuf>, set: &[String]) -> Result<rehab_sim::scenario::Scenario> {
@@ -395,6 +480,14 @@ fn main() -> ExitCode {
             load_scenario(Some(scenario), &[]).map(|_| println!("{}: ok", scenario.display()))
         }
         Cmd::Robot { what, q, tip } => robot(what, q, tip),
+        Cmd::Sweep {
+            scenario,
+            set,
+            grid,
+            jobs,
+            out,
+            quiet,
+        } => sweep(scenario.as_ref(), set, grid, *jobs, out.as_ref(), *quiet),
     };
     match res {
         Ok(()) => ExitCode::SUCCESS,

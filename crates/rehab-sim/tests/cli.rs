@@ -163,3 +163,62 @@ fn reversed_or_empty_grid_is_an_error() {
         );
     }
 }
+
+/// `rehab-sim sweep` runs every combination in parallel, in grid order, with the same numbers
+/// on one thread or two; a bad axis is an error naming it.
+#[test]
+fn sweep_across_cores_is_deterministic() {
+    let dir = std::env::temp_dir();
+    let run = |jobs: &str, name: &str| {
+        let out = dir.join(format!("rehab-sweep-{name}-{}.json", std::process::id()));
+        let st = bin()
+            .args([
+                "sweep",
+                "-q",
+                "--set",
+                "session.duration_s=1.0",
+                "--grid",
+                "controller.reference_n=4,6",
+                "--grid",
+                "session.seed=1,2",
+                "--jobs",
+                jobs,
+                "--out",
+            ])
+            .arg(&out)
+            .status()
+            .unwrap();
+        assert!(st.success());
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+        std::fs::remove_file(out).ok();
+        v
+    };
+    let one = run("1", "one");
+    let two = run("2", "two");
+    let a = one.as_array().unwrap();
+    assert_eq!(a.len(), 4);
+    assert_eq!(a[0]["overrides"][0], "controller.reference_n=4");
+    assert_eq!(a[3]["overrides"][1], "session.seed=2");
+    for (x, y) in a.iter().zip(two.as_array().unwrap()) {
+        assert_eq!(x["overrides"], y["overrides"]);
+        for k in [
+            "score",
+            "turns",
+            "control_force_mean_n",
+            "radial_error_rms_m",
+        ] {
+            assert_eq!(x["summary"][k], y["summary"][k], "{k}");
+        }
+    }
+    assert_ne!(
+        a[0]["summary"]["control_force_mean_n"],
+        a[2]["summary"]["control_force_mean_n"]
+    );
+    let bad = bin()
+        .args(["sweep", "-q", "--grid", "session.tau_s=0.0015"])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("session.tau_s"));
+}
