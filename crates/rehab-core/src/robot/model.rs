@@ -72,6 +72,7 @@ pub struct Model<const N: usize> {
     /// Placements that are signed permutations (P e_j = sign_j e_{idx_j}), the common case of
     /// DH-style frames (UR5: identity and Rx(±π/2)): transforms through them cost no products.
     perm: [Option<[(usize, f64); 3]>; N],
+    perm_kind: [Perm; N],
     local_inertia: [SpatialInertia; N],
     tip_rot: Matrix3<f64>,
     tip_pos: Vector3<f64>,
@@ -189,11 +190,102 @@ fn signed_permutation(p: &Matrix3<f64>) -> Option<[(usize, f64); 3]> {
     Some(out)
 }
 
+/// A signed permutation P (P e_j = s_j e_{idx_j}), with the placements of DH-style frames
+/// (identity, Rx(±π/2)) as their own variants so that the shuffles compile to constant
+/// moves instead of indexed loads and stores.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Perm {
+    Id,
+    /// Rx(+π/2): P y = (y0, −y2, y1).
+    RxPos,
+    /// Rx(−π/2): P y = (y0, y2, −y1).
+    RxNeg,
+    General([(usize, f64); 3]),
+}
+
+/// P y for P e_j = s_j e_{idx_j}.
+#[inline(always)]
+fn perm_mul(idx: [usize; 3], sg: [f64; 3], y: &Vector3<f64>) -> Vector3<f64> {
+    let mut out = Vector3::zeros();
+    for j in 0..3 {
+        out[idx[j]] = sg[j] * y[j];
+    }
+    out
+}
+
+/// Pᵀ u: component j is s_j u_{idx_j}.
+#[inline(always)]
+fn perm_mul_t(idx: [usize; 3], sg: [f64; 3], u: &Vector3<f64>) -> Vector3<f64> {
+    Vector3::new(sg[0] * u[idx[0]], sg[1] * u[idx[1]], sg[2] * u[idx[2]])
+}
+
+/// P M Pᵀ: entry (idx_a, idx_b) = s_a s_b M_ab.
+#[inline(always)]
+fn perm_conj(idx: [usize; 3], sg: [f64; 3], m: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    let mut e = [[0.0; 3]; 3];
+    for a in 0..3 {
+        for b in 0..3 {
+            e[idx[a]][idx[b]] = sg[a] * sg[b] * m[a][b];
+        }
+    }
+    e
+}
+
+const ID_PARTS: ([usize; 3], [f64; 3]) = ([0, 1, 2], [1.0, 1.0, 1.0]);
+const RX_POS_PARTS: ([usize; 3], [f64; 3]) = ([0, 2, 1], [1.0, 1.0, -1.0]);
+const RX_NEG_PARTS: ([usize; 3], [f64; 3]) = ([0, 2, 1], [1.0, -1.0, 1.0]);
+
+impl Perm {
+    fn from_parts(p: [(usize, f64); 3]) -> Self {
+        let idx = [p[0].0, p[1].0, p[2].0];
+        let sg = [p[0].1, p[1].1, p[2].1];
+        if (idx, sg) == ID_PARTS {
+            Self::Id
+        } else if (idx, sg) == RX_POS_PARTS {
+            Self::RxPos
+        } else if (idx, sg) == RX_NEG_PARTS {
+            Self::RxNeg
+        } else {
+            Self::General(p)
+        }
+    }
+
+    #[inline(always)]
+    fn mul(&self, y: &Vector3<f64>) -> Vector3<f64> {
+        match self {
+            Self::Id => *y,
+            Self::RxPos => perm_mul(RX_POS_PARTS.0, RX_POS_PARTS.1, y),
+            Self::RxNeg => perm_mul(RX_NEG_PARTS.0, RX_NEG_PARTS.1, y),
+            Self::General(p) => perm_mul([p[0].0, p[1].0, p[2].0], [p[0].1, p[1].1, p[2].1], y),
+        }
+    }
+
+    #[inline(always)]
+    fn mul_t(&self, u: &Vector3<f64>) -> Vector3<f64> {
+        match self {
+            Self::Id => *u,
+            Self::RxPos => perm_mul_t(RX_POS_PARTS.0, RX_POS_PARTS.1, u),
+            Self::RxNeg => perm_mul_t(RX_NEG_PARTS.0, RX_NEG_PARTS.1, u),
+            Self::General(p) => perm_mul_t([p[0].0, p[1].0, p[2].0], [p[0].1, p[1].1, p[2].1], u),
+        }
+    }
+
+    #[inline(always)]
+    fn conj(&self, m: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+        match self {
+            Self::Id => *m,
+            Self::RxPos => perm_conj(RX_POS_PARTS.0, RX_POS_PARTS.1, m),
+            Self::RxNeg => perm_conj(RX_NEG_PARTS.0, RX_NEG_PARTS.1, m),
+            Self::General(p) => perm_conj([p[0].0, p[1].0, p[2].0], [p[0].1, p[1].1, p[2].1], m),
+        }
+    }
+}
+
 /// The rotation E = P·Rz(q) of a z-axis joint behind a signed-permutation placement P,
 /// applied to vectors without forming it.
 #[derive(Clone, Copy)]
 struct PermZ {
-    perm: [(usize, f64); 3],
+    perm: Perm,
     s: f64,
     c: f64,
 }
@@ -202,8 +294,8 @@ impl PermZ {
     /// Eᵀ u = Rz(q)ᵀ Pᵀ u.
     #[inline]
     fn apply_t(&self, u: &Vector3<f64>) -> Vector3<f64> {
-        let (p, s, c) = (&self.perm, self.s, self.c);
-        let x = [p[0].1 * u[p[0].0], p[1].1 * u[p[1].0], p[2].1 * u[p[2].0]];
+        let (s, c) = (self.s, self.c);
+        let x = self.perm.mul_t(u);
         Vector3::new(c * x[0] + s * x[1], -s * x[0] + c * x[1], x[2])
     }
 
@@ -229,16 +321,8 @@ impl PermZ {
             [rxy, ryy, s * xz + c * yz],
             [c * xz - s * yz, s * xz + c * yz, zz],
         ];
-        // then P (·) Pᵀ: entry (idx_a, idx_b) = s_a s_b (·)_ab
-        let p = &self.perm;
-        let mut e = [[0.0; 3]; 3];
-        for (ra, row) in rz.iter().enumerate() {
-            let (ia, sa) = p[ra];
-            for (cb, v) in row.iter().enumerate() {
-                let (ib, sb) = p[cb];
-                e[ia][ib] = sa * sb * v;
-            }
-        }
+        // then P (·) Pᵀ
+        let e = self.perm.conj(&rz);
         let hh = self.apply(&a.h);
         let m = a.mass;
         // + (m r·r + 2 r·h') I − m r rᵀ − r h'ᵀ − h' rᵀ, six entries
@@ -267,13 +351,9 @@ impl PermZ {
     /// E x = P Rz(q) x.
     #[inline]
     fn apply(&self, x: &Vector3<f64>) -> Vector3<f64> {
-        let (p, s, c) = (&self.perm, self.s, self.c);
-        let y = [c * x[0] - s * x[1], s * x[0] + c * x[1], x[2]];
-        let mut out = Vector3::zeros();
-        for j in 0..3 {
-            out[p[j].0] = p[j].1 * y[j];
-        }
-        out
+        let (s, c) = (self.s, self.c);
+        let y = Vector3::new(c * x[0] - s * x[1], s * x[0] + c * x[1], x[2]);
+        self.perm.mul(&y)
     }
 }
 
@@ -368,6 +448,7 @@ impl<const N: usize> Model<N> {
             placement_pos,
             axis_is_z,
             perm,
+            perm_kind: core::array::from_fn(|i| perm[i].map_or(Perm::Id, Perm::from_parts)),
             local_inertia,
             tip_rot: last_from_tip.rotation.to_rotation_matrix().into_inner(),
             tip_pos: last_from_tip.translation.vector,
@@ -772,7 +853,7 @@ impl<const N: usize> Model<N> {
         // one call for both (libm's sincos shares the argument reduction)
         let (s, c) = libm::sincos(q);
         PermZ {
-            perm: self.perm[i].unwrap_or([(0, 1.0), (1, 1.0), (2, 1.0)]),
+            perm: self.perm_kind[i],
             s,
             c,
         }

@@ -30,6 +30,7 @@ pub struct Force {
 impl Motion {
     /// Zero motion.
     #[must_use]
+    #[inline]
     pub fn zero() -> Self {
         Self {
             w: Vector3::zeros(),
@@ -40,6 +41,7 @@ impl Motion {
     /// The motion subspace of a revolute joint with unit axis `z` through point `p`:
     /// (z, p × z).
     #[must_use]
+    #[inline]
     pub fn revolute(z: &Vector3<f64>, p: &Vector3<f64>) -> Self {
         Self {
             w: *z,
@@ -49,6 +51,7 @@ impl Motion {
 
     /// `self + k·other`.
     #[must_use]
+    #[inline]
     pub fn add_scaled(&self, other: &Self, k: f64) -> Self {
         Self {
             w: self.w + other.w * k,
@@ -58,6 +61,7 @@ impl Motion {
 
     /// Motion cross product m × s (Featherstone eq. 2.31).
     #[must_use]
+    #[inline]
     pub fn cross_motion(&self, s: &Self) -> Self {
         Self {
             w: self.w.cross(&s.w),
@@ -67,6 +71,7 @@ impl Motion {
 
     /// Force cross product m ×* f (Featherstone eq. 2.32).
     #[must_use]
+    #[inline]
     pub fn cross_force(&self, f: &Force) -> Force {
         Force {
             n: self.w.cross(&f.n) + self.v.cross(&f.f),
@@ -76,12 +81,14 @@ impl Motion {
 
     /// Power pairing m · f.
     #[must_use]
+    #[inline]
     pub fn dot(&self, f: &Force) -> f64 {
         self.w.dot(&f.n) + self.v.dot(&f.f)
     }
 
     /// Linear velocity of the body point at `p` [m/s].
     #[must_use]
+    #[inline]
     pub fn point_velocity(&self, p: &Vector3<f64>) -> Vector3<f64> {
         self.v + self.w.cross(p)
     }
@@ -90,6 +97,7 @@ impl Motion {
 impl Force {
     /// Zero force.
     #[must_use]
+    #[inline]
     pub fn zero() -> Self {
         Self {
             n: Vector3::zeros(),
@@ -99,6 +107,7 @@ impl Force {
 
     /// Sum.
     #[must_use]
+    #[inline]
     pub fn add(&self, o: &Self) -> Self {
         Self {
             n: self.n + o.n,
@@ -108,6 +117,7 @@ impl Force {
 
     /// Difference.
     #[must_use]
+    #[inline]
     pub fn sub(&self, o: &Self) -> Self {
         Self {
             n: self.n - o.n,
@@ -132,6 +142,7 @@ pub struct SpatialInertia {
 impl SpatialInertia {
     /// Zero inertia.
     #[must_use]
+    #[inline]
     pub fn zero() -> Self {
         Self {
             mass: 0.0,
@@ -143,6 +154,7 @@ impl SpatialInertia {
     /// From mass, centre of mass c and inertia about the centre of mass, all in this frame
     /// (parallel-axis theorem).
     #[must_use]
+    #[inline]
     pub fn from_com(mass: f64, c: &Vector3<f64>, i_com: &Matrix3<f64>) -> Self {
         let ibar = i_com + (Matrix3::identity() * c.norm_squared() - c * c.transpose()) * mass;
         Self {
@@ -154,6 +166,7 @@ impl SpatialInertia {
 
     /// I·m.
     #[must_use]
+    #[inline]
     pub fn apply(&self, m: &Motion) -> Force {
         Force {
             n: self.ibar * m.w + self.h.cross(&m.v),
@@ -163,6 +176,7 @@ impl SpatialInertia {
 
     /// Sum of two inertias in the same frame.
     #[must_use]
+    #[inline]
     pub fn add(&self, o: &Self) -> Self {
         Self {
             mass: self.mass + o.mass,
