@@ -162,3 +162,13 @@ def test_moughamir_from_python():
     np.testing.assert_allclose(o["accel"], 0.0, atol=1e-12)
     with pytest.raises(InvalidInputError):
         rehab.control.Moughamir(traj, max_error_m=0.0)
+
+
+def test_other_session_kinds_from_python():
+    """The singularity pass and Moughamir's flexion run from Python like any scenario."""
+    sp = rehab.sim.summary(ROOT / "scenarios" / "singularity_pass_wrist.toml")
+    assert sp["region_switches"] >= 4 and sp["peak_joint_speed_rad_per_s"] < np.pi
+    fx = rehab.sim.run(ROOT / "scenarios" / "moughamir_flexion_10cm.toml", overrides={"session.duration_s": 1.0})
+    assert fx["summary"]["mean_position_error_m"] > 0 and 0 < fx["summary"]["alpha_index"] <= 1
+    st = fx["channels"]["/controller/state"]
+    assert st["data"].shape[1] == len(rehab.io.CONTROLLER_STATE_COLUMNS)
