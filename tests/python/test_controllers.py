@@ -201,3 +201,56 @@ def test_configuration_errors_name_the_field(call, field):
         call()
     assert field in str(e.value), str(e.value)
     assert isinstance(e.value, ValueError)
+
+
+def test_every_batch_run_equals_stepping():
+    """Every controller's run(...) over a recorded signal equals its step(...) sample by sample."""
+    k = 40
+    q = np.tile(Q, (k, 1)) + RNG.normal(0, 0.02, (k, 6))
+    qd = RNG.normal(0, 0.1, (k, 6))
+    z6, z3 = np.zeros((k, 6)), np.zeros((k, 3))
+    pose = UR5.forward_kinematics(Q)
+    pos, rot = np.tile(pose[:3, 3], (k, 1)), np.tile(pose[:3, :3], (k, 1, 1))
+    w = RNG.normal(0, 2.0, (k, 6))
+
+    def same(make, args, pick=None):
+        a, b = make(), make()
+        batch = a.run(*args)
+        singles = [b.step(*(x[i] for x in args)) for i in range(k)]
+        if pick is None:
+            np.testing.assert_array_equal(batch, np.array(singles))
+        else:
+            got, want = pick(batch, singles)
+            np.testing.assert_array_equal(got, want)
+
+    same(lambda: rehab.control.RaibertCraig(omega_rad_per_s=[10.0] * 6, kf=0.5, select=[1, 1, 0, 1, 1, 1]), (q, qd, pos, rot, z6, z6, w, z6))
+    same(lambda: rehab.control.WedelSaridis(omega_rad_per_s=[10.0] * 6, kf=0.5), (q, qd, q, z6, z6, w, z6))
+    m3 = dict(mass_kg=[2.0] * 3, damping_n_s_per_m=[30.0] * 3, stiffness_n_per_m=[400.0] * 3)
+    x3 = RNG.normal(0, 0.01, (k, 3))
+    same(lambda: rehab.control.Impedance(**m3), (x3, z3, z3, z3, z3, x3 * 100))
+    same(lambda: rehab.control.SlidingImpedance(dt_s=0.002), (q, qd, q, z6, w))
+    same(lambda: rehab.control.KovacsStepan6(gains=[0.01] * 6), (w, rot, z6))
+    same(
+        lambda: rehab.control.SingularityRobust(dt_s=0.002, omega_task=[10.0] * 6, omega_joint=[20.0] * 6),
+        (q, qd, pos, rot, z6, z6),
+        lambda b, s: (b["command"], np.array([x["command"] for x in s])),
+    )
+    same(
+        lambda: rehab.control.SingularityRobustRate(dt_s=0.002, k_task=5.0, k_joint=5.0),
+        (q, pos, rot, z6),
+        lambda b, s: (b["region"], np.array([x["region"] for x in s])),
+    )
+    traj = np.c_[np.linspace(0, 0.5, 100), np.zeros(100), np.zeros(100)]
+    same(
+        lambda: rehab.control.Moughamir(traj, max_error_m=0.1),
+        (x3, z3, np.tile([1.0, 0.0, 9.81], (k, 1))),
+        lambda b, s: (b["accel"], np.array([x["accel"] for x in s])),
+    )
+    # the supervisor: torques and states sample by sample
+    t = np.arange(k) * 0.002
+    seq = np.arange(1, k + 1)
+    a, b = rehab.control.Supervisor(dt_s=0.002), rehab.control.Supervisor(dt_s=0.002)
+    batch = a.run(list(t), q, qd, w * 5, z6, list(seq))
+    singles = [b.step(t[i], q[i], qd[i], w[i] * 5, z6[i], int(seq[i])) for i in range(k)]
+    np.testing.assert_array_equal(batch["tau_nm"], np.array([s["tau_nm"] for s in singles]))
+    assert batch["state"] == [s["state"] for s in singles]

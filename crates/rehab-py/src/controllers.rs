@@ -39,7 +39,10 @@ fn status_name(s: Status) -> &'static str {
 }
 
 /// A (K, N) float array as K fixed-size rows (copied, so the GIL can be released).
-fn rows<const N: usize>(ob: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<SVector<f64, N>>> {
+pub(crate) fn rows<const N: usize>(
+    ob: &Bound<'_, PyAny>,
+    name: &str,
+) -> PyResult<Vec<SVector<f64, N>>> {
     let a: numpy::PyReadonlyArray2<'_, f64> = ob.extract().map_err(|_| {
         invalid(
             ob.py(),
@@ -78,7 +81,7 @@ fn rotations(ob: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<Matrix3<f64>>> {
         .collect())
 }
 
-fn same_len(py: Python<'_>, lens: &[(&str, usize)]) -> PyResult<usize> {
+pub(crate) fn same_len(py: Python<'_>, lens: &[(&str, usize)]) -> PyResult<usize> {
     let k = lens.first().map_or(0, |x| x.1);
     for (n, l) in lens {
         if *l != k {
@@ -94,7 +97,7 @@ fn same_len(py: Python<'_>, lens: &[(&str, usize)]) -> PyResult<usize> {
     Ok(k)
 }
 
-fn out_rows<'py, const N: usize>(
+pub(crate) fn out_rows<'py, const N: usize>(
     py: Python<'py>,
     v: &[SVector<f64, N>],
 ) -> Bound<'py, PyArray2<f64>> {
@@ -119,6 +122,68 @@ fn task_ref(
         twist: vecn::<6>(twist, "twist")?,
         accel: vecn::<6>(accel, "accel")?,
     })
+}
+
+/// Task references from (K, 3) positions, (K, 3, 3) rotations and (K, 6) twists and
+/// accelerations.
+fn task_refs(
+    py: Python<'_>,
+    position_m: &Bound<'_, PyAny>,
+    rotation: &Bound<'_, PyAny>,
+    twist: &Bound<'_, PyAny>,
+    accel: &Bound<'_, PyAny>,
+) -> PyResult<Vec<TaskReference>> {
+    let (p, r, t, a) = (
+        rows::<3>(position_m, "position_m")?,
+        rotations(rotation, "rotation")?,
+        rows::<6>(twist, "twist")?,
+        rows::<6>(accel, "accel")?,
+    );
+    same_len(
+        py,
+        &[
+            ("position_m", p.len()),
+            ("rotation", r.len()),
+            ("twist", t.len()),
+            ("accel", a.len()),
+        ],
+    )?;
+    Ok((0..p.len())
+        .map(|k| TaskReference {
+            position_m: p[k],
+            rotation: r[k],
+            twist: t[k],
+            accel: a[k],
+        })
+        .collect())
+}
+
+fn robust_batch<'py>(
+    py: Python<'py>,
+    outs: &[rehab_core::safety::singularity::RobustOutput],
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let cmd: Vec<SVector<f64, 6>> = outs.iter().map(|o| o.command).collect();
+    d.set_item("command", out_rows(py, &cmd))?;
+    d.set_item(
+        "region",
+        outs.iter()
+            .map(|o| match o.region {
+                rehab_core::safety::singularity::Region::Omega0 => 0u8,
+                rehab_core::safety::singularity::Region::Omega1 => 1,
+                rehab_core::safety::singularity::Region::Omega2 => 2,
+            })
+            .collect::<Vec<_>>()
+            .into_pyarray(py),
+    )?;
+    d.set_item(
+        "position_error_m",
+        outs.iter()
+            .map(|o| o.position_error_m)
+            .collect::<Vec<_>>()
+            .into_pyarray(py),
+    )?;
+    Ok(d)
 }
 
 /// Joint-space inverse dynamics (computed torque), Blokkum §4.4 / eq. (4.44):
@@ -348,6 +413,47 @@ impl RaibertCraig {
         );
         Ok(arr1(py, t.as_slice()))
     }
+
+    /// Batch: q, q̇ (K, 6), position (K, 3), rotation (K, 3, 3), twist, accel and both
+    /// wrenches (K, 6) → τ (K, 6).
+    #[allow(clippy::too_many_arguments)]
+    fn run<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'_, PyAny>,
+        qd: &Bound<'_, PyAny>,
+        position_m: &Bound<'_, PyAny>,
+        rotation: &Bound<'_, PyAny>,
+        twist: &Bound<'_, PyAny>,
+        accel: &Bound<'_, PyAny>,
+        wrench_desired: &Bound<'_, PyAny>,
+        wrench_measured: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let refs = task_refs(py, position_m, rotation, twist, accel)?;
+        let (a, b, wd, wm) = (
+            rows::<6>(q, "q")?,
+            rows::<6>(qd, "qd")?,
+            rows::<6>(wrench_desired, "wrench_desired")?,
+            rows::<6>(wrench_measured, "wrench_measured")?,
+        );
+        same_len(
+            py,
+            &[
+                ("q", a.len()),
+                ("qd", b.len()),
+                ("position_m", refs.len()),
+                ("wrench_desired", wd.len()),
+                ("wrench_measured", wm.len()),
+            ],
+        )?;
+        let inner = &mut self.inner;
+        let out: Vec<SVector<f64, 6>> = py.detach(|| {
+            (0..a.len())
+                .map(|k| inner.step(&a[k], &b[k], &refs[k], &wd[k], &wm[k]).0)
+                .collect()
+        });
+        Ok(out_rows(py, &out))
+    }
 }
 
 /// Wedel–Saridis hybrid control in joint space (Blokkum §4.5, eq. (4.50)).
@@ -397,6 +503,69 @@ impl WedelSaridis {
             &vecn(wrench_measured, "wrench_measured")?,
         );
         Ok(arr1(py, t.as_slice()))
+    }
+
+    /// Batch over (K, 6) arrays → τ (K, 6).
+    #[allow(clippy::too_many_arguments)]
+    fn run<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'_, PyAny>,
+        qd: &Bound<'_, PyAny>,
+        q_ref: &Bound<'_, PyAny>,
+        qd_ref: &Bound<'_, PyAny>,
+        qdd_ref: &Bound<'_, PyAny>,
+        wrench_desired: &Bound<'_, PyAny>,
+        wrench_measured: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let names = [
+            "q",
+            "qd",
+            "q_ref",
+            "qd_ref",
+            "qdd_ref",
+            "wrench_desired",
+            "wrench_measured",
+        ];
+        let obs = [
+            q,
+            qd,
+            q_ref,
+            qd_ref,
+            qdd_ref,
+            wrench_desired,
+            wrench_measured,
+        ];
+        let cols = obs
+            .iter()
+            .zip(names)
+            .map(|(o, n)| rows::<6>(o, n))
+            .collect::<PyResult<Vec<_>>>()?;
+        let lens: Vec<(&str, usize)> = names
+            .iter()
+            .zip(&cols)
+            .map(|(n, c)| (*n, c.len()))
+            .collect();
+        let k = same_len(py, &lens)?;
+        let inner = &mut self.inner;
+        let out: Vec<SVector<f64, 6>> = py.detach(|| {
+            (0..k)
+                .map(|i| {
+                    inner
+                        .step(
+                            &cols[0][i],
+                            &cols[1][i],
+                            &cols[2][i],
+                            &cols[3][i],
+                            &cols[4][i],
+                            &cols[5][i],
+                            &cols[6][i],
+                        )
+                        .0
+                })
+                .collect()
+        });
+        Ok(out_rows(py, &out))
     }
 }
 
@@ -575,6 +744,51 @@ impl Impedance {
             &vecn(f_ext, "f_ext")?,
         );
         Ok(arr1(py, f.as_slice()))
+    }
+
+    /// Batch over (K, 3) arrays → force (K, 3).
+    #[allow(clippy::too_many_arguments)]
+    fn run<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: &Bound<'_, PyAny>,
+        xd: &Bound<'_, PyAny>,
+        x_ref: &Bound<'_, PyAny>,
+        xd_ref: &Bound<'_, PyAny>,
+        xdd_ref: &Bound<'_, PyAny>,
+        f_ext: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let names = ["x", "xd", "x_ref", "xd_ref", "xdd_ref", "f_ext"];
+        let obs = [x, xd, x_ref, xd_ref, xdd_ref, f_ext];
+        let cols = obs
+            .iter()
+            .zip(names)
+            .map(|(o, n)| rows::<3>(o, n))
+            .collect::<PyResult<Vec<_>>>()?;
+        let lens: Vec<(&str, usize)> = names
+            .iter()
+            .zip(&cols)
+            .map(|(n, c)| (*n, c.len()))
+            .collect();
+        let k = same_len(py, &lens)?;
+        let inner = &mut self.inner;
+        let out: Vec<Vector3<f64>> = py.detach(|| {
+            (0..k)
+                .map(|i| {
+                    inner
+                        .step(
+                            &cols[0][i],
+                            &cols[1][i],
+                            &cols[2][i],
+                            &cols[3][i],
+                            &cols[4][i],
+                            &cols[5][i],
+                        )
+                        .0
+                })
+                .collect()
+        });
+        Ok(out_rows(py, &out))
     }
 }
 
@@ -916,6 +1130,79 @@ impl Supervisor {
             })
             .collect()
     }
+
+    /// Batch: t_s (K,), q, q̇, τ_cmd, wrench (K, 6), sensor_seq (K,) → dict(tau_nm (K, 6),
+    /// brake (K,), clipped (K,), state (list of K names)); no path point, e-stop or faults.
+    #[allow(clippy::too_many_arguments)]
+    fn run<'py>(
+        &mut self,
+        py: Python<'py>,
+        t_s: Vec<f64>,
+        q: &Bound<'_, PyAny>,
+        qd: &Bound<'_, PyAny>,
+        tau_cmd: &Bound<'_, PyAny>,
+        wrench: &Bound<'_, PyAny>,
+        sensor_seq: Vec<u64>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let (a, b, c, w) = (
+            rows::<6>(q, "q")?,
+            rows::<6>(qd, "qd")?,
+            rows::<6>(tau_cmd, "tau_cmd")?,
+            rows::<6>(wrench, "wrench")?,
+        );
+        let k = same_len(
+            py,
+            &[
+                ("t_s", t_s.len()),
+                ("q", a.len()),
+                ("qd", b.len()),
+                ("tau_cmd", c.len()),
+                ("wrench", w.len()),
+                ("sensor_seq", sensor_seq.len()),
+            ],
+        )?;
+        let inner = &mut self.inner;
+        let outs: Vec<_> = py.detach(|| {
+            (0..k)
+                .map(|i| {
+                    inner.step(&SafetyInput {
+                        t_s: t_s[i],
+                        q: a[i],
+                        qd: b[i],
+                        tau_cmd: c[i],
+                        wrench: w[i],
+                        sensor_seq: sensor_seq[i],
+                        path_point_m: Vector3::zeros(),
+                        overrun: false,
+                        estop: false,
+                        power_ok: true,
+                    })
+                })
+                .collect()
+        });
+        let d = PyDict::new(py);
+        let tau: Vec<SVector<f64, 6>> = outs.iter().map(|o| o.tau_nm).collect();
+        d.set_item("tau_nm", out_rows(py, &tau))?;
+        d.set_item(
+            "brake",
+            outs.iter()
+                .map(|o| o.brake)
+                .collect::<Vec<_>>()
+                .into_pyarray(py),
+        )?;
+        d.set_item(
+            "clipped",
+            outs.iter()
+                .map(|o| o.clipped)
+                .collect::<Vec<_>>()
+                .into_pyarray(py),
+        )?;
+        d.set_item(
+            "state",
+            outs.iter().map(|o| o.state.name()).collect::<Vec<_>>(),
+        )?;
+        Ok(d)
+    }
 }
 
 fn robust_dict<'py>(
@@ -998,6 +1285,34 @@ impl SingularityRobust {
     fn switches(&self) -> u32 {
         self.inner.switches()
     }
+
+    /// Batch: q, q̇ (K, 6), position (K, 3), rotation (K, 3, 3), twist, accel (K, 6) →
+    /// dict(command (K, 6), region (K,), position_error_m (K,)).
+    #[allow(clippy::too_many_arguments)]
+    fn run<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'_, PyAny>,
+        qd: &Bound<'_, PyAny>,
+        position_m: &Bound<'_, PyAny>,
+        rotation: &Bound<'_, PyAny>,
+        twist: &Bound<'_, PyAny>,
+        accel: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let refs = task_refs(py, position_m, rotation, twist, accel)?;
+        let (a, b) = (rows::<6>(q, "q")?, rows::<6>(qd, "qd")?);
+        same_len(
+            py,
+            &[("q", a.len()), ("qd", b.len()), ("position_m", refs.len())],
+        )?;
+        let inner = &mut self.inner;
+        let outs: Vec<_> = py.detach(|| {
+            (0..a.len())
+                .map(|k| inner.step(&a[k], &b[k], &refs[k]))
+                .collect()
+        });
+        robust_batch(py, &outs)
+    }
 }
 
 /// The same switching at the velocity level (joint-rate command [rad/s]), for a robot whose
@@ -1055,6 +1370,26 @@ impl SingularityRobustRate {
     fn switches(&self) -> u32 {
         self.inner.switches()
     }
+
+    /// Batch: q (K, 6), position (K, 3), rotation (K, 3, 3), twist (K, 6) → dict(command
+    /// (K, 6), region (K,), position_error_m (K,)).
+    fn run<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'_, PyAny>,
+        position_m: &Bound<'_, PyAny>,
+        rotation: &Bound<'_, PyAny>,
+        twist: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let a = rows::<6>(q, "q")?;
+        let zeros = numpy::ndarray::Array2::<f64>::zeros((a.len(), 6)).into_pyarray(py);
+        let refs = task_refs(py, position_m, rotation, twist, zeros.as_any())?;
+        same_len(py, &[("q", a.len()), ("position_m", refs.len())])?;
+        let inner = &mut self.inner;
+        let outs: Vec<_> =
+            py.detach(|| (0..a.len()).map(|k| inner.step(&a[k], &refs[k])).collect());
+        robust_batch(py, &outs)
+    }
 }
 
 /// Sharifi et al.'s model-free sliding impedance control (eqs. (16)–(23)). All gains are
@@ -1104,6 +1439,48 @@ impl SlidingImpedance {
         );
         Ok(arr1(py, t.as_slice()))
     }
+
+    /// Batch over (K, 6) arrays → τ (K, 6).
+    fn run<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'_, PyAny>,
+        qd: &Bound<'_, PyAny>,
+        q_d: &Bound<'_, PyAny>,
+        qd_d: &Bound<'_, PyAny>,
+        tau_d_hat: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let names = ["q", "qd", "q_d", "qd_d", "tau_d_hat"];
+        let obs = [q, qd, q_d, qd_d, tau_d_hat];
+        let cols = obs
+            .iter()
+            .zip(names)
+            .map(|(o, n)| rows::<6>(o, n))
+            .collect::<PyResult<Vec<_>>>()?;
+        let lens: Vec<(&str, usize)> = names
+            .iter()
+            .zip(&cols)
+            .map(|(n, c)| (*n, c.len()))
+            .collect();
+        let k = same_len(py, &lens)?;
+        let inner = &mut self.inner;
+        let out: Vec<SVector<f64, 6>> = py.detach(|| {
+            (0..k)
+                .map(|i| {
+                    inner
+                        .step(
+                            &cols[0][i],
+                            &cols[1][i],
+                            &cols[2][i],
+                            &cols[3][i],
+                            &cols[4][i],
+                        )
+                        .0
+                })
+                .collect()
+        });
+        Ok(out_rows(py, &out))
+    }
 }
 
 /// The Kovács–Stépán law on all six axes: v = −K_p F + ẋ_handle, F rotated from the sensor
@@ -1136,6 +1513,36 @@ impl KovacsStepan6 {
             &vecn(handle_twist_in_base, "handle_twist_in_base")?,
         );
         Ok(arr1(py, v.as_slice()))
+    }
+
+    /// Batch: wrench (K, 6), base_from_sensor (K, 3, 3), handle twist (K, 6) → twist (K, 6).
+    fn run<'py>(
+        &mut self,
+        py: Python<'py>,
+        wrench_in_sensor: &Bound<'_, PyAny>,
+        base_from_sensor: &Bound<'_, PyAny>,
+        handle_twist_in_base: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let (w, r, v) = (
+            rows::<6>(wrench_in_sensor, "wrench_in_sensor")?,
+            rotations(base_from_sensor, "base_from_sensor")?,
+            rows::<6>(handle_twist_in_base, "handle_twist_in_base")?,
+        );
+        same_len(
+            py,
+            &[
+                ("wrench_in_sensor", w.len()),
+                ("base_from_sensor", r.len()),
+                ("handle_twist_in_base", v.len()),
+            ],
+        )?;
+        let inner = &mut self.inner;
+        let out: Vec<SVector<f64, 6>> = py.detach(|| {
+            (0..w.len())
+                .map(|k| inner.step(&w[k], &r[k], &v[k]).0)
+                .collect()
+        });
+        Ok(out_rows(py, &out))
     }
 }
 

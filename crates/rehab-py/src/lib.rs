@@ -943,6 +943,42 @@ impl Moughamir {
         d.set_item("index", o.index)?;
         Ok(d)
     }
+    /// Batch: x, ẋ, F (K, 3) → dict(accel (K, 3), alpha_index (K,), index (K,)).
+    fn run<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: &Bound<'_, PyAny>,
+        xd: &Bound<'_, PyAny>,
+        f: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        use controllers::{out_rows, rows, same_len};
+        let (a, b, c) = (rows::<3>(x, "x")?, rows::<3>(xd, "xd")?, rows::<3>(f, "f")?);
+        let k = same_len(py, &[("x", a.len()), ("xd", b.len()), ("f", c.len())])?;
+        let (inner, traj) = (&mut self.inner, &self.traj);
+        let outs: Vec<_> = py.detach(|| {
+            (0..k)
+                .map(|i| inner.step(traj, &a[i], &b[i], &c[i]))
+                .collect()
+        });
+        let d = PyDict::new(py);
+        let acc: Vec<nalgebra::Vector3<f64>> = outs.iter().map(|o| o.accel_m_per_s2).collect();
+        d.set_item("accel", out_rows(py, &acc))?;
+        d.set_item(
+            "alpha_index",
+            outs.iter()
+                .map(|o| o.alpha_index)
+                .collect::<Vec<_>>()
+                .into_pyarray(py),
+        )?;
+        d.set_item(
+            "index",
+            outs.iter()
+                .map(|o| o.index as u64)
+                .collect::<Vec<_>>()
+                .into_pyarray(py),
+        )?;
+        Ok(d)
+    }
 }
 
 #[pymodule]

@@ -2,7 +2,8 @@
 
 Every class validates its configuration on construction (a bad value raises
 :class:`rehab.InvalidInputError` naming the field and the accepted range). ``step`` handles
-one sample; ``run`` (where given) takes whole recorded signals as arrays and releases the GIL.
+one sample; ``run`` takes whole recorded signals as arrays (one row per sample) and releases
+the GIL; the two give the same numbers.
 Controllers with a large configuration (``ThesisHybrid``, ``Supervisor``, ``Trigger``,
 ``SingularityRobust``, ``SlidingImpedance``) start from the Rust preset and take any of its
 fields as keyword arguments; ``default_config()`` lists them, and :func:`from_dict` builds a
