@@ -81,6 +81,26 @@ fn rotations(ob: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<Matrix3<f64>>> {
         .collect())
 }
 
+/// Several (K, N) inputs of the same length K, named for the errors.
+fn columns<const N: usize>(
+    py: Python<'_>,
+    names: &[&str],
+    obs: &[&Bound<'_, PyAny>],
+) -> PyResult<(Vec<Vec<SVector<f64, N>>>, usize)> {
+    let cols = obs
+        .iter()
+        .zip(names)
+        .map(|(o, n)| rows::<N>(o, n))
+        .collect::<PyResult<Vec<_>>>()?;
+    let lens: Vec<(&str, usize)> = names
+        .iter()
+        .zip(&cols)
+        .map(|(n, c)| (*n, c.len()))
+        .collect();
+    let k = same_len(py, &lens)?;
+    Ok((cols, k))
+}
+
 pub(crate) fn same_len(py: Python<'_>, lens: &[(&str, usize)]) -> PyResult<usize> {
     let k = lens.first().map_or(0, |x| x.1);
     for (n, l) in lens {
@@ -536,17 +556,7 @@ impl WedelSaridis {
             wrench_desired,
             wrench_measured,
         ];
-        let cols = obs
-            .iter()
-            .zip(names)
-            .map(|(o, n)| rows::<6>(o, n))
-            .collect::<PyResult<Vec<_>>>()?;
-        let lens: Vec<(&str, usize)> = names
-            .iter()
-            .zip(&cols)
-            .map(|(n, c)| (*n, c.len()))
-            .collect();
-        let k = same_len(py, &lens)?;
+        let (cols, k) = columns::<6>(py, &names, &obs)?;
         let inner = &mut self.inner;
         let out: Vec<SVector<f64, 6>> = py.detach(|| {
             (0..k)
@@ -760,17 +770,7 @@ impl Impedance {
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let names = ["x", "xd", "x_ref", "xd_ref", "xdd_ref", "f_ext"];
         let obs = [x, xd, x_ref, xd_ref, xdd_ref, f_ext];
-        let cols = obs
-            .iter()
-            .zip(names)
-            .map(|(o, n)| rows::<3>(o, n))
-            .collect::<PyResult<Vec<_>>>()?;
-        let lens: Vec<(&str, usize)> = names
-            .iter()
-            .zip(&cols)
-            .map(|(n, c)| (*n, c.len()))
-            .collect();
-        let k = same_len(py, &lens)?;
+        let (cols, k) = columns::<3>(py, &names, &obs)?;
         let inner = &mut self.inner;
         let out: Vec<Vector3<f64>> = py.detach(|| {
             (0..k)
@@ -1452,17 +1452,7 @@ impl SlidingImpedance {
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let names = ["q", "qd", "q_d", "qd_d", "tau_d_hat"];
         let obs = [q, qd, q_d, qd_d, tau_d_hat];
-        let cols = obs
-            .iter()
-            .zip(names)
-            .map(|(o, n)| rows::<6>(o, n))
-            .collect::<PyResult<Vec<_>>>()?;
-        let lens: Vec<(&str, usize)> = names
-            .iter()
-            .zip(&cols)
-            .map(|(n, c)| (*n, c.len()))
-            .collect();
-        let k = same_len(py, &lens)?;
+        let (cols, k) = columns::<6>(py, &names, &obs)?;
         let inner = &mut self.inner;
         let out: Vec<SVector<f64, 6>> = py.detach(|| {
             (0..k)
