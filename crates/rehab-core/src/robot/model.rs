@@ -907,9 +907,9 @@ impl<const N: usize> Model<N> {
 
     /// Gravity vector g(q) = ∂P/∂q (Blokkum eqs. (4.26)–(4.28)) [N·m].
     ///
-    /// [`Model::all_perm_z`] chains (the UR5) take the Newton–Euler recursion in body
-    /// frames with q̇ = q̈ = 0: only the gravity acceleration travels out and the static
-    /// forces back, no base-frame kinematics.
+    /// Chains of z joints behind signed-permutation placements (the UR5) take the
+    /// Newton–Euler recursion in body frames with q̇ = q̈ = 0: only the gravity acceleration
+    /// travels out and the static forces back, no base-frame kinematics.
     pub fn gravity(&self, data: &mut Data<N>, q: &SVector<f64, N>) -> SVector<f64, N> {
         if self.all_perm_z() {
             return self.gravity_perm_z(q);
