@@ -69,6 +69,26 @@ fn the_four_patients_on_the_ur5() {
     for s in [&weak, &strong, &too_weak, &spastic_pid, &spastic_lp] {
         assert_eq!(s.safety_state, "normal", "{s:?}");
     }
+    // the low-pass law (eq. 5.8) gives the same outcome by patient, without the PID's
+    // exact tracking of the 5 N reference
+    let weak_lp = run("weak_circle_lowpass.toml");
+    let strong_lp = run("strong_circle_lowpass.toml");
+    let too_weak_lp = run("too_weak_circle_lowpass.toml");
+    println!(
+        "low-pass law: weak robot {:.2} N, total {:.3} N; strong robot {:.2} N, total {:.3} N; too weak triggered {:.0} %",
+        weak_lp.control_force_mean_n,
+        weak_lp.total_force_mean_n,
+        strong_lp.control_force_mean_n,
+        strong_lp.total_force_mean_n,
+        too_weak_lp.triggered_fraction * 100.0
+    );
+    assert!(weak_lp.control_force_mean_n > 1.0, "{weak_lp:?}");
+    assert!(strong_lp.control_force_mean_n < -1.0, "{strong_lp:?}");
+    assert_eq!(too_weak_lp.triggered_fraction, 0.0);
+    assert!(too_weak_lp.control_force_mean_n.abs() < 1e-9);
+    for s in [&weak_lp, &strong_lp, &too_weak_lp] {
+        assert_eq!(s.safety_state, "normal", "{s:?}");
+    }
 }
 
 #[test]
