@@ -84,13 +84,22 @@ fn bench(c: &mut Criterion) {
     let g0 = arm.gravity(&mut d, &q0);
     let mut g = c.benchmark_group("rapier_only_10s");
     g.sample_size(10);
-    for (name, substeps) in [("world_step_1_substep", 1), ("world_step_4_substeps", 4)] {
+    // and the bare 6-DOF arm (the orthosis detached), the arm the Rapier figures are for
+    for (name, substeps, attached) in [
+        ("world_step_1_substep", 1, true),
+        ("world_step_4_substeps", 4, true),
+        ("bare_arm_1_substep", 1, false),
+        ("bare_arm_4_substeps", 4, false),
+    ] {
         g.bench_function(name, |b| {
             b.iter_batched(
                 || {
                     let mut w = rehab::sim::world::Ur5World::new(
                         &arm,
-                        rehab::sim::world::OrthosisParams::default(),
+                        rehab::sim::world::OrthosisParams {
+                            attached,
+                            ..rehab::sim::world::OrthosisParams::default()
+                        },
                         &q0,
                         0.001,
                         substeps,

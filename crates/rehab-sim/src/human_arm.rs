@@ -73,6 +73,11 @@ pub struct ArmCfg {
     pub tremor_nm: f64,
     /// Tremor frequency [Hz] (default 5).
     pub tremor_hz: f64,
+    /// Teaching-in controller only: the patient reaches this far along the force axis [m]
+    /// (default 0.1), the target moving at constant speed …
+    pub reach_m: f64,
+    /// … over this time [s] (default 4), then staying.
+    pub reach_s: f64,
 }
 
 impl Default for ArmCfg {
@@ -97,6 +102,8 @@ impl Default for ArmCfg {
             spasticity_delay_s: 0.04,
             tremor_nm: 0.0,
             tremor_hz: 5.0,
+            reach_m: 0.1,
+            reach_s: 4.0,
         }
     }
 }
@@ -145,6 +152,7 @@ impl ArmCfg {
                 "arm.spasticity_gain_nm_s_per_rad",
                 self.spasticity_gain_nm_s_per_rad,
             ),
+            ("arm.reach_s", self.reach_s),
             (
                 "arm.spasticity_threshold_rad_per_s",
                 self.spasticity_threshold_rad_per_s,
@@ -172,6 +180,9 @@ impl ArmCfg {
                 self.spasticity_delay_s,
                 "0 <= delay <= 0.2 s",
             ));
+        }
+        if !self.reach_m.is_finite() {
+            return Some(("arm.reach_m", self.reach_m, "a finite length [m]"));
         }
         if let Some(r) = self.rest_rad {
             if !(r[0].is_finite() && r[1].is_finite()) {

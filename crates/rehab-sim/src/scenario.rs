@@ -29,9 +29,42 @@ pub struct Scenario {
     /// The articulated arm (with `patient.kind = "articulated"`; defaults otherwise).
     #[serde(default)]
     pub arm: crate::human_arm::ArmCfg,
+    /// The online stability guard (teaching-in controller only; off by default).
+    #[serde(default)]
+    pub guard: GuardCfg,
     /// Logging.
     #[serde(default)]
     pub log: LogCfg,
+}
+
+/// `[guard]`: the online stability guard on the Kovács–Stépán gain
+/// (`rehab_core::control::guard`, kp_crit from Kovács & Stépán eq. (39)), with
+/// `controller.kind = "kovacs-stepan"`. m2 and τ are the scenario's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GuardCfg {
+    /// Schedule kp (default false: kp fixed at `controller.kp_s_per_kg`).
+    pub enabled: bool,
+    /// Fraction of kp_crit the gain may use, 0 < margin < 1 (default 0.7).
+    pub margin: f64,
+    /// RLS forgetting factor λ ∈ (0, 1] (default 0.995).
+    pub forgetting: f64,
+    /// Initial stiffness guess ŝ0 [N/m] (default 1200, the case study's relaxer).
+    pub s_initial_n_per_m: f64,
+    /// Largest change of kp per second [s/kg/s] (default 0.05).
+    pub max_gain_rate: f64,
+}
+
+impl Default for GuardCfg {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            margin: 0.7,
+            forgetting: 0.995,
+            s_initial_n_per_m: 1200.0,
+            max_gain_rate: 0.05,
+        }
+    }
 }
 
 /// `[session]`.
@@ -745,11 +778,34 @@ impl Scenario {
             if let Some((field, v, expected)) = self.arm.invalid() {
                 return bad(field, v.to_string(), expected);
             }
-            if self.controller.kind == "kovacs-stepan" {
+        }
+        if self.guard.enabled {
+            if self.controller.kind != "kovacs-stepan" {
                 return bad(
-                    "patient.kind",
-                    "articulated".to_string(),
-                    "a force patient for the teaching-in controller (the arm rides the circle)",
+                    "guard.enabled",
+                    "true".to_string(),
+                    "only with controller.kind = \"kovacs-stepan\" (the guard schedules its kp)",
+                );
+            }
+            let g = &self.guard;
+            if !(g.margin > 0.0 && g.margin < 1.0) {
+                return bad("guard.margin", g.margin.to_string(), "0 < margin < 1");
+            }
+            if !(g.forgetting > 0.0 && g.forgetting <= 1.0) {
+                return bad("guard.forgetting", g.forgetting.to_string(), "0 < λ <= 1");
+            }
+            if !(g.s_initial_n_per_m.is_finite() && g.s_initial_n_per_m > 0.0) {
+                return bad(
+                    "guard.s_initial_n_per_m",
+                    g.s_initial_n_per_m.to_string(),
+                    "a stiffness > 0 N/m",
+                );
+            }
+            if !(g.max_gain_rate.is_finite() && g.max_gain_rate > 0.0) {
+                return bad(
+                    "guard.max_gain_rate",
+                    g.max_gain_rate.to_string(),
+                    "> 0 s/kg/s",
                 );
             }
         }

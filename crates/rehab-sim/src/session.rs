@@ -23,6 +23,7 @@ use crate::log::{LogOptions, LogRecord, Logger};
 use crate::patient::{default_force, Patient, PatientKind};
 use crate::scenario::Scenario;
 use crate::world::{OrthosisParams, Ur5World};
+use rehab_core::control::guard::GuardConfig;
 
 /// The URDF the sessions use.
 pub const UR5_URDF: &str = include_str!("../../../urdf/ur5.urdf");
@@ -84,6 +85,25 @@ pub struct Summary {
     pub peak_joint_speed_rad_per_s: Option<f64>,
     /// Singularity-robust region switches (singularity pass).
     pub region_switches: Option<u32>,
+    /// Teaching-in with the stability guard on: what it estimated and scheduled.
+    pub guard: Option<GuardSummary>,
+    /// With the articulated arm: the largest stretch-reflex torque [N·m] (either joint).
+    pub reflex_peak_nm: Option<f64>,
+}
+
+/// The stability guard's record over a session (`rehab_core::control::guard`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct GuardSummary {
+    /// Its stiffness estimate ŝ at the end [N/m].
+    pub stiffness_n_per_m: f64,
+    /// kp_crit at that estimate, Kovács & Stépán eq. (39) [s/kg].
+    pub kp_crit_s_per_kg: f64,
+    /// The gain it scheduled at the end [s/kg].
+    pub kp_s_per_kg: f64,
+    /// The gain asked for, `controller.kp_s_per_kg` [s/kg].
+    pub kp_nominal_s_per_kg: f64,
+    /// The smallest margin 1 − kp/kp_crit over the second half of the session.
+    pub margin_min: f64,
 }
 
 impl Summary {
@@ -122,6 +142,8 @@ impl Summary {
             completed_s: None,
             peak_joint_speed_rad_per_s: None,
             region_switches: None,
+            guard: None,
+            reflex_peak_nm: None,
         }
     }
 }
@@ -149,7 +171,7 @@ fn plain_logger(
                     [0.0; 3],
                     [0.0, 0.0, 0.0, 1.0],
                 )],
-                arm: false,
+                arm: sc.patient.kind == PatientKind::Articulated,
             },
             model,
         )
@@ -270,6 +292,7 @@ pub fn run(
         s.joint_damping_nm_s_per_rad,
     )?;
     // the articulated arm, its wrist in the cuff at the handle's start
+    let mut reflex_peak = 0.0f64;
     let mut human = if sc.patient.kind == PatientKind::Articulated {
         let (hp, _) = world.handle_state();
         let shoulder = sc
@@ -545,6 +568,7 @@ pub fn run(
             let (_, _, _, phase) = path.frame_at(&wrist);
             let target = path.point(phase + sc.arm.lead_rad * path.direction);
             a.step(t, &target, &f);
+            reflex_peak = reflex_peak.max(a.reflex_nm.abs().max());
             f
         } else {
             let (_, tan_h, _, _) = path.frame_at(&hp);
@@ -620,6 +644,8 @@ pub fn run(
         completed_s: None,
         peak_joint_speed_rad_per_s: None,
         region_switches: None,
+        guard: None,
+        reflex_peak_nm: human.as_ref().map(|_| reflex_peak),
     };
     finish(summary, logger, log_ok)
 }
@@ -628,7 +654,11 @@ pub fn run(
 fn teaching_run(sc: &Scenario) -> crate::teaching::TeachingInRun {
     use crate::teaching::TeachingInRun;
     let s = &sc.session;
-    let f0 = sc.patient.force_n.unwrap_or(default_force(sc.patient.kind));
+    let f0 = if sc.patient.kind == PatientKind::Articulated {
+        sc.patient.force_n.unwrap_or(0.0)
+    } else {
+        sc.patient.force_n.unwrap_or(default_force(sc.patient.kind))
+    };
     let until = sc.patient.until_s.unwrap_or(f64::INFINITY);
     TeachingInRun {
         kp_s_per_kg: sc.controller.kp_s_per_kg,
@@ -648,6 +678,18 @@ fn teaching_run(sc: &Scenario) -> crate::teaching::TeachingInRun {
             sensor_mass_kg: 0.01,
             ..OrthosisParams::default()
         },
+        arm: (sc.patient.kind == PatientKind::Articulated)
+            .then(|| crate::teaching::ArmLoad::behind_handle(sc.arm)),
+        guard: sc.guard.enabled.then_some(GuardConfig {
+            m2_kg: sc.orthosis.m2_kg,
+            tau_s: s.tau_s,
+            kp_nominal_s_per_kg: sc.controller.kp_s_per_kg,
+            margin: sc.guard.margin,
+            forgetting: sc.guard.forgetting,
+            s_initial_n_per_m: sc.guard.s_initial_n_per_m,
+            max_gain_rate: sc.guard.max_gain_rate,
+        }),
+        force_limit_n: sc.sensor.range_n,
     }
 }
 
@@ -663,9 +705,8 @@ fn run_teaching(
 ) -> anyhow::Result<Summary> {
     use crate::teaching::run_with;
     let s = &sc.session;
-    let f0 = sc.patient.force_n.unwrap_or(default_force(sc.patient.kind));
-    let until = sc.patient.until_s.unwrap_or(f64::INFINITY);
     let r = teaching_run(sc);
+    let (f0, until) = (r.force_n, r.force_until_s);
     let arm = Model::<6>::from_urdf_str(UR5_URDF, "base_link", "tool0")?;
     let mut logger = plain_logger(sc, out.as_ref(), Vec::new(), arm)?;
     #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
@@ -676,15 +717,54 @@ fn run_teaching(
     let mut interrupted = false;
     #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
     let n_steps = (s.duration_s / s.dt_s).round().max(1.0) as u64;
+    let mut last_guard = None;
+    let mut margin_min = f64::INFINITY;
+    let mut reflex_peak = 0.0f64;
+    let mut stopped_at = None;
     let (t, f) = run_with(&r, &mut |st| {
+        let newly_stopped = st.stopped && stopped_at.is_none();
+        if newly_stopped {
+            stopped_at = Some(st.t_s);
+        }
         if stop.load(Ordering::Relaxed) {
             interrupted = true;
             return false;
+        }
+        if let Some(g) = st.guard {
+            last_guard = Some(g);
+            if st.t_s >= s.duration_s / 2.0 {
+                margin_min = margin_min.min(g.margin);
+            }
+        }
+        if let Some(a) = st.arm {
+            reflex_peak = reflex_peak
+                .max(a.reflex_nm[0].abs())
+                .max(a.reflex_nm[1].abs());
         }
         #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
         let t_ns = (st.t_s * 1e9).round() as u64;
         if let Some(lg) = logger.as_mut() {
             log_ok &= log_step(lg, k, tf_every, t_ns, (st.q, st.qd, st.tau), st.therapist_n);
+            if let Some(a) = st.arm {
+                log_ok &= lg.log(LogRecord::Arm {
+                    t_ns,
+                    q: a.q,
+                    qd: a.qd,
+                    tau: a.tau,
+                });
+            }
+            if newly_stopped {
+                log_ok &= lg.log(LogRecord::Event {
+                    t_ns,
+                    kind: "contact-force",
+                    reason: "the sensed force left the sensor's range: the force law is cut, the TCP held",
+                    value: st.sample.map_or(f64::NAN, |(f, _)| f.abs()),
+                    limit: sc.sensor.range_n,
+                    index: 0,
+                    from: "normal",
+                    to: "protective-stop",
+                });
+            }
             if let Some((force, v)) = st.sample {
                 log_ok &= lg.log(LogRecord::Ft {
                     t_ns,
@@ -694,7 +774,11 @@ fn run_teaching(
                 log_ok &= lg.log(LogRecord::State {
                     t_ns,
                     mode: "teaching-in",
-                    safety: "normal",
+                    safety: if st.stopped {
+                        "protective-stop"
+                    } else {
+                        "normal"
+                    },
                     triggered: false,
                     v: [
                         0.0,
@@ -706,7 +790,7 @@ fn run_teaching(
                         0.0,
                         v,
                         1.0,
-                        f64::NAN,
+                        st.guard.map_or(f64::NAN, |g| g.margin),
                     ],
                 });
             }
@@ -743,18 +827,28 @@ fn run_teaching(
             ferr.add(*fi);
         }
     }
-    let ratio = if f_end != 0.0 {
-        -ferr.mean() / f_end
-    } else {
-        f64::NAN
-    };
+    let ratio = -ferr.mean() / f_end;
     let period = rehab_core::analysis::sim::measure_period(&t, &f, simulated / 3.0);
     let summary = Summary {
         force_error_mean_n: ferr.mean(),
         force_error_rms_n: ferr.rms(),
         force_error_peak_n: f.iter().fold(0.0f64, |a, x| a.max(x.abs())),
-        force_error_ratio: (ferr.count() > 0).then_some(ratio),
+        force_error_ratio: (ferr.count() > 0 && f_end != 0.0).then_some(ratio),
         vibration_hz: period.map(|p| 1.0 / p),
+        guard: last_guard.map(|g| GuardSummary {
+            stiffness_n_per_m: g.stiffness_n_per_m,
+            kp_crit_s_per_kg: g.kp_crit_s_per_kg,
+            kp_s_per_kg: g.kp_s_per_kg,
+            kp_nominal_s_per_kg: r.kp_s_per_kg,
+            margin_min,
+        }),
+        reflex_peak_nm: r.arm.map(|_| reflex_peak),
+        safety_events: usize::from(stopped_at.is_some()),
+        safety_state: if stopped_at.is_some() {
+            "protective-stop".to_string()
+        } else {
+            "normal".to_string()
+        },
         ..Summary::timed(simulated, wall, out.as_ref(), interrupted)
     };
     finish(summary, logger, log_ok)

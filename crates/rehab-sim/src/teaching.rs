@@ -12,9 +12,11 @@
 
 use nalgebra::{Matrix3, Matrix4, SVector, Vector3};
 use rehab_core::control::force::KovacsStepan1;
+use rehab_core::control::guard::{GuardConfig, GuardOutput, StabilityGuard};
 use rehab_core::robot::ur5::{inverse_kinematics_nearest, UR5_DH};
 use rehab_core::robot::{Data, Model};
 
+use crate::human_arm::{ArmCfg, HumanArm};
 use crate::session::UR5_URDF;
 use crate::world::{OrthosisParams, Ur5World};
 
@@ -39,6 +41,37 @@ pub struct TeachingInRun {
     pub dt_s: f64,
     /// The device (the case study: m2 = 3 kg, s2 = 1200 N/m, s1 = 3.7e6 N/m).
     pub orthosis: OrthosisParams,
+    /// A patient's articulated arm in the cuff instead of (or besides) the therapist's force.
+    pub arm: Option<ArmLoad>,
+    /// The online stability guard scheduling kp (`None`: kp fixed).
+    pub guard: Option<GuardConfig>,
+    /// Protective stop: when |sensed force| exceeds this [N], the law is cut and the inner
+    /// servo holds the TCP still (zero commanded speed) for the rest of the run.
+    pub force_limit_n: f64,
+}
+
+/// A patient's articulated arm ([`HumanArm`]) strapped to the handle by the cuff, leading the
+/// robot: the patient's voluntary target starts at the wrist and moves `cfg.reach_m` [m]
+/// along the force axis over `cfg.reach_s` [s] (a slow forward reach), then stays.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmLoad {
+    /// The arm.
+    pub cfg: ArmCfg,
+    /// Shoulder joint centre relative to the handle's start, base frame [m], when
+    /// `cfg.shoulder_m` (absolute) is not set.
+    pub shoulder_from_handle_m: Vector3<f64>,
+}
+
+impl ArmLoad {
+    /// The arm with the shoulder 0.35 m behind and 0.2 m above the handle's start: the
+    /// elbow bent, the forearm pointing forward along the force axis (base x).
+    #[must_use]
+    pub fn behind_handle(cfg: ArmCfg) -> Self {
+        Self {
+            cfg,
+            shoulder_from_handle_m: Vector3::new(-0.35, 0.0, 0.2),
+        }
+    }
 }
 
 impl TeachingInRun {
@@ -61,8 +94,24 @@ impl TeachingInRun {
                 sensor_mass_kg: 0.01,
                 ..OrthosisParams::default()
             },
+            arm: None,
+            guard: None,
+            force_limit_n: f64::INFINITY,
         }
     }
+}
+
+/// The articulated arm at one physics step (shoulder, elbow).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmSample {
+    /// Joint angles [rad].
+    pub q: [f64; 2],
+    /// Joint rates [rad/s].
+    pub qd: [f64; 2],
+    /// The patient's joint torques [N·m].
+    pub tau: [f64; 2],
+    /// The stretch-reflex part of them [N·m].
+    pub reflex_nm: [f64; 2],
 }
 
 /// What a run reports at each physics step, for logs.
@@ -81,6 +130,12 @@ pub struct Step {
     /// At a controller sample: the sensed force along the axis [N] and the commanded TCP
     /// speed [m/s].
     pub sample: Option<(f64, f64)>,
+    /// At a controller sample with the guard on: its output (the gain used at this sample).
+    pub guard: Option<GuardOutput>,
+    /// With an articulated arm: its state.
+    pub arm: Option<ArmSample>,
+    /// The protective stop has happened (at this step or before).
+    pub stopped: bool,
 }
 
 /// The sampled force error along the axis: (t [s], F [N]) at each controller sample, where F
@@ -117,13 +172,30 @@ pub fn run_with(
     )?;
     let mut w = Ur5World::new(&arm, r.orthosis, &q0, r.dt_s, 1, 0.0)?;
     let axis = Vector3::x();
-    let mut ks = KovacsStepan1::new(r.kp_s_per_kg, r.delay_samples)?;
+    let mut guard = r.guard.map(StabilityGuard::new).transpose()?;
+    let kp0 = guard
+        .as_mut()
+        .map_or(r.kp_s_per_kg, |g| g.step(0.0, 0.0).kp_s_per_kg);
+    let mut ks = KovacsStepan1::new(kp0, r.delay_samples)?;
+    let (h0, _) = w.handle_state();
+    let mut human = match r.arm {
+        Some(a) => {
+            let shoulder = a
+                .cfg
+                .shoulder_m
+                .map_or(h0 + a.shoulder_from_handle_m, Vector3::from);
+            Some((HumanArm::new(a.cfg, shoulder, &h0, r.dt_s)?, a))
+        }
+        None => None,
+    };
+    let defl0 = w.relaxer_deflection().dot(&axis);
     #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
     let ratio = (r.tau_s / r.dt_s).round() as u64;
     #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
     let n = (r.duration_s / r.dt_s).round() as u64;
     let f_static = (w.flange_rotation() * w.sensor_force_in_sensor()).dot(&axis);
     let mut v_cmd = 0.0;
+    let mut stopped = false;
     let (mut ts, mut fs) = (Vec::new(), Vec::new());
     let mut sample;
     for k in 0..n {
@@ -132,12 +204,23 @@ pub fn run_with(
         let (q, qd) = w.joint_state();
         let f_flange = w.flange_rotation() * w.sensor_force_in_sensor();
         sample = None;
+        let mut guard_out = None;
         if k % ratio == 0 {
             // the sensed force (positive when the TCP leads the handle) and the handle speed
             let force = -(f_flange.dot(&axis) - f_static);
             let (_, hv) = w.handle_state();
+            if let Some(g) = guard.as_mut() {
+                // the relaxer's deflection along the axis, the compliance the force acts
+                // through: TCP minus handle, from the same handle measurement that feeds
+                // the law's ẋ2 term
+                let delta = -(w.relaxer_deflection().dot(&axis) - defl0);
+                let out = g.step(force, delta);
+                ks.set_gain(out.kp_s_per_kg)?;
+                guard_out = Some(out);
+            }
             let (v, _) = ks.step(force, hv.dot(&axis));
-            v_cmd = v;
+            stopped |= !(force.abs() <= r.force_limit_n);
+            v_cmd = if stopped { 0.0 } else { v };
             ts.push(t);
             fs.push(force);
             sample = Some((force, v));
@@ -160,12 +243,32 @@ pub fn run_with(
         let jt = arm.jacobian(&mut d, &q).transpose();
         let tau = m * ((qd_cmd - qd) / r.dt_s) + bias - jt * f_on_flange;
         w.set_joint_torques(&tau);
-        let f_ther = axis
+        let mut f_ther = axis
             * match r.profile {
                 Some(p) => p.at(t),
                 None if t < r.force_until_s => r.force_n,
                 None => 0.0,
             };
+        let mut arm_out = None;
+        if let Some((h, a)) = human.as_mut() {
+            // the patient's reach: the target moves along the axis, then stays
+            let (hp, hv) = w.handle_state();
+            let f_cuff = h.cuff_force_on_handle(&hp, &hv);
+            let s = if a.cfg.reach_s > 0.0 {
+                (t / a.cfg.reach_s).min(1.0)
+            } else {
+                1.0
+            };
+            let target = h0 + axis * (a.cfg.reach_m * s);
+            h.step(t, &target, &f_cuff);
+            f_ther += f_cuff;
+            arm_out = Some(ArmSample {
+                q: h.q.into(),
+                qd: h.qd.into(),
+                tau: h.tau_patient.into(),
+                reflex_nm: h.reflex_nm.into(),
+            });
+        }
         w.set_patient_force(&f_ther);
         let step = Step {
             t_s: t,
@@ -174,6 +277,9 @@ pub fn run_with(
             tau: tau.into(),
             therapist_n: f_ther.into(),
             sample,
+            guard: guard_out,
+            arm: arm_out,
+            stopped,
         };
         if !each(&step) {
             break;

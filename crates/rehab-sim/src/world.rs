@@ -164,13 +164,22 @@ impl Ur5World {
             parent = h;
         }
         // the sensor body on the flange, the handle on the sensor: 3-DOF translational joints
-        let anchor = if orthosis.attached { links[5] } else { base };
+        // detached: the sensor and handle are fixed bodies outside the arm's multibody, so
+        // the bare arm is the 6-DOF chain alone (the fidelity checks and Rapier's own cost)
+        let anchor = links[5];
         let flange = model.last_from_tip();
         let tip_r = *flange.rotation.to_rotation_matrix().matrix();
         let tip_p = flange.translation.vector;
         let small = Matrix3::identity() * 1e-4;
+        let body_kind = || {
+            if orthosis.attached {
+                RigidBodyBuilder::dynamic()
+            } else {
+                RigidBodyBuilder::fixed()
+            }
+        };
         let sensor = world.bodies.insert(
-            RigidBodyBuilder::dynamic()
+            body_kind()
                 .additional_mass_properties(mass_props(
                     orthosis.sensor_mass_kg,
                     &Vector3::new(0.0, 0.0, orthosis.sensor_height_m / 2.0),
@@ -183,10 +192,12 @@ impl Ur5World {
             .local_frame1(pose(&tip_r, &tip_p))
             .local_frame2(Pose::IDENTITY)
             .build();
-        world
-            .multibody_joints
-            .insert(anchor, sensor, j_sensor, true)
-            .ok_or_else(|| anyhow::anyhow!("sensor joint"))?;
+        if orthosis.attached {
+            world
+                .multibody_joints
+                .insert(anchor, sensor, j_sensor, true)
+                .ok_or_else(|| anyhow::anyhow!("sensor joint"))?;
+        }
         let m2 = orthosis.m2_kg;
         let handle_inertia = Matrix3::from_diagonal(&Vector3::new(
             m2 * (3.0 * 0.05f64.powi(2) + 0.04) / 12.0,
@@ -194,7 +205,7 @@ impl Ur5World {
             m2 * 0.05f64.powi(2) / 2.0,
         ));
         let handle = world.bodies.insert(
-            RigidBodyBuilder::dynamic()
+            body_kind()
                 .additional_mass_properties(mass_props(
                     m2,
                     &Vector3::new(0.0, 0.0, 0.1),
@@ -209,10 +220,12 @@ impl Ur5World {
             ))
             .local_frame2(Pose::IDENTITY)
             .build();
-        world
-            .multibody_joints
-            .insert(sensor, handle, j_handle, true)
-            .ok_or_else(|| anyhow::anyhow!("handle joint"))?;
+        if orthosis.attached {
+            world
+                .multibody_joints
+                .insert(sensor, handle, j_handle, true)
+                .ok_or_else(|| anyhow::anyhow!("handle joint"))?;
+        }
         let mut me = Self {
             world,
             base,
@@ -235,7 +248,7 @@ impl Ur5World {
     fn configure(&mut self, q0: &SVector<f64, 6>, joint_damping: f64) -> anyhow::Result<()> {
         let o = self.orthosis;
         if !o.attached {
-            // the detached payload hangs on the base: keep it out of the arm's multibody
+            // the detached payload is two fixed bodies outside the arm: the multibody is the arm
             let arm = *self
                 .world
                 .multibody_joints
@@ -357,11 +370,10 @@ impl Ur5World {
         (q, qd)
     }
 
-    /// The F/T sensor reading: the force the payload exerts on the flange, s1 × the sensor
-    /// joint deflection, in the flange (sensor) frame [N].
-    #[must_use]
-    pub fn sensor_force_in_sensor(&self) -> Vector3<f64> {
-        let Some(id) = self.world.multibody_joints.rigid_body_link(self.sensor) else {
+    /// The three translational coordinates of the compliant joint that carries `body`, in
+    /// its parent's frame [m] (zero when the body is not jointed, i.e. detached).
+    fn translational_coords(&self, body: RigidBodyHandle) -> Vector3<f64> {
+        let Some(id) = self.world.multibody_joints.rigid_body_link(body) else {
             return Vector3::zeros();
         };
         let Some(mb) = self.world.multibody_joints.get_multibody(id.multibody) else {
@@ -369,8 +381,15 @@ impl Ur5World {
         };
         mb.link(id.id).map_or(Vector3::zeros(), |l| {
             let c = l.joint().coords();
-            Vector3::new(c[0], c[1], c[2]) * self.orthosis.s1_n_per_m
+            Vector3::new(c[0], c[1], c[2])
         })
+    }
+
+    /// The F/T sensor reading: the force the payload exerts on the flange, s1 × the sensor
+    /// joint deflection, in the flange (sensor) frame [N].
+    #[must_use]
+    pub fn sensor_force_in_sensor(&self) -> Vector3<f64> {
+        self.translational_coords(self.sensor) * self.orthosis.s1_n_per_m
     }
 
     /// Rotation base_from_flange (of Rapier's last arm body times the flange offset).
@@ -389,6 +408,13 @@ impl Ur5World {
             .rotation
             .to_rotation_matrix()
             .matrix()
+    }
+
+    /// The safety relaxer's deflection (handle relative to the sensor face), base frame [m]:
+    /// its joint coordinates rotated by the flange rotation (zero when detached).
+    #[must_use]
+    pub fn relaxer_deflection(&self) -> Vector3<f64> {
+        self.flange_rotation() * self.translational_coords(self.handle)
     }
 
     /// Handle (orthosis) position [m] and velocity [m/s] in the base frame.

@@ -312,3 +312,90 @@ fn articulated_arm_on_the_ur5() {
     assert!(arm.1.iter().flatten().all(|x| x.is_finite()));
     std::fs::remove_file(out).ok();
 }
+
+/// The shipped "articulated spastic arm with the stability guard on": the gain asked for
+/// (0.03 s/kg) is above the critical gain of the stiffer relaxer (1800 N/m). The guard finds
+/// the stiffness from the sensed force and the relaxer's deflection, schedules 0.7 kp_crit of
+/// Kovács & Stépán eq. (39), and the session stays quiet; without it the loop diverges, the
+/// spastic reflex fires, and the protective stop cuts the law at the sensor's range.
+#[test]
+fn articulated_spastic_arm_with_the_guard_on() {
+    let stop = Arc::new(AtomicBool::new(false));
+    let out = std::env::temp_dir().join(format!("rehab-guard-{}.mcap", std::process::id()));
+    let on = session::run(
+        &scenario("articulated_spastic_guarded.toml", &[]),
+        Some(out.clone()),
+        &stop,
+        &mut |_| {},
+    )
+    .unwrap();
+    let off = session::run(
+        &scenario("articulated_spastic_guarded.toml", &["guard.enabled=false"]),
+        None,
+        &stop,
+        &mut |_| {},
+    )
+    .unwrap();
+    let g = on.guard.unwrap();
+    let crit = rehab_core::analysis::TeachingIn::new(3.0, 1800.0, 0.03, None)
+        .unwrap()
+        .critical_gain()
+        .unwrap();
+    println!(
+        "guard on: ŝ {:.1} N/m, kp_crit {:.5} (analysis {crit:.5}) s/kg, kp {:.5} s/kg, \
+         margin ≥ {:.3}, force peak {:.2} N, rms {:.2} N, reflex peak {:.2} N·m; \
+         guard off: force peak {:.1} N, reflex peak {:.2} N·m, {} ({} event)",
+        g.stiffness_n_per_m,
+        g.kp_crit_s_per_kg,
+        g.kp_s_per_kg,
+        g.margin_min,
+        on.force_error_peak_n,
+        on.force_error_rms_n,
+        on.reflex_peak_nm.unwrap(),
+        off.force_error_peak_n,
+        off.reflex_peak_nm.unwrap(),
+        off.safety_state,
+        off.safety_events
+    );
+    // the estimate is the relaxer's stiffness, and the schedule is the chart's
+    assert!((g.stiffness_n_per_m - 1800.0).abs() < 18.0, "{g:?}");
+    assert!(
+        (g.kp_crit_s_per_kg - crit).abs() / crit < 0.01,
+        "{g:?} vs {crit}"
+    );
+    assert!(
+        (g.kp_s_per_kg - 0.7 * g.kp_crit_s_per_kg).abs() < 1e-9,
+        "{g:?}"
+    );
+    assert!((g.margin_min - 0.3).abs() < 1e-6, "{g:?}");
+    assert_eq!(g.kp_nominal_s_per_kg, 0.03);
+    // guarded: bounded by the tremor's forced response, no stop, a quiet reflex
+    assert!(
+        on.force_error_peak_n < 5.0 && on.safety_events == 0,
+        "{on:?}"
+    );
+    assert!(on.reflex_peak_nm.unwrap() < 2.0, "{on:?}");
+    // unguarded: the loop diverges until the protective stop
+    assert!(
+        off.safety_events == 1 && off.safety_state == "protective-stop",
+        "{off:?}"
+    );
+    assert!(off.force_error_peak_n > 50.0, "{off:?}");
+    assert!(
+        off.reflex_peak_nm.unwrap() > 5.0 * on.reflex_peak_nm.unwrap(),
+        "{off:?}"
+    );
+    // the log carries the arm and the guard's margin at every controller sample
+    let back = rehab_sim::log::read_counts(&out).unwrap();
+    assert_eq!(back["/patient/arm"].0.len(), 80_000);
+    let st = &back["/controller/state"];
+    assert_eq!(st.0.len(), 267);
+    for (t, row) in st.0.iter().zip(&st.1) {
+        let margin = row[12];
+        assert!(margin.is_finite() && margin > 0.0, "{t} {row:?}");
+        if *t >= 4_000_000_000 {
+            assert!(margin >= 0.3 - 1e-9, "{t} {row:?}");
+        }
+    }
+    std::fs::remove_file(out).ok();
+}

@@ -3,6 +3,10 @@
 //!
 //! 1. Estimate the effective contact stiffness ŝ online by recursive least squares on the
 //!    measured force against a displacement signal, F = ŝ·δ + b, with forgetting factor λ.
+//!    The regressor is (δ/δ_ref, 1) with δ_ref = [`DISPLACEMENT_SCALE_M`] (1 mm), so both
+//!    parameters are forces [N] and one covariance scale suits both: deflections of a
+//!    compliant coupling are millimetres, and an unscaled δ left the stiffness's gain
+//!    10⁶ times too small (it crept towards the true value over tens of seconds).
 //! 2. Compute the critical gain of the Kovács–Stépán loop at ŝ in closed form,
 //!    kp_crit = ωn/(ŝ tan γ), ωn = √(ŝ/m2), γ = ωn τ (Kovács & Stépán eq. (39)).
 //! 3. Schedule the force gain to min(kp_nominal, margin·kp_crit), rate-limited so the change
@@ -14,6 +18,10 @@ use crate::error::{positive, RehabError};
 use nalgebra::ComplexField as _;
 #[allow(unused_imports)]
 use nalgebra::RealField as _;
+
+/// Displacement scale of the RLS regressor [m]: the stiffness parameter is estimated as the
+/// force at this displacement [N].
+pub const DISPLACEMENT_SCALE_M: f64 = 1e-3;
 
 /// Critical gains tabulated over stiffness, for loops without a closed form (d ≠ 1, a sensor
 /// node mass, …): 32 values of kp_crit [s/kg] at stiffnesses spaced evenly from `s_min` to
@@ -118,7 +126,7 @@ impl StabilityGuard {
         let mut g = Self {
             cfg,
             table: None,
-            theta: [cfg.s_initial_n_per_m, 0.0],
+            theta: [cfg.s_initial_n_per_m * DISPLACEMENT_SCALE_M, 0.0],
             p: [[1e3, 0.0], [0.0, 1e3]],
             kp: 0.0,
         };
@@ -176,8 +184,8 @@ impl StabilityGuard {
     pub fn step(&mut self, force_n: f64, displacement_m: f64) -> GuardOutput {
         let mut status = Status::Ok;
         if force_n.is_finite() && displacement_m.is_finite() {
-            // RLS with regressor φ = (δ, 1)
-            let phi = [displacement_m, 1.0];
+            // RLS with regressor φ = (δ/δ_ref, 1): θ = (ŝ·δ_ref, b), both in N
+            let phi = [displacement_m / DISPLACEMENT_SCALE_M, 1.0];
             let pphi = [
                 self.p[0][0] * phi[0] + self.p[0][1] * phi[1],
                 self.p[1][0] * phi[0] + self.p[1][1] * phi[1],
@@ -201,7 +209,7 @@ impl StabilityGuard {
         } else {
             status = Status::NonFiniteInput;
         }
-        let s_hat = self.theta[0].max(1e-6);
+        let s_hat = (self.theta[0] / DISPLACEMENT_SCALE_M).max(1e-6);
         let kc = self.kp_crit(s_hat);
         let target = self.cfg.kp_nominal_s_per_kg.min(self.cfg.margin * kc);
         let step = self.cfg.max_gain_rate * self.cfg.tau_s;
