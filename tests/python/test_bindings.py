@@ -172,3 +172,16 @@ def test_other_session_kinds_from_python():
     assert fx["summary"]["mean_position_error_m"] > 0 and 0 < fx["summary"]["alpha_index"] <= 1
     st = fx["channels"]["/controller/state"]
     assert st["data"].shape[1] == len(rehab.io.CONTROLLER_STATE_COLUMNS)
+
+
+def test_guarded_spastic_arm_from_python():
+    """The guard's record comes back in the summary; its margin is in /controller/state."""
+    g = rehab.sim.run(ROOT / "scenarios" / "articulated_spastic_guarded.toml", overrides={"session.duration_s": 4.0})
+    s = g["summary"]
+    assert s["guard"]["stiffness_n_per_m"] == pytest.approx(1800.0, rel=0.01)
+    assert s["guard"]["kp_s_per_kg"] == pytest.approx(0.7 * s["guard"]["kp_crit_s_per_kg"], rel=1e-9)
+    assert s["safety_events"] == 0 and s["reflex_peak_nm"] < 2.0
+    cols = rehab.io.CONTROLLER_STATE_COLUMNS
+    margin = g["channels"]["/controller/state"]["data"][:, cols.index("stability_margin")]
+    assert np.all(np.isfinite(margin)) and margin[-1] == pytest.approx(0.3, abs=1e-6)
+    assert "/patient/arm" in g["channels"]
