@@ -831,11 +831,8 @@ fn run_teaching(
     // the vibration before a protective stop, if one cut the law
     let until_stop = stopped_at.unwrap_or(simulated);
     let n_before = t.iter().take_while(|ti| **ti < until_stop).count();
-    let period = rehab_core::analysis::sim::measure_period(
-        &t[..n_before],
-        &f[..n_before],
-        until_stop / 3.0,
-    );
+    let period =
+        rehab_core::analysis::sim::measure_period(&t[..n_before], &f[..n_before], until_stop / 3.0);
     let summary = Summary {
         force_error_mean_n: ferr.mean(),
         force_error_rms_n: ferr.rms(),
