@@ -561,3 +561,102 @@ fn bad_supervisor_and_region_configs() {
         UnitQuaternion::<f64>::identity(),
     );
 }
+
+/// The hold PD acts through the mass matrix with gains capped by the sampled loop's limit
+/// (k_p τ² ≤ 0.1, k_d τ ≤ 0.5). Checked two ways at the REHAROB cell's τ = 30 ms and at 2 ms:
+/// 1. each joint's sampled PD (a unit double integrator, ZOH, one sample of delay) by
+///    `rehab-core`'s exact discrete map: spectral radius < 1, where the preset's gains as a
+///    plain joint PD give ρ > 1 on the wrist (inertia M_66);
+/// 2. the coupled UR5 model integrated at 1 ms under the supervisor's hold: a 0.3 rad/s
+///    motion comes to rest, where the uncapped gains diverge.
+#[test]
+fn the_hold_is_stable_at_any_sampling_rate() {
+    use nalgebra::DMatrix;
+    use rehab::core::analysis::sampled::{
+        ContinuousPlant, ControlLaw, DiscreteController, SampledLoop,
+    };
+    fn rho(inertia: f64, kp: f64, kd: f64, tau: f64) -> f64 {
+        let plant = ContinuousPlant::new(
+            DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.0]),
+            DMatrix::from_row_slice(2, 1, &[0.0, 1.0 / inertia]),
+            DMatrix::identity(2, 2),
+            DMatrix::zeros(2, 0),
+        )
+        .unwrap();
+        let pd = ControlLaw::StateSpace(DiscreteController {
+            ac: DMatrix::zeros(0, 0),
+            bc: DMatrix::zeros(0, 2),
+            cc: DMatrix::zeros(1, 0),
+            dc: DMatrix::from_row_slice(1, 2, &[-kp, -kd]),
+        });
+        SampledLoop::new(plant, &pd, tau, 1)
+            .unwrap()
+            .map()
+            .unwrap()
+            .spectral_radius()
+    }
+    fn hold_run(cfg: SupervisorConfig, capped: bool) -> f64 {
+        let m = ur5();
+        let mut d = Data::new(&m);
+        let mut s = sup(cfg);
+        let every = (cfg.dt_s / 1e-3).round() as u64;
+        let (mut q, mut qd) = (q0(), SVector::<f64, 6>::repeat(0.3));
+        let mut tau = m.gravity(&mut d, &q);
+        let mut q_stop = None;
+        let mut peak: f64 = 0.0;
+        for k in 0..3000u64 {
+            if k % every == 0 {
+                let mut i = input(k / every);
+                i.t_s = (k / every) as f64 * cfg.dt_s;
+                i.q = q;
+                i.qd = qd;
+                i.tau_cmd = m.gravity(&mut d, &q);
+                // over the 0.25 m/s TCP limit: a category-2 stop, the hold with power on
+                let o = s.step(&i);
+                assert_eq!(o.state, SafetyState::ProtectiveStop(StopCategory::Cat2));
+                let qs = *q_stop.get_or_insert(q);
+                tau = if capped {
+                    o.tau_nm
+                } else {
+                    // the uncapped law, as the supervisor applied it before the cap
+                    (m.gravity(&mut d, &q) + cfg.hold_kp.component_mul(&(qs - q))
+                        - cfg.hold_kd.component_mul(&qd))
+                    .zip_map(&cfg.torque_limit_nm, |t, l| t.clamp(-l, l))
+                };
+            }
+            let qdd = m.forward_dynamics(&mut d, &q, &qd, &tau).unwrap();
+            qd += qdd * 1e-3;
+            q += qd * 1e-3;
+            if k >= 2000 {
+                peak = peak.max(qd.abs().max());
+            }
+        }
+        peak
+    }
+    let m = ur5();
+    let mut d = Data::new(&m);
+    let mi = m.crba(&mut d, &q0()).diagonal();
+    for tau in [0.002, 0.03] {
+        let cfg = SupervisorConfig::ur5(tau);
+        let mut s = sup(cfg);
+        let (kp, kd) = s.hold_gains(&q0());
+        for i in 0..6 {
+            let r = rho(1.0, kp[i], kd[i], tau);
+            assert!(r < 1.0, "joint {} at τ = {tau}: ρ = {r}", i + 1);
+        }
+        let peak = hold_run(cfg, true);
+        let peak_uncapped = hold_run(cfg, false);
+        println!(
+            "hold at τ = {} ms: gains kp {:.3?}, kd {:.3?}; joint speed over the last second \
+             {peak:.1e} rad/s (uncapped: {peak_uncapped:.1e}); wrist 3: ρ {:.3} capped, {:.3} uncapped",
+            tau * 1e3,
+            kp.as_slice(),
+            kd.as_slice(),
+            rho(1.0, kp[5], kd[5], tau),
+            rho(mi[5], cfg.hold_kp[5], cfg.hold_kd[5], tau)
+        );
+        assert!(peak < 1e-3, "{peak}");
+        assert!(peak_uncapped > 1.0, "{peak_uncapped}");
+        assert!(rho(mi[5], cfg.hold_kp[5], cfg.hold_kd[5], tau) > 1.0);
+    }
+}

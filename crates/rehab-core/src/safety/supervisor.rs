@@ -136,9 +136,10 @@ pub struct SupervisorConfig {
     pub sensor_range_n: f64,
     /// A sample older than this many periods is stale.
     pub stale_periods: u32,
-    /// Hold gains (joint PD about the held pose) [N·m/rad] and [N·m·s/rad].
+    /// Hold stiffness (joint PD about the held pose) [N·m/rad]: the most the hold uses; see
+    /// [`Supervisor::hold_gains`] for the per-joint cap from the sampled loop.
     pub hold_kp: SVector<f64, 6>,
-    /// Hold damping.
+    /// Hold damping [N·m·s/rad], likewise capped.
     pub hold_kd: SVector<f64, 6>,
     /// Stop category of a force-limit violation.
     pub force_stop: StopCategory,
@@ -401,6 +402,30 @@ pub struct SafetyOutput {
 
 const EVENTS: usize = 64;
 
+/// Largest normalised stiffness a = k_p·τ² of the hold PD on a joint (k_p in 1/s², see
+/// [`Supervisor::hold_gains`]).
+pub const HOLD_MAX_KP_TAU2_PER_INERTIA: f64 = 0.1;
+/// Largest normalised damping b = k_d·τ of the hold PD on a joint. With a = 0.1 the
+/// sampled PD on a decoupled joint (a double integrator under ZOH with one sample of delay)
+/// has spectral radius 0.80, whatever τ: the hold is as well damped at 30 ms as at 2 ms.
+pub const HOLD_MAX_KD_TAU_PER_INERTIA: f64 = 0.5;
+
+/// See [`Supervisor::hold_gains`]; `m` is the mass matrix at q.
+fn hold_gains_for(
+    c: &SupervisorConfig,
+    m: &nalgebra::SMatrix<f64, 6, 6>,
+) -> (SVector<f64, 6>, SVector<f64, 6>) {
+    let tau = c.dt_s;
+    let mut kp = SVector::<f64, 6>::zeros();
+    let mut kd = SVector::<f64, 6>::zeros();
+    for i in 0..6 {
+        let mi = m[(i, i)].max(f64::MIN_POSITIVE);
+        kp[i] = (c.hold_kp[i] / mi).min(HOLD_MAX_KP_TAU2_PER_INERTIA / (tau * tau));
+        kd[i] = (c.hold_kd[i] / mi).min(HOLD_MAX_KD_TAU_PER_INERTIA / tau);
+    }
+    (kp, kd)
+}
+
 /// The safety supervisor.
 #[derive(Debug, Clone)]
 pub struct Supervisor {
@@ -448,6 +473,18 @@ impl Supervisor {
     #[must_use]
     pub const fn state(&self) -> SafetyState {
         self.state
+    }
+
+    /// The hold law's gains at q, as accelerations: the hold torque is
+    /// τ = g(q) + M(q)·(k_p ∘ (q_hold − q) − k_d ∘ q̇), so that each joint behaves as a unit
+    /// double integrator under its own PD, decoupled through the mass matrix. Per joint,
+    /// k_p,i = min(hold_kp_i / M_ii, a/τ²) [1/s²] and k_d,i = min(hold_kd_i / M_ii, b/τ) [1/s],
+    /// with a = [`HOLD_MAX_KP_TAU2_PER_INERTIA`] and b = [`HOLD_MAX_KD_TAU_PER_INERTIA`]:
+    /// the configured gains act at fast sampling, and the sampled loop's limit takes over at
+    /// slow sampling or on a light wrist (a softer hold rather than an unstable one).
+    pub fn hold_gains(&mut self, q: &SVector<f64, 6>) -> (SVector<f64, 6>, SVector<f64, 6>) {
+        let m = *self.model.crba(&mut self.data, q);
+        hold_gains_for(&self.cfg, &m)
     }
 
     /// Request a reset; it takes effect at the next step (into `Hold`, then `Passive`).
@@ -860,8 +897,19 @@ impl Supervisor {
             }
         }
         // --- the command for the state
+        let holding = matches!(
+            self.state,
+            SafetyState::ProtectiveStop(_) | SafetyState::Hold
+        );
+        let hold = if holding {
+            let m = *self.model.crba(&mut self.data, &q);
+            let (kp, kd) = hold_gains_for(&c, &m);
+            let acc = kp.component_mul(&(self.q_hold - q)) - kd.component_mul(&qd);
+            self.model.gravity(&mut self.data, &q) + m * acc
+        } else {
+            SVector::zeros()
+        };
         let g = self.model.gravity(&mut self.data, &q);
-        let hold = g + c.hold_kp.component_mul(&(self.q_hold - q)) - c.hold_kd.component_mul(&qd);
         let (mut out, brake) = match self.state {
             SafetyState::Normal => (tau, false),
             SafetyState::ProtectiveStop(_) | SafetyState::Hold => (hold, false),
