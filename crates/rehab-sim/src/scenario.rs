@@ -118,14 +118,16 @@ impl Default for OrthosisCfg {
     }
 }
 
-/// `[sensor]` (defaults: the UR5e built-in sensor, `shared/reference/ur5.md`).
+/// `[sensor]` (defaults: the UR5e built-in F/T sensor, `shared/reference/ur5.md`: range
+/// ±50 N, precision 3.5 N taken as the noise σ; its 4.0 N accuracy is a bias you set in
+/// `bias_n`). The shipped circle scenarios set σ = 0.1 N, a laboratory sensor: 3.5 N would
+/// drown the thesis's 0.5 N trigger.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SensorCfg {
-    /// Range [N] (default 50).
+    /// Range [N] (default 50, UR5e).
     pub range_n: f64,
-    /// Gaussian noise σ [N] (default 0.02 N, a laboratory F/T sensor; the UR5e built-in
-    /// sensor's 3.5 N precision would drown the 0.5 N trigger of the thesis).
+    /// Gaussian noise σ per axis [N] (default 3.5, the UR5e's precision).
     pub noise_n: f64,
     /// Constant bias [N] per axis (default 0).
     pub bias_n: [f64; 3],
@@ -137,7 +139,7 @@ impl Default for SensorCfg {
     fn default() -> Self {
         Self {
             range_n: 50.0,
-            noise_n: 0.1,
+            noise_n: 3.5,
             bias_n: [0.0; 3],
             dropout_every: 0,
         }

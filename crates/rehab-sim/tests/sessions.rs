@@ -36,6 +36,10 @@ fn every_shipped_scenario_loads() {
     }
     assert!(n >= 8);
     Scenario::from_toml(DEFAULT_SCENARIO, "<embedded>").unwrap();
+    // without a [sensor] section the sensor is the UR5e's built-in one (shared/reference/ur5.md)
+    let bare = scenario("teaching_in_stable.toml", &[]);
+    assert_eq!((bare.sensor.range_n, bare.sensor.noise_n), (50.0, 3.5));
+    assert_eq!(scenario("spastic_circle_pid.toml", &[]).sensor.noise_n, 0.1);
 }
 
 #[test]
