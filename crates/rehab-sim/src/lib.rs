@@ -5,6 +5,7 @@
 //! - [`patient`]: force-profile patients;
 //! - [`human_arm`]: the articulated human arm tied to the handle by a cuff;
 //! - [`scenario`]: TOML scenarios, validated;
+//! - [`sensor`]: the F/T sensor model (bias, noise, saturation, ZOH, dropouts);
 //! - [`flexion`] and [`replay`]: Moughamir's flexion, and teaching-in then replay;
 //! - [`session`]: the sampled session loop (physics at dt, controller at τ with ZOH and delay);
 //! - [`log`] and [`cdr`]: MCAP logs with the ROS 2 profile;
@@ -20,6 +21,7 @@ pub mod plot;
 pub mod replay;
 pub mod report;
 pub mod scenario;
+pub mod sensor;
 pub mod session;
 pub mod singular_pass;
 pub mod sweep;

@@ -122,7 +122,7 @@ impl Default for OrthosisCfg {
 /// ±50 N, precision 3.5 N taken as the noise σ; its 4.0 N accuracy is a bias you set in
 /// `bias_n`). The shipped circle scenarios set σ = 0.1 N, a laboratory sensor: 3.5 N would
 /// drown the thesis's 0.5 N trigger.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SensorCfg {
     /// Range [N] (default 50, UR5e).

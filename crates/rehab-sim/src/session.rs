@@ -22,6 +22,7 @@ use crate::human_arm::HumanArm;
 use crate::log::{LogOptions, LogRecord, Logger};
 use crate::patient::{default_force, Patient, PatientKind};
 use crate::scenario::Scenario;
+use crate::sensor::FtSensor;
 use crate::world::{OrthosisParams, Ur5World};
 use rehab_core::control::guard::GuardConfig;
 
@@ -355,19 +356,7 @@ pub fn run(
         s.seed,
     )
     .with_profile(sc.patient.force_profile());
-    let mut sensor_rng = s.seed ^ 0xA5A5_5A5A;
-    let mut gauss = move || {
-        let mut u = || {
-            sensor_rng ^= sensor_rng << 13;
-            sensor_rng ^= sensor_rng >> 7;
-            sensor_rng ^= sensor_rng << 17;
-            #[allow(clippy::cast_precision_loss)]
-            let x = (sensor_rng >> 11) as f64 / (1u64 << 53) as f64;
-            x.max(1e-300)
-        };
-        let (a, b) = (u(), u());
-        (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
-    };
+    let mut sensor = FtSensor::new(&sc.sensor, s.seed);
     let payload_kg = orth.sensor_mass_kg + orth.m2_kg;
     let mut logger = match &out {
         Some(p) => {
@@ -426,7 +415,6 @@ pub fn run(
     );
     let mut assist = AssistanceRatio::default();
     let (mut turns, mut last_phase, mut triggered_n, mut samples) = (0.0, 0.0, 0u64, 0u64);
-    let mut seq = 0u64;
     let mut events_seen = 0usize;
     let mut last_state = SafetyState::Normal;
     let started = Instant::now();
@@ -443,16 +431,10 @@ pub fn run(
         let t_ns = k * (s.dt_s * 1e9).round() as u64;
         let (q, qd) = world.joint_state();
         if k % ratio as u64 == 0 {
-            // F/T sample: payload compensation, bias, noise, saturation; dropouts repeat
-            let dropped = sc.sensor.dropout_every > 0
-                && samples % sc.sensor.dropout_every == sc.sensor.dropout_every - 1;
-            if !dropped {
-                seq += 1;
-            }
-            let f_sensor = world.sensor_force_in_sensor()
-                + Vector3::from(sc.sensor.bias_n)
-                + Vector3::new(gauss(), gauss(), gauss()) * sc.sensor.noise_n;
-            let f_sensor = f_sensor.map(|x| x.clamp(-sc.sensor.range_n, sc.sensor.range_n));
+            // F/T sample (bias, noise, saturation; a dropout repeats the last sample), then
+            // payload compensation
+            let ft = sensor.sample(&world.sensor_force_in_sensor());
+            let f_sensor = ft.force_n;
             let r = world.flange_rotation();
             let f_base = r * f_sensor;
             // the payload's weight is not the patient's force
@@ -471,7 +453,7 @@ pub fn run(
                     0.0,
                     0.0,
                 ]),
-                sensor_seq: seq,
+                sensor_seq: ft.seq,
                 path_point_m: path.point(o.phase_rad),
                 overrun: false,
                 estop: false,
@@ -689,7 +671,7 @@ fn teaching_run(sc: &Scenario) -> crate::teaching::TeachingInRun {
             s_initial_n_per_m: sc.guard.s_initial_n_per_m,
             max_gain_rate: sc.guard.max_gain_rate,
         }),
-        force_limit_n: sc.sensor.range_n,
+        sensor: Some((sc.sensor, s.seed)),
     }
 }
 
@@ -756,8 +738,9 @@ fn run_teaching(
             if newly_stopped {
                 log_ok &= lg.log(LogRecord::Event {
                     t_ns,
-                    kind: "contact-force",
-                    reason: "the sensed force left the sensor's range: the force law is cut, the TCP held",
+                    kind: "sensor-saturated",
+                    reason:
+                        "the sensed force saturated the sensor: the force law is cut, the TCP held",
                     value: st.sample.map_or(f64::NAN, |(f, _)| f.abs()),
                     limit: sc.sensor.range_n,
                     index: 0,

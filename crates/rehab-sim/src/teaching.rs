@@ -17,6 +17,8 @@ use rehab_core::robot::ur5::{inverse_kinematics_nearest, UR5_DH};
 use rehab_core::robot::{Data, Model};
 
 use crate::human_arm::{ArmCfg, HumanArm};
+use crate::scenario::SensorCfg;
+use crate::sensor::FtSensor;
 use crate::session::UR5_URDF;
 use crate::world::{OrthosisParams, Ur5World};
 
@@ -45,9 +47,11 @@ pub struct TeachingInRun {
     pub arm: Option<ArmLoad>,
     /// The online stability guard scheduling kp (`None`: kp fixed).
     pub guard: Option<GuardConfig>,
-    /// Protective stop: when |sensed force| exceeds this [N], the law is cut and the inner
-    /// servo holds the TCP still (zero commanded speed) for the rest of the run.
-    pub force_limit_n: f64,
+    /// The F/T sensor between the compliance and the law (bias, noise, saturation,
+    /// dropouts) and its seed; `None`: the ideal sensor (the compliance's force exactly).
+    /// When a sample saturates, the protective stop cuts the law and the inner servo holds
+    /// the TCP still (zero commanded speed) for the rest of the run.
+    pub sensor: Option<(SensorCfg, u64)>,
 }
 
 /// A patient's articulated arm ([`HumanArm`]) strapped to the handle by the cuff, leading the
@@ -96,7 +100,7 @@ impl TeachingInRun {
             },
             arm: None,
             guard: None,
-            force_limit_n: f64::INFINITY,
+            sensor: None,
         }
     }
 }
@@ -194,6 +198,7 @@ pub fn run_with(
     #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
     let n = (r.duration_s / r.dt_s).round() as u64;
     let f_static = (w.flange_rotation() * w.sensor_force_in_sensor()).dot(&axis);
+    let mut sensor = r.sensor.as_ref().map(|(c, seed)| FtSensor::new(c, *seed));
     let mut v_cmd = 0.0;
     let mut stopped = false;
     let (mut ts, mut fs) = (Vec::new(), Vec::new());
@@ -207,7 +212,14 @@ pub fn run_with(
         let mut guard_out = None;
         if k % ratio == 0 {
             // the sensed force (positive when the TCP leads the handle) and the handle speed
-            let force = -(f_flange.dot(&axis) - f_static);
+            let (f_meas, saturated) = match sensor.as_mut() {
+                Some(s) => {
+                    let o = s.sample(&w.sensor_force_in_sensor());
+                    (w.flange_rotation() * o.force_n, o.saturated)
+                }
+                None => (f_flange, false),
+            };
+            let force = -(f_meas.dot(&axis) - f_static);
             let (_, hv) = w.handle_state();
             if let Some(g) = guard.as_mut() {
                 // the relaxer's deflection along the axis, the compliance the force acts
@@ -219,7 +231,7 @@ pub fn run_with(
                 guard_out = Some(out);
             }
             let (v, _) = ks.step(force, hv.dot(&axis));
-            stopped |= !(force.abs() <= r.force_limit_n);
+            stopped |= saturated || !force.is_finite();
             v_cmd = if stopped { 0.0 } else { v };
             ts.push(t);
             fs.push(force);

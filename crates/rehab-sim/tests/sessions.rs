@@ -9,17 +9,11 @@ use std::sync::Arc;
 use rehab_sim::scenario::{Scenario, ScenarioError, DEFAULT_SCENARIO};
 use rehab_sim::session::{self, Summary};
 
-fn scenario(file: &str, sets: &[&str]) -> Scenario {
-    let path = format!("{}/../../scenarios/{file}", env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(&path).unwrap();
-    let sets: Vec<String> = sets.iter().map(|s| (*s).to_string()).collect();
-    let text = Scenario::apply_overrides(&text, &sets, &path).unwrap();
-    Scenario::from_toml(&text, &path).unwrap()
-}
+mod common;
+use common::{run as run_set, scenario};
 
 fn run(file: &str) -> Summary {
-    let sc = scenario(file, &["session.duration_s=6.0"]);
-    session::run(&sc, None, &Arc::new(AtomicBool::new(false)), &mut |_| {}).unwrap()
+    run_set(file, &["session.duration_s=6.0"])
 }
 
 #[test]
@@ -37,7 +31,7 @@ fn every_shipped_scenario_loads() {
     assert!(n >= 8);
     Scenario::from_toml(DEFAULT_SCENARIO, "<embedded>").unwrap();
     // without a [sensor] section the sensor is the UR5e's built-in one (shared/reference/ur5.md)
-    let bare = scenario("teaching_in_stable.toml", &[]);
+    let bare = scenario("moughamir_flexion_10cm.toml", &[]);
     assert_eq!((bare.sensor.range_n, bare.sensor.noise_n), (50.0, 3.5));
     assert_eq!(scenario("spastic_circle_pid.toml", &[]).sensor.noise_n, 0.1);
 }
@@ -267,13 +261,7 @@ fn articulated_arm_on_the_ur5() {
     let run_with = |sets: &[&str]| {
         let mut all = vec!["session.duration_s=6.0"];
         all.extend_from_slice(sets);
-        session::run(
-            &scenario("articulated_spastic_circle.toml", &all),
-            None,
-            &stop,
-            &mut |_| {},
-        )
-        .unwrap()
+        run_set("articulated_spastic_circle.toml", &all)
     };
     let strong = run_with(&[
         "arm.strength=1.0",
@@ -373,7 +361,8 @@ fn articulated_spastic_arm_with_the_guard_on() {
     );
     assert!((g.margin_min - 0.3).abs() < 1e-6, "{g:?}");
     assert_eq!(g.kp_nominal_s_per_kg, 0.03);
-    // guarded: bounded by the tremor's forced response, no stop, a quiet reflex
+    // guarded (with a 0.1 N-noise sensor): bounded by the tremor's response, no stop, a
+    // quiet reflex
     assert!(
         on.force_error_peak_n < 5.0 && on.safety_events == 0,
         "{on:?}"
@@ -384,7 +373,8 @@ fn articulated_spastic_arm_with_the_guard_on() {
         off.safety_events == 1 && off.safety_state == "protective-stop",
         "{off:?}"
     );
-    assert!(off.force_error_peak_n > 50.0, "{off:?}");
+    // … where the sensor saturates (its 50 N range, less the payload's static share)
+    assert!(off.force_error_peak_n > 45.0, "{off:?}");
     assert!(
         off.reflex_peak_nm.unwrap() > 5.0 * on.reflex_peak_nm.unwrap(),
         "{off:?}"
@@ -402,4 +392,33 @@ fn articulated_spastic_arm_with_the_guard_on() {
         }
     }
     std::fs::remove_file(out).ok();
+}
+
+/// Dropouts as an injectable fault: a dropped F/T sample repeats the last one with the same
+/// sequence number. One in ten is tolerated (the supervisor's staleness limit is three
+/// periods); a sensor that stops delivering is a protective stop.
+#[test]
+fn sensor_dropouts_and_stale_samples() {
+    let go = |sets: &[&str]| {
+        let mut all = vec!["session.duration_s=1.0"];
+        all.extend_from_slice(sets);
+        run_set("spastic_circle_pid.toml", &all)
+    };
+    let clean = go(&[]);
+    let some = go(&["sensor.dropout_every=10"]);
+    let dead = go(&["sensor.dropout_every=1"]);
+    println!(
+        "dropouts: none → {} ({} events); 1 in 10 → {} ({}); every sample → {} ({})",
+        clean.safety_state,
+        clean.safety_events,
+        some.safety_state,
+        some.safety_events,
+        dead.safety_state,
+        dead.safety_events
+    );
+    assert_eq!((clean.safety_events, some.safety_events), (0, 0));
+    assert!(
+        dead.safety_events >= 1 && dead.safety_state != "normal",
+        "{dead:?}"
+    );
 }

@@ -1,0 +1,171 @@
+//! The F/T sensor model between the world and the controller.
+//!
+//! The true force is what the sensor's compliance carries (s1 × its deflection, from
+//! [`crate::world::Ur5World::sensor_force_in_sensor`]). At each controller sample the model
+//! adds the bias and Gaussian noise (σ per axis), saturates each axis at the range, and hands
+//! the controller that sample, held (ZOH) until the next one. Dropouts are an injectable
+//! fault: a dropped sample repeats the last delivered one with the same sequence number, so
+//! the supervisor's staleness check (`stale_periods`) sees it. Defaults: the UR5e built-in
+//! sensor ([`SensorCfg`]).
+
+use nalgebra::Vector3;
+
+use crate::scenario::SensorCfg;
+
+/// One delivered sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FtSample {
+    /// Force in the sensor frame [N].
+    pub force_n: Vector3<f64>,
+    /// Sequence number: increments with every fresh sample, repeats on a dropout.
+    pub seq: u64,
+    /// This sample is a repeat (a dropout).
+    pub stale: bool,
+    /// An axis of the (fresh) sample is at the range: the reading is clipped.
+    pub saturated: bool,
+}
+
+/// The sensor model.
+#[derive(Debug, Clone)]
+pub struct FtSensor {
+    cfg: SensorCfg,
+    rng: u64,
+    samples: u64,
+    last: FtSample,
+}
+
+impl FtSensor {
+    /// A sensor with the configuration and the session's seed (deterministic per seed).
+    #[must_use]
+    pub fn new(cfg: &SensorCfg, seed: u64) -> Self {
+        Self {
+            cfg: *cfg,
+            rng: (seed ^ 0xA5A5_5A5A).max(1),
+            samples: 0,
+            last: FtSample {
+                force_n: Vector3::zeros(),
+                seq: 0,
+                stale: false,
+                saturated: false,
+            },
+        }
+    }
+
+    /// Uniform in (0, 1] (xorshift64).
+    fn uniform(&mut self) -> f64 {
+        self.rng ^= self.rng << 13;
+        self.rng ^= self.rng >> 7;
+        self.rng ^= self.rng << 17;
+        #[allow(clippy::cast_precision_loss)]
+        let x = (self.rng >> 11) as f64 / (1u64 << 53) as f64;
+        x.max(1e-300)
+    }
+
+    /// Standard normal (Box–Muller).
+    fn gauss(&mut self) -> f64 {
+        let (a, b) = (self.uniform(), self.uniform());
+        (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
+    }
+
+    /// Sample the true force `f_true_n` [N] (sensor frame) at a controller instant.
+    pub fn sample(&mut self, f_true_n: &Vector3<f64>) -> FtSample {
+        let c = &self.cfg;
+        let every = c.dropout_every;
+        let dropped = every > 0 && self.samples % every == every - 1;
+        self.samples += 1;
+        // the noise is drawn either way, so a dropout does not shift the noise sequence
+        let noise = Vector3::new(self.gauss(), self.gauss(), self.gauss()) * self.cfg.noise_n;
+        if dropped {
+            self.last.stale = true;
+            return self.last;
+        }
+        let c = &self.cfg;
+        let raw = f_true_n + Vector3::from(c.bias_n) + noise;
+        let force_n = raw.map(|x| x.clamp(-c.range_n, c.range_n));
+        self.last = FtSample {
+            force_n,
+            seq: self.last.seq + 1,
+            stale: false,
+            saturated: raw.iter().any(|x| !(x.abs() < c.range_n)),
+        };
+        self.last
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn cfg() -> SensorCfg {
+        SensorCfg {
+            range_n: 50.0,
+            noise_n: 2.0,
+            bias_n: [1.0, -0.5, 0.0],
+            dropout_every: 0,
+        }
+    }
+
+    #[test]
+    fn bias_noise_and_saturation() {
+        let mut s = FtSensor::new(&cfg(), 7);
+        let n = 20_000;
+        let (mut sum, mut sq) = (Vector3::zeros(), Vector3::zeros());
+        for _ in 0..n {
+            let e = s.sample(&Vector3::new(3.0, 0.0, 0.0)).force_n - Vector3::new(3.0, 0.0, 0.0);
+            sum += e;
+            sq += e.component_mul(&e);
+        }
+        #[allow(clippy::cast_precision_loss)]
+        let mean = sum / n as f64;
+        #[allow(clippy::cast_precision_loss)]
+        let sd = (sq / n as f64 - mean.component_mul(&mean)).map(f64::sqrt);
+        // mean = bias within 4 σ/√n; σ within 3 %
+        for i in 0..3 {
+            assert!((mean[i] - cfg().bias_n[i]).abs() < 4.0 * 2.0 / f64::from(n).sqrt());
+            assert!((sd[i] - 2.0).abs() < 0.06, "{sd}");
+        }
+        let mut quiet = FtSensor::new(
+            &SensorCfg {
+                noise_n: 0.0,
+                ..cfg()
+            },
+            1,
+        );
+        let o = quiet.sample(&Vector3::new(80.0, -70.0, 10.0));
+        assert_eq!(o.force_n, Vector3::new(50.0, -50.0, 10.0));
+        assert!(o.saturated);
+        assert!(!quiet.sample(&Vector3::new(10.0, 0.0, 0.0)).saturated);
+    }
+
+    #[test]
+    fn a_dropout_repeats_the_last_sample_and_its_sequence_number() {
+        let mut s = FtSensor::new(
+            &SensorCfg {
+                dropout_every: 3,
+                noise_n: 0.0,
+                ..cfg()
+            },
+            1,
+        );
+        let a = s.sample(&Vector3::new(1.0, 0.0, 0.0));
+        let b = s.sample(&Vector3::new(2.0, 0.0, 0.0));
+        let c = s.sample(&Vector3::new(3.0, 0.0, 0.0)); // the third: dropped
+        let d = s.sample(&Vector3::new(4.0, 0.0, 0.0));
+        assert_eq!((a.seq, b.seq, c.seq, d.seq), (1, 2, 2, 3));
+        assert!(c.stale && !b.stale && !d.stale);
+        assert_eq!(c.force_n, b.force_n);
+        assert_eq!(d.force_n.x, 4.0 + 1.0);
+    }
+
+    #[test]
+    fn deterministic_for_a_seed() {
+        let mut a = FtSensor::new(&cfg(), 42);
+        let mut b = FtSensor::new(&cfg(), 42);
+        let mut c = FtSensor::new(&cfg(), 43);
+        let f = Vector3::new(1.0, 2.0, 3.0);
+        let (sa, sb, sc) = (a.sample(&f), b.sample(&f), c.sample(&f));
+        assert_eq!(sa, sb);
+        assert_ne!(sa.force_n, sc.force_n);
+    }
+}
