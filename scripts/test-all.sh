@@ -12,9 +12,9 @@ echo "== tests";    cargo test --workspace
 echo "== python"
 cargo build --release -p rehab-sim
 # test dependencies: MCAP readers (log checks), matplotlib (plots, examples), Dask (the
-# sweep on a LocalCluster), mypy (stubtest of the .pyi)
+# sweep on a LocalCluster), mypy (stubtest of the .pyi), pandas (read_mcap's DataFrames)
 python3 -m pip install -q --disable-pip-version-check mcap mcap-ros2-support pytest \
-  matplotlib "dask[distributed]" mypy
+  matplotlib "dask[distributed]" mypy pandas
 python3 -m pip install -q --disable-pip-version-check .
 echo "== sdist"     # builds, and the unpacked sdist compiles on its own (shared target dir)
 rm -rf target/sdist && python3 -m maturin sdist -o target/sdist 2>/dev/null

@@ -135,3 +135,25 @@ def test_unwritable_path_and_full_disk_are_clear_errors(sim_bin, tmp_path):
     assert r.returncode != 0 and "cannot create log" in r.stderr
     r = subprocess.run([str(sim_bin), "run", "-q", "--out", "/dev/full"], capture_output=True, text=True)
     assert r.returncode != 0 and "No space left" in r.stderr
+
+
+def test_read_mcap_gives_dataframes_when_pandas_is_there(session_log):
+    """With pandas (installed by the test command), read_mcap gives DataFrames indexed by
+    time [s], the controller state with named columns, the same numbers as the arrays."""
+    import numpy as np
+    import pandas as pd
+
+    import rehab
+
+    frames = rehab.io.read_mcap(session_log["path"])
+    arrays = rehab.io.read_mcap(session_log["path"], frames=False)
+    st = frames["/controller/state"]
+    assert isinstance(st, pd.DataFrame)
+    assert tuple(st.columns) == rehab.io.CONTROLLER_STATE_COLUMNS
+    np.testing.assert_array_equal(st.to_numpy(), arrays["/controller/state"]["data"])
+    np.testing.assert_allclose(st.index.to_numpy(), arrays["/controller/state"]["t_ns"] * 1e-9)
+    js = frames["/joint_states"]
+    assert len(js) == round(session_log["duration_s"] / session_log["dt_s"])
+    assert js.index[1] - js.index[0] == pytest.approx(session_log["dt_s"])
+    # topics with times only come back as empty frames on their time index
+    assert frames["/tf"].shape[1] == 0 and len(frames["/tf"]) == len(arrays["/tf"]["t_ns"])

@@ -52,6 +52,12 @@ def to_frames(logs):
 
     out = {}
     for topic, v in logs.items():
+        index = pd.Index(v["t_ns"] * 1e-9, name="t_s")
+        data = v["data"]
+        if data.ndim < 2 or data.shape[1] == 0:
+            # topics with times only (tf, path, events): an empty frame on the time index
+            out[topic] = pd.DataFrame(index=index)
+            continue
         cols = list(CONTROLLER_STATE_COLUMNS) if topic == "/controller/state" else None
-        out[topic] = pd.DataFrame(v["data"], index=v["t_ns"] * 1e-9, columns=cols if v["data"].shape[1] else None)
+        out[topic] = pd.DataFrame(data, index=index, columns=cols)
     return out
