@@ -897,22 +897,15 @@ impl Supervisor {
             }
         }
         // --- the command for the state
-        let holding = matches!(
-            self.state,
-            SafetyState::ProtectiveStop(_) | SafetyState::Hold
-        );
-        let hold = if holding {
-            let m = *self.model.crba(&mut self.data, &q);
-            let (kp, kd) = hold_gains_for(&c, &m);
-            let acc = kp.component_mul(&(self.q_hold - q)) - kd.component_mul(&qd);
-            self.model.gravity(&mut self.data, &q) + m * acc
-        } else {
-            SVector::zeros()
-        };
         let g = self.model.gravity(&mut self.data, &q);
         let (mut out, brake) = match self.state {
             SafetyState::Normal => (tau, false),
-            SafetyState::ProtectiveStop(_) | SafetyState::Hold => (hold, false),
+            SafetyState::ProtectiveStop(_) | SafetyState::Hold => {
+                let m = *self.model.crba(&mut self.data, &q);
+                let (kp, kd) = hold_gains_for(&c, &m);
+                let acc = kp.component_mul(&(self.q_hold - q)) - kd.component_mul(&qd);
+                (g + m * acc, false)
+            }
             SafetyState::Braked => (SVector::zeros(), true),
             SafetyState::Passive => (g, false),
         };
