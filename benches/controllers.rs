@@ -118,6 +118,8 @@ fn bench(c: &mut Criterion) {
         overrun: false,
         estop: false,
         power_ok: true,
+        sensor_saturated: false,
+        singularity_measure: f64::INFINITY,
     };
     let mut seq = 0u64;
     g.bench_function("ur5_safety_supervisor", |b| {

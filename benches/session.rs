@@ -94,18 +94,15 @@ fn bench(c: &mut Criterion) {
         g.bench_function(name, |b| {
             b.iter_batched(
                 || {
-                    let mut w = rehab::sim::world::Ur5World::new(
-                        &arm,
-                        rehab::sim::world::OrthosisParams {
+                    let mut w = rehab::sim::world::Ur5World::builder(&arm)
+                        .orthosis(rehab::sim::world::OrthosisParams {
                             attached,
                             ..rehab::sim::world::OrthosisParams::default()
-                        },
-                        &q0,
-                        0.001,
-                        substeps,
-                        0.0,
-                    )
-                    .unwrap();
+                        })
+                        .at(&q0)
+                        .substeps(substeps)
+                        .build()
+                        .unwrap();
                     w.set_joint_torques(&g0);
                     w
                 },

@@ -300,6 +300,8 @@ fn safety_steps_allocate_nothing() {
                 overrun: k % 777 == 0,
                 estop: k % 1999 == 0,
                 power_ok: k % 2999 != 0,
+                sensor_saturated: false,
+                singularity_measure: f64::INFINITY,
             };
             if k % 500 == 0 {
                 sup.request_reset();

@@ -40,6 +40,8 @@ fn input(k: u64) -> SafetyInput {
         overrun: false,
         estop: false,
         power_ok: true,
+        sensor_saturated: false,
+        singularity_measure: f64::INFINITY,
     }
 }
 

@@ -344,7 +344,9 @@ struct_field!(SupervisorConfig {
     fault_stop,
     estop_stop,
     limit_stop,
-    hold_before_passive_s
+    hold_before_passive_s,
+    min_singularity_measure,
+    brake_after_s
 });
 struct_field!(SlidingImpedanceConfig {
     kd,
@@ -576,7 +578,8 @@ impl PyField for ForceLaw {
 
 impl PyField for Workspace {
     /// `{"kind": "none"}`, `{"kind": "box", "min_m": .., "max_m": ..}` or
-    /// `{"kind": "around-path", "radius_m": ..}`.
+    /// `{"kind": "around-path", "radius_m": ..}` or
+    /// `{"kind": "sphere", "center_m": .., "radius_m": ..}`.
     fn update(&mut self, ob: &Bound<'_, PyAny>, name: &str) -> PyResult<()> {
         let kind = kind_of(ob, name)?;
         let rest = without_kind(ob, name)?;
@@ -585,6 +588,7 @@ impl PyField for Workspace {
                 Self::None => "none",
                 Self::Box { .. } => "box",
                 Self::AroundPath { .. } => "around-path",
+                Self::Sphere { .. } => "sphere",
             }
             .to_string()
         });
@@ -618,10 +622,27 @@ impl PyField for Workspace {
                 patch(&rest, name, &["radius_m"], |_, v, path| r.update(v, path))?;
                 *self = Self::AroundPath { radius_m: r };
             }
+            "sphere" => {
+                let (mut c, mut r) = match *self {
+                    Self::Sphere { center_m, radius_m } => (center_m, radius_m),
+                    _ => (Vector3::zeros(), 0.1),
+                };
+                patch(&rest, name, &["center_m", "radius_m"], |k, v, path| {
+                    if k == "center_m" {
+                        c.update(v, path)
+                    } else {
+                        r.update(v, path)
+                    }
+                })?;
+                *self = Self::Sphere {
+                    center_m: c,
+                    radius_m: r,
+                };
+            }
             other => {
                 return Err(invalid(
                     ob.py(),
-                    format!("`{name}.kind` = {other:?}: expected none, box or around-path"),
+                    format!("`{name}.kind` = {other:?}: expected none, box, around-path or sphere"),
                 ))
             }
         }
@@ -638,6 +659,11 @@ impl PyField for Workspace {
             }
             Self::AroundPath { radius_m } => {
                 d.set_item("kind", "around-path")?;
+                d.set_item("radius_m", radius_m)?;
+            }
+            Self::Sphere { center_m, radius_m } => {
+                d.set_item("kind", "sphere")?;
+                d.set_item("center_m", crate::arr1(py, center_m.as_slice()))?;
                 d.set_item("radius_m", radius_m)?;
             }
         }

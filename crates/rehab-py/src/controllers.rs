@@ -1092,6 +1092,8 @@ impl Supervisor {
             overrun,
             estop,
             power_ok,
+            sensor_saturated: false,
+            singularity_measure: f64::INFINITY,
         };
         let o = self.inner.step(&inp);
         let d = PyDict::new(py);
@@ -1176,6 +1178,8 @@ impl Supervisor {
                         overrun: false,
                         estop: false,
                         power_ok: true,
+                        sensor_saturated: false,
+                        singularity_measure: f64::INFINITY,
                     })
                 })
                 .collect()

@@ -22,7 +22,14 @@ fn main() {
             attached: false,
             ..OrthosisParams::default()
         };
-        let mut w = Ur5World::new(&arm, bare, &q0, 0.001, substeps, 0.0).unwrap();
+        let mut w = Ur5World::builder(&arm)
+            .orthosis(bare)
+            .at(&q0)
+            .dt_s(0.001)
+            .substeps(substeps)
+            .joint_damping(0.0)
+            .build()
+            .unwrap();
         if with_orthosis {
             let mb = w.world.multibody_joints.multibodies().next().unwrap();
             let flange = mb.links().last().unwrap().rigid_body_handle();

@@ -115,6 +115,7 @@ pub fn schemas() -> Vec<(&'static str, String)> {
         ("nav_msgs/msg/Path", with_deps("std_msgs/Header header\ngeometry_msgs/PoseStamped[] poses\n", &[HEADER, TIME, ("geometry_msgs/PoseStamped", "std_msgs/Header header\ngeometry_msgs/Pose pose\n"), ("geometry_msgs/Pose", "geometry_msgs/Point position\ngeometry_msgs/Quaternion orientation\n"), POINT, QUAT])),
         ("rehab_msgs/msg/ControllerState", with_deps(CONTROLLER_STATE, &[HEADER, TIME])),
         ("rehab_msgs/msg/SafetyEvent", with_deps(SAFETY_EVENT, &[HEADER, TIME])),
+        ("rosgraph_msgs/msg/Clock", with_deps("builtin_interfaces/Time clock\n", &[TIME])),
     ]
 }
 

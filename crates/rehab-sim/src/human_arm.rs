@@ -263,7 +263,7 @@ impl HumanArm {
         shoulder_m: Vector3<f64>,
         wrist_m: &Vector3<f64>,
         dt_s: f64,
-    ) -> anyhow::Result<Self> {
+    ) -> Result<Self, crate::error::SimError> {
         let seg = Segments::winter(cfg.body_mass_kg, cfg.height_m);
         let joint = |p: Vector3<f64>, lo: f64, hi: f64, tmax: f64| JointModel {
             parent_from_joint: Isometry3::from_parts(
@@ -309,13 +309,12 @@ impl HumanArm {
         let r2 = d.x * d.x + d.z * d.z;
         let c2 = (r2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2);
         if !(-1.0..=1.0).contains(&c2) {
-            anyhow::bail!(
-                "the handle ({:.3}, {:.3}) m from the shoulder is out of the arm's reach ({:.3}..{:.3} m)",
-                d.x,
-                d.z,
-                (l1 - l2).abs(),
-                l1 + l2
-            );
+            return Err(crate::error::SimError::ArmOutOfReach {
+                x_m: d.x,
+                z_m: d.z,
+                min_m: (l1 - l2).abs(),
+                max_m: l1 + l2,
+            });
         }
         let q2 = c2.acos();
         // wrist = shoulder + l1 (sin q1, −cos q1) + l2 (sin(q1+q2), −cos(q1+q2)) in (x, z)

@@ -1,29 +1,41 @@
 //! `rehab-sim`: the UR5 in Rapier with a patient, sampled sessions, MCAP logs, reports and
 //! the headless `rehab-sim` binary.
 //!
+//! The module graph runs one way (a test in `tests/module_graph.rs` checks it):
+//! [`session`] → [`kinds`] → [`engine`] → [`world`], [`sensor`]; nothing imports back up.
+//!
+//! - [`engine`]: the one sampled-session loop (clock, law, delay, servo, supervisor,
+//!   observers);
+//! - [`kinds`]: the session kinds as laws, loads and builders (circle, teaching-in, flexion,
+//!   teach → replay, singularity pass);
+//! - [`session`]: a session from a scenario, with its log and summary;
+//! - [`observe`]: the observers (MCAP log, safety statistics, progress, stop flag);
+//! - [`summary`]: the end-of-session summary;
 //! - [`world`]: the Rapier multibody UR5 with the compliant orthosis;
-//! - [`patient`]: force-profile patients;
-//! - [`human_arm`]: the articulated human arm tied to the handle by a cuff;
+//! - [`patient`]: force-profile patients; [`human_arm`]: the articulated arm in the cuff;
 //! - [`scenario`]: TOML scenarios, validated;
 //! - [`sensor`]: the F/T sensor model (bias, noise, saturation, ZOH, dropouts);
-//! - [`flexion`] and [`replay`]: Moughamir's flexion, and teaching-in then replay;
-//! - [`session`]: the sampled session loop (physics at dt, controller at τ with ZOH and delay);
 //! - [`log`] and [`cdr`]: MCAP logs with the ROS 2 profile;
+//! - [`sweep`]: grids of overrides run in parallel;
 //! - [`plot`]: stability charts drawn as PNG in the style of Kovács & Stépán Fig. 7;
-//! - [`report`]: JSON reports of the analysis for the command line.
+//! - [`report`]: JSON reports of the analysis for the command line;
+//! - [`error`]: [`error::SimError`], the library's one error type.
 
 pub mod cdr;
-pub mod flexion;
+pub mod engine;
+pub mod error;
 pub mod human_arm;
+pub mod kinds;
 pub mod log;
+pub mod observe;
 pub mod patient;
 pub mod plot;
-pub mod replay;
 pub mod report;
 pub mod scenario;
 pub mod sensor;
 pub mod session;
-pub mod singular_pass;
+pub mod summary;
 pub mod sweep;
-pub mod teaching;
 pub mod world;
+
+pub use kinds::{flexion, replay, singular_pass, teaching};

@@ -18,6 +18,7 @@ use nalgebra::{SVector, UnitQuaternion, Vector3};
 use rehab_core::robot::{Data, Model};
 
 use crate::cdr::{schemas, Cdr};
+use crate::error::SimError;
 
 /// Joint names of the UR5, as in `urdf/ur5.urdf`.
 pub const JOINT_NAMES: [&str; 6] = [
@@ -87,10 +88,15 @@ pub enum LogRecord {
         qd: [f64; 2],
         tau: [f64; 2],
     },
+    /// /clock: the simulated time [ns] (rosgraph_msgs/Clock, for `use_sim_time` players).
+    Clock { t_ns: u64 },
     /// End of the session, with the summary as JSON text (in a static buffer-free form:
     /// sent once, after the loop).
     Finish,
 }
+
+/// A fixed frame for /tf_static: (parent, child, translation [m], rotation xyzw).
+pub type StaticFrame = (String, String, [f64; 3], [f64; 4]);
 
 /// Options of the log.
 #[derive(Debug, Clone, PartialEq)]
@@ -109,8 +115,8 @@ pub struct LogOptions {
     pub seed: u64,
     /// The therapy path points for /reference/path [m].
     pub path_points: Vec<[f64; 3]>,
-    /// Fixed frames for /tf_static: (parent, child, translation [m], rotation xyzw).
-    pub static_frames: Vec<(String, String, [f64; 3], [f64; 4])>,
+    /// Fixed frames for /tf_static.
+    pub static_frames: Vec<StaticFrame>,
     /// Write /patient/arm (the articulated arm's joints).
     pub arm: bool,
 }
@@ -132,6 +138,10 @@ pub struct Stats {
     pub bytes: u64,
 }
 
+/// The QoS offered on the streaming channels: reliable, volatile, keep-last 1000 (ros2 bag's
+/// `offered_qos_profiles` metadata, so `ros2 bag play` needs no override).
+const STREAM_QOS: &str = "- history: 1\n  depth: 1000\n  reliability: 1\n  durability: 2\n  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n  liveliness: 1\n  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n  avoid_ros_namespace_conventions: false\n";
+
 const LATCHED_QOS: &str = "- history: 3\n  depth: 0\n  reliability: 1\n  durability: 1\n  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n  liveliness: 1\n  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n  avoid_ros_namespace_conventions: false\n";
 
 impl Logger {
@@ -139,9 +149,11 @@ impl Logger {
     ///
     /// # Errors
     /// When the file cannot be created or the MCAP header cannot be written.
-    pub fn start(opts: LogOptions, model: Model<6>) -> anyhow::Result<Self> {
-        let file = File::create(&opts.path)
-            .map_err(|e| anyhow::anyhow!("cannot create log {}: {e}", opts.path.display()))?;
+    pub fn start(opts: LogOptions, model: Model<6>) -> Result<Self, SimError> {
+        let file = File::create(&opts.path).map_err(|e| SimError::Io {
+            path: opts.path.display().to_string(),
+            source: e,
+        })?;
         let wopts = mcap::WriteOptions::new()
             .profile("ros2")
             .library(concat!("rehab-sim ", env!("CARGO_PKG_VERSION")))
@@ -157,14 +169,15 @@ impl Logger {
             let id = w.add_schema(name, "ros2msg", text.as_bytes())?;
             ids.insert(name, id);
         }
-        let empty = BTreeMap::new();
+        let mut empty = BTreeMap::new();
+        empty.insert("offered_qos_profiles".to_string(), STREAM_QOS.to_string());
         let mut latched = BTreeMap::new();
         latched.insert("offered_qos_profiles".to_string(), LATCHED_QOS.to_string());
         let ch = |w: &mut mcap::Writer<BufWriter<File>>,
                   topic: &str,
                   schema: &str,
                   md: &BTreeMap<String, String>|
-         -> anyhow::Result<u16> {
+         -> Result<u16, SimError> {
             Ok(w.add_channel(ids[schema], topic, "cdr", md)?)
         };
         let chans = Channels {
@@ -213,6 +226,7 @@ impl Logger {
                 "rehab_msgs/msg/SafetyEvent",
                 &empty,
             )?,
+            clock: ch(&mut w, "/clock", "rosgraph_msgs/msg/Clock", &empty)?,
             arm: if opts.arm {
                 Some(ch(
                     &mut w,
@@ -237,7 +251,14 @@ impl Logger {
         let handle = std::thread::Builder::new()
             .name("mcap-writer".into())
             .spawn(move || {
-                writer_thread(w, chans, rx, srx, opts, model).map_err(|e| e.to_string())
+                writer_thread(w, chans, rx, srx, opts, model).map_err(|e| match e {
+                    SimError::Log(m) => m,
+                    e => e.to_string(),
+                })
+            })
+            .map_err(|e| SimError::Io {
+                path: "mcap-writer thread".to_string(),
+                source: e,
             })?;
         Ok(Self {
             tx: Some(tx),
@@ -265,7 +286,7 @@ impl Logger {
     ///
     /// # Errors
     /// The writer's error (e.g. the disk is full).
-    pub fn finish(mut self, summary_json: &str) -> anyhow::Result<Stats> {
+    pub fn finish(mut self, summary_json: &str) -> Result<Stats, SimError> {
         if let Some(s) = self.summary_tx.take() {
             let _ = s.send(summary_json.to_string());
         }
@@ -274,9 +295,9 @@ impl Logger {
         }
         match self.handle.take().map(JoinHandle::join) {
             Some(Ok(Ok(stats))) => Ok(stats),
-            Some(Ok(Err(e))) => Err(anyhow::anyhow!("log writer failed: {e}")),
-            Some(Err(_)) => Err(anyhow::anyhow!("log writer panicked")),
-            None => Err(anyhow::anyhow!("log writer missing")),
+            Some(Ok(Err(e))) => Err(SimError::Log(e)),
+            Some(Err(_)) => Err(SimError::Log("the writer thread panicked".to_string())),
+            None => Err(SimError::Log("the writer thread is missing".to_string())),
         }
     }
 }
@@ -292,6 +313,7 @@ struct Channels {
     state: u16,
     path: u16,
     events: u16,
+    clock: u16,
     arm: Option<u16>,
 }
 
@@ -307,7 +329,7 @@ fn writer_thread(
     summary: std::sync::mpsc::Receiver<String>,
     opts: LogOptions,
     model: Model<6>,
-) -> anyhow::Result<Stats> {
+) -> Result<Stats, SimError> {
     let mut buf = Vec::with_capacity(4096);
     let mut seq = 0u32;
     let mut stats = Stats::default();
@@ -317,7 +339,7 @@ fn writer_thread(
                    t_ns: u64,
                    data: &[u8],
                    stats: &mut Stats|
-     -> anyhow::Result<()> {
+     -> Result<(), SimError> {
         seq = seq.wrapping_add(1);
         w.write_to_known_channel(
             &mcap::records::MessageHeader {
@@ -387,6 +409,13 @@ fn writer_thread(
         };
         match r {
             LogRecord::Finish => break 'outer,
+            LogRecord::Clock { t_ns } => {
+                let mut e = Cdr::new(&mut buf);
+                #[allow(clippy::cast_possible_truncation, clippy::cast_possible_wrap)]
+                e.i32((t_ns / 1_000_000_000) as i32)
+                    .u32((t_ns % 1_000_000_000) as u32);
+                put(&mut w, c.clock, "/clock", t_ns, &buf, &mut stats)?;
+            }
             LogRecord::Joint { t_ns, q, qd, tau } => {
                 let mut e = Cdr::new(&mut buf);
                 e.header(t_ns, "base_link").u32(6);
@@ -513,11 +542,20 @@ fn writer_thread(
             }
         }
     }
+    // the summary with the message counts of this file (the metadata record itself aside)
+    let text = summary.try_recv().unwrap_or_default();
+    let text = match serde_json::from_str::<serde_json::Value>(&text) {
+        Ok(serde_json::Value::Object(mut m)) => {
+            m.insert(
+                "messages".to_string(),
+                serde_json::to_value(&stats.counts).unwrap_or_default(),
+            );
+            serde_json::Value::Object(m).to_string()
+        }
+        _ => text,
+    };
     let mut md = BTreeMap::new();
-    md.insert(
-        "summary".to_string(),
-        summary.try_recv().unwrap_or_default(),
-    );
+    md.insert("summary".to_string(), text);
     w.write_metadata(&mcap::records::Metadata {
         name: "rehab.summary".to_string(),
         metadata: md,
@@ -536,8 +574,11 @@ pub type ChannelArrays = (Vec<u64>, Vec<Vec<f64>>);
 ///
 /// # Errors
 /// When the file cannot be read or is not MCAP.
-pub fn read_counts(path: &Path) -> anyhow::Result<BTreeMap<String, ChannelArrays>> {
-    let bytes = std::fs::read(path)?;
+pub fn read_counts(path: &Path) -> Result<BTreeMap<String, ChannelArrays>, SimError> {
+    let bytes = std::fs::read(path).map_err(|e| SimError::Io {
+        path: path.display().to_string(),
+        source: e,
+    })?;
     let mut out: BTreeMap<String, ChannelArrays> = BTreeMap::new();
     for m in mcap::MessageStream::new(&bytes)? {
         let m = m?;
@@ -573,6 +614,46 @@ fn rd_f64(d: &[u8], off: &mut usize) -> f64 {
 fn rd_string(d: &[u8], off: &mut usize) {
     let n = rd_u32(d, off) as usize;
     *off += n;
+}
+
+/// (parent, child) pairs of `/tf_static`, and topic → whether it offers a QoS profile.
+pub type StaticFrames = (Vec<(String, String)>, BTreeMap<String, bool>);
+
+/// The fixed frames of a log's `/tf_static` as (parent, child) pairs, and every channel's
+/// `offered_qos_profiles` presence (topic → has it). For tests and tools.
+///
+/// # Errors
+/// When the file cannot be read or is not MCAP.
+pub fn read_static_frames(path: &Path) -> Result<StaticFrames, SimError> {
+    let bytes = std::fs::read(path).map_err(|e| SimError::Io {
+        path: path.display().to_string(),
+        source: e,
+    })?;
+    let mut frames = Vec::new();
+    let mut qos = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes)? {
+        let m = m?;
+        qos.insert(
+            m.channel.topic.clone(),
+            m.channel.metadata.contains_key("offered_qos_profiles"),
+        );
+        if m.channel.topic == "/tf_static" {
+            let d = &m.data;
+            let mut off = 4;
+            let n = rd_u32(d, &mut off);
+            for _ in 0..n {
+                rd_u32(d, &mut off);
+                rd_u32(d, &mut off);
+                let parent = rd_str(d, &mut off).to_string();
+                let child = rd_str(d, &mut off).to_string();
+                for _ in 0..7 {
+                    rd_f64(d, &mut off);
+                }
+                frames.push((parent, child));
+            }
+        }
+    }
+    Ok((frames, qos))
 }
 
 /// A CDR string's text (without its terminating NUL).

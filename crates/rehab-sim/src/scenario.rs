@@ -32,9 +32,31 @@ pub struct Scenario {
     /// The online stability guard (teaching-in controller only; off by default).
     #[serde(default)]
     pub guard: GuardCfg,
+    /// The supervisor's limits that depend on the session (defaults per kind).
+    #[serde(default)]
+    pub safety: SafetyCfg,
     /// Logging.
     #[serde(default)]
     pub log: LogCfg,
+}
+
+/// `[safety]`: the supervisor's per-session limits. The joint speed (π rad/s) and torque
+/// limits are the UR5's and always apply; these default per kind (`None`: the kind's).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetyCfg {
+    /// TCP (orthosis frame) speed limit [m/s]: a protective stop above it (default 0.25,
+    /// the reduced speed of ISO 10218-1, for hand guiding and teaching-in and the replay;
+    /// 1.0 for the circle, the flexion and the singularity pass).
+    pub tcp_speed_limit_m_per_s: Option<f64>,
+    /// Radius of the workspace sphere about the TCP's start [m]: a protective stop outside
+    /// (default 0.3 for teaching-in and the replay, 2·radius + 0.1 for the circle, 1.0 for
+    /// the flexion, 0.5 for the singularity pass).
+    pub workspace_radius_m: Option<f64>,
+    /// Smallest normalised singularity measure γ (Sharifi et al.; 1 is the edge of the
+    /// damped region Ω1) before a protective stop (default 0.15, the edge of Ω2; 0 for the
+    /// singularity pass, which goes through the singularity on purpose).
+    pub min_singularity_measure: Option<f64>,
 }
 
 /// `[guard]`: the online stability guard on the Kovács–Stépán gain
@@ -432,30 +454,7 @@ const fn d_bt() -> f64 {
     20.0
 }
 
-/// A scenario error that names the file and field.
-#[derive(Debug, thiserror::Error)]
-pub enum ScenarioError {
-    /// TOML syntax, a missing field, a wrong type or an unknown field/value.
-    #[error("{file}: {message}")]
-    Parse {
-        /// File (or `<embedded>`).
-        file: String,
-        /// toml's message, with line and column.
-        message: String,
-    },
-    /// A value out of range.
-    #[error("{file}: `{field}` = {value}: {expected}")]
-    Invalid {
-        /// File.
-        file: String,
-        /// Field path.
-        field: &'static str,
-        /// Value.
-        value: String,
-        /// What is accepted.
-        expected: &'static str,
-    },
-}
+pub use crate::error::ScenarioError;
 
 impl Scenario {
     /// Parse and validate TOML text; `file` names it in errors.
@@ -553,6 +552,30 @@ impl Scenario {
                 s.delay_samples.to_string(),
                 "0..=8",
             );
+        }
+        let sf = &self.safety;
+        if let Some(v) = sf.tcp_speed_limit_m_per_s {
+            if !(v > 0.0 && v <= 5.0) {
+                return bad(
+                    "safety.tcp_speed_limit_m_per_s",
+                    v.to_string(),
+                    "0 < v <= 5 m/s",
+                );
+            }
+        }
+        if let Some(v) = sf.workspace_radius_m {
+            if !(v > 0.0 && v <= 2.0) {
+                return bad("safety.workspace_radius_m", v.to_string(), "0 < r <= 2 m");
+            }
+        }
+        if let Some(v) = sf.min_singularity_measure {
+            if !(0.0..1.0).contains(&v) {
+                return bad(
+                    "safety.min_singularity_measure",
+                    v.to_string(),
+                    "0 <= γ < 1",
+                );
+            }
         }
         if s.substeps == 0 || s.substeps > 16 {
             return bad("session.substeps", s.substeps.to_string(), "1..=16");

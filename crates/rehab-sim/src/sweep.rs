@@ -5,6 +5,7 @@
 
 use rayon::prelude::*;
 
+use crate::error::SimError;
 use crate::scenario::{Scenario, ScenarioError};
 use crate::session::{self, Summary};
 
@@ -73,7 +74,7 @@ pub fn run(
     base: &[String],
     axes: &[Axis],
     jobs: usize,
-) -> anyhow::Result<Vec<(Vec<String>, Summary)>> {
+) -> Result<Vec<(Vec<String>, Summary)>, SimError> {
     let combos = combinations(axes);
     let scenarios = combos
         .iter()
@@ -83,9 +84,12 @@ pub fn run(
             Scenario::from_toml(&t, name)
         })
         .collect::<Result<Vec<Scenario>, ScenarioError>>()?;
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs).build()?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs)
+        .build()
+        .map_err(|e| SimError::Threads(e.to_string()))?;
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let results: Vec<anyhow::Result<Summary>> = pool.install(|| {
+    let results: Vec<Result<Summary, SimError>> = pool.install(|| {
         scenarios
             .par_iter()
             .map(|sc| session::run(sc, None, &stop, &mut |_| {}))

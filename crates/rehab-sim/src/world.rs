@@ -17,6 +17,75 @@ use nalgebra::{Matrix3, SVector, Vector3};
 use rapier3d_f64::prelude::*;
 use rehab_core::robot::{Data, Model};
 
+use crate::error::SimError;
+
+/// The URDF every session uses (`urdf/ur5.urdf`: the UR5 with the F/T sensor and the
+/// orthosis as fixed frames tool0 → ft_sensor → orthosis).
+pub const UR5_URDF: &str = include_str!("../../../urdf/ur5.urdf");
+
+/// Builds a [`Ur5World`]: `Ur5World::builder(&model).at(&q0).dt_s(0.001).build()`.
+#[derive(Debug, Clone)]
+pub struct Ur5WorldBuilder<'m> {
+    model: &'m Model<6>,
+    orthosis: OrthosisParams,
+    q0: SVector<f64, 6>,
+    dt_s: f64,
+    substeps: usize,
+    joint_damping: f64,
+}
+
+impl Ur5WorldBuilder<'_> {
+    /// The payload on the flange (default: the case study's, [`OrthosisParams::default`]).
+    #[must_use]
+    pub const fn orthosis(mut self, o: OrthosisParams) -> Self {
+        self.orthosis = o;
+        self
+    }
+
+    /// Initial configuration [rad] (default zeros).
+    #[must_use]
+    pub const fn at(mut self, q0: &SVector<f64, 6>) -> Self {
+        self.q0 = *q0;
+        self
+    }
+
+    /// Physics step [s] (default 0.001).
+    #[must_use]
+    pub const fn dt_s(mut self, dt_s: f64) -> Self {
+        self.dt_s = dt_s;
+        self
+    }
+
+    /// Rapier solver iterations per step (default 1).
+    #[must_use]
+    pub const fn substeps(mut self, n: usize) -> Self {
+        self.substeps = n;
+        self
+    }
+
+    /// Viscous damping of every arm joint [N·m·s/rad] (default 0).
+    #[must_use]
+    pub const fn joint_damping(mut self, c: f64) -> Self {
+        self.joint_damping = c;
+        self
+    }
+
+    /// Build the world.
+    ///
+    /// # Errors
+    /// [`SimError::World`] when Rapier refuses a joint (it never does for a serial chain).
+    pub fn build(self) -> Result<Ur5World, SimError> {
+        Ur5World::new(
+            self.model,
+            self.orthosis,
+            &self.q0,
+            self.dt_s,
+            self.substeps,
+            self.joint_damping,
+        )
+    }
+}
+
 /// Parameters of the compliant orthosis.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OrthosisParams {
@@ -117,19 +186,32 @@ pub struct Ur5World {
 pub const BRAKE_DAMPING_NM_S_PER_RAD: f64 = 1e5;
 
 impl Ur5World {
+    /// A builder for the world of `model` (the chain base_link → tool0).
+    #[must_use]
+    pub fn builder(model: &Model<6>) -> Ur5WorldBuilder<'_> {
+        Ur5WorldBuilder {
+            model,
+            orthosis: OrthosisParams::default(),
+            q0: SVector::zeros(),
+            dt_s: 0.001,
+            substeps: 1,
+            joint_damping: 0.0,
+        }
+    }
+
     /// Build at configuration `q0` [rad] from the arm model (chain base_link → tool0) with
     /// physics step `dt_s`, `substeps` solver iterations and per-joint viscous damping.
     ///
     /// # Errors
     /// When Rapier refuses a joint (it never does for a serial chain).
-    pub fn new(
+    fn new(
         model: &Model<6>,
         orthosis: OrthosisParams,
         q0: &SVector<f64, 6>,
         dt_s: f64,
         substeps: usize,
         joint_damping: f64,
-    ) -> anyhow::Result<Self> {
+    ) -> Result<Self, SimError> {
         let mut world = PhysicsWorld::new();
         world.gravity = v(&model.gravity_m_per_s2);
         world.integration_parameters.dt = dt_s;
@@ -159,7 +241,7 @@ impl Ur5World {
             world
                 .multibody_joints
                 .insert(parent, h, joint, true)
-                .ok_or_else(|| anyhow::anyhow!("Rapier refused joint {}", i + 1))?;
+                .ok_or(SimError::World("an arm joint"))?;
             links[i] = h;
             parent = h;
         }
@@ -196,7 +278,7 @@ impl Ur5World {
             world
                 .multibody_joints
                 .insert(anchor, sensor, j_sensor, true)
-                .ok_or_else(|| anyhow::anyhow!("sensor joint"))?;
+                .ok_or(SimError::World("the sensor joint"))?;
         }
         let m2 = orthosis.m2_kg;
         let handle_inertia = Matrix3::from_diagonal(&Vector3::new(
@@ -224,7 +306,7 @@ impl Ur5World {
             world
                 .multibody_joints
                 .insert(sensor, handle, j_handle, true)
-                .ok_or_else(|| anyhow::anyhow!("handle joint"))?;
+                .ok_or(SimError::World("the handle joint"))?;
         }
         let mut me = Self {
             world,
@@ -245,7 +327,7 @@ impl Ur5World {
         Ok(me)
     }
 
-    fn configure(&mut self, q0: &SVector<f64, 6>, joint_damping: f64) -> anyhow::Result<()> {
+    fn configure(&mut self, q0: &SVector<f64, 6>, joint_damping: f64) -> Result<(), SimError> {
         let o = self.orthosis;
         if !o.attached {
             // the detached payload is two fixed bodies outside the arm: the multibody is the arm
@@ -253,12 +335,12 @@ impl Ur5World {
                 .world
                 .multibody_joints
                 .rigid_body_link(self.links[0])
-                .ok_or_else(|| anyhow::anyhow!("no multibody"))?;
+                .ok_or(SimError::World("no multibody"))?;
             let mb = self
                 .world
                 .multibody_joints
                 .get_multibody_mut(arm.multibody)
-                .ok_or_else(|| anyhow::anyhow!("no multibody"))?;
+                .ok_or(SimError::World("no multibody"))?;
             mb.forward_kinematics(&self.world.bodies, true);
             let n = mb.ndofs();
             for k in 0..n {
@@ -279,7 +361,7 @@ impl Ur5World {
                 .world
                 .multibody_joints
                 .get_multibody_mut(arm.multibody)
-                .ok_or_else(|| anyhow::anyhow!("no multibody"))?;
+                .ok_or(SimError::World("no multibody"))?;
             for (i, lid) in arm_ids.iter().enumerate() {
                 if let Some(l) = mb.link(*lid) {
                     disp[l.assembly_id()] = q0[i];
@@ -294,19 +376,19 @@ impl Ur5World {
             .world
             .multibody_joints
             .rigid_body_link(self.sensor)
-            .ok_or_else(|| anyhow::anyhow!("no multibody"))?;
+            .ok_or(SimError::World("no multibody"))?;
         let handle_link = self
             .world
             .multibody_joints
             .rigid_body_link(self.handle)
-            .ok_or_else(|| anyhow::anyhow!("no multibody"))?
+            .ok_or(SimError::World("no multibody"))?
             .id;
         self.mb_link_of_sensor = link_id.id;
         let mb = self
             .world
             .multibody_joints
             .get_multibody_mut(link_id.multibody)
-            .ok_or_else(|| anyhow::anyhow!("no multibody"))?;
+            .ok_or(SimError::World("no multibody"))?;
         // springs of the sensor and relaxer, on the three linear axes
         for (lid, s) in [(link_id.id, o.s1_n_per_m), (handle_link, o.s2_n_per_m)] {
             if let Some(l) = mb.link_mut(lid) {
@@ -415,6 +497,19 @@ impl Ur5World {
     #[must_use]
     pub fn relaxer_deflection(&self) -> Vector3<f64> {
         self.flange_rotation() * self.translational_coords(self.handle)
+    }
+
+    /// The force the payload exerts on the flange, base frame [N]: the sensor's compliance
+    /// force rotated out of the flange frame (what the inner servo carries).
+    #[must_use]
+    pub fn payload_force_on_flange(&self) -> Vector3<f64> {
+        self.flange_rotation() * self.sensor_force_in_sensor()
+    }
+
+    /// The orthosis parameters the world was built with.
+    #[must_use]
+    pub const fn orthosis(&self) -> &OrthosisParams {
+        &self.orthosis
     }
 
     /// Handle (orthosis) position [m] and velocity [m/s] in the base frame.

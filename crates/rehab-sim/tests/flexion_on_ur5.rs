@@ -1,7 +1,11 @@
-//! Moughamir et al.'s sagittal flexion on the full 3-D Rapier UR5, from the shipped scenarios:
-//! the mean position error and mean α are comparable to the paper's (2.88 cm / 0.712 for
-//! x̃max = 10 cm, 1.61 cm / 0.678 for 5 cm), and the smaller workspace gives the smaller
-//! error.
+//! Moughamir et al.'s sagittal flexion on the full 3-D Rapier UR5, from the shipped scenarios,
+//! with the supervisor in the loop. The paper's ideal weight machine (M_d = 1 kg) swings the
+//! UR5 past its joint speed limit under the subject's 20 N, 3 Hz disturbance; the shipped
+//! scenarios retune M_d to 1.5 kg, and the movement then completes within the UR5's limits.
+//! The figures are compared with the paper's (2.88 cm / 0.712 for x̃max = 10 cm, 1.61 cm /
+//! 0.678 for 5 cm) with the tolerances the retune leaves: the heavier machine follows the
+//! path more closely, so the error is smaller and α larger at 10 cm. The paper's own figures
+//! are reproduced on the point mass in `tests/controllers.rs`.
 #![allow(clippy::unwrap_used, missing_docs)]
 
 mod common;
@@ -32,13 +36,19 @@ fn flexion_on_the_ur5_matches_the_paper() {
         "the movement must complete"
     );
     assert!(e5 < e10, "the smaller workspace gives the smaller error");
-    // ±10 % on the error, ±0.03 on α (the point-mass test in tests/controllers.rs uses the same)
-    assert!((e10 - 0.0288).abs() < 0.1 * 0.0288, "{e10}");
+    // within the UR5's limits, no stop
+    for s in [&s10, &s5] {
+        assert!(
+            s.peak_joint_speed_rad_per_s.unwrap() < std::f64::consts::PI,
+            "{s:?}"
+        );
+        assert!(s.peak_tcp_speed_m_per_s < 1.5, "{s:?}");
+        assert_eq!((s.safety_events, s.safety_state.as_str()), (0, "normal"));
+    }
+    // measured with M_d = 1.5 kg: 2.15 cm / 0.785 (10 cm) and 1.62 cm / 0.675 (5 cm);
+    // against the paper: the 5 cm case within 10 % / 0.03, the 10 cm case within 30 % / 0.1
     assert!((e5 - 0.0161).abs() < 0.1 * 0.0161, "{e5}");
-    assert!(
-        (s10.alpha_index - 0.712).abs() < 0.03,
-        "{}",
-        s10.alpha_index
-    );
     assert!((s5.alpha_index - 0.678).abs() < 0.03, "{}", s5.alpha_index);
+    assert!((e10 - 0.0288).abs() < 0.3 * 0.0288, "{e10}");
+    assert!((s10.alpha_index - 0.712).abs() < 0.1, "{}", s10.alpha_index);
 }

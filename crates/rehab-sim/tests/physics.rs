@@ -23,7 +23,14 @@ fn one_step_from_rest_matches_forward_dynamics() {
     let q0 = SVector::<f64, 6>::from([0.3, -1.1, 1.3, -0.8, 1.2, 0.4]);
     let tau = SVector::<f64, 6>::from([5.0, 20.0, 8.0, 1.0, 0.5, 0.2]);
     let dt = 1e-3;
-    let mut w = Ur5World::new(&m, detached(), &q0, dt, 1, 0.0).unwrap();
+    let mut w = Ur5World::builder(&m)
+        .orthosis(detached())
+        .at(&q0)
+        .dt_s(dt)
+        .substeps(1)
+        .joint_damping(0.0)
+        .build()
+        .unwrap();
     let (q, qd) = w.joint_state();
     assert!((q - q0).abs().max() < 1e-12, "{q} vs {q0}");
     assert!(qd.abs().max() == 0.0);
@@ -46,7 +53,14 @@ fn gravity_compensation_holds_a_pose_for_10_s() {
     let m = arm();
     let mut d = Data::new(&m);
     let q0 = SVector::<f64, 6>::from([0.3, -1.1, 1.3, -0.8, 1.2, 0.4]);
-    let mut w = Ur5World::new(&m, detached(), &q0, 1e-3, 1, 0.0).unwrap();
+    let mut w = Ur5World::builder(&m)
+        .orthosis(detached())
+        .at(&q0)
+        .dt_s(1e-3)
+        .substeps(1)
+        .joint_damping(0.0)
+        .build()
+        .unwrap();
     let p0 = m.tip_pose(&mut d, &q0).translation.vector;
     for _ in 0..10_000 {
         let (q, _) = w.joint_state();
@@ -70,7 +84,14 @@ fn free_swing_energy_drift_is_reported() {
     let q0 = SVector::<f64, 6>::from([0.0, -0.5, 0.8, -0.3, 1.0, 0.0]);
     let mut out = Vec::new();
     for substeps in [1, 4] {
-        let mut w = Ur5World::new(&m, detached(), &q0, 1e-3, substeps, 0.0).unwrap();
+        let mut w = Ur5World::builder(&m)
+            .orthosis(detached())
+            .at(&q0)
+            .dt_s(1e-3)
+            .substeps(substeps)
+            .joint_damping(0.0)
+            .build()
+            .unwrap();
         let e0 = m.potential_energy(&mut d, &q0);
         let mut peak_ke: f64 = 0.0;
         for _ in 0..10_000 {

@@ -368,15 +368,17 @@ fn articulated_spastic_arm_with_the_guard_on() {
         "{on:?}"
     );
     assert!(on.reflex_peak_nm.unwrap() < 2.0, "{on:?}");
-    // unguarded: the loop diverges until the protective stop
+    // unguarded: the loop diverges until the supervisor stops it, at the hand-guiding TCP
+    // speed (0.25 m/s) well before the sensor saturates; category 1: it holds, then brakes,
+    // and is at rest within 1 s
     assert!(
-        off.safety_events == 1 && off.safety_state == "protective-stop",
+        off.safety_events == 1 && off.safety_state == "braked",
         "{off:?}"
     );
-    // … where the sensor saturates (its 50 N range, less the payload's static share)
-    assert!(off.force_error_peak_n > 45.0, "{off:?}");
+    assert!(off.stopped_at_s.unwrap() < 2.0, "{off:?}");
+    assert!(off.rest_after_stop_s.unwrap() <= 1.0, "{off:?}");
     assert!(
-        off.reflex_peak_nm.unwrap() > 5.0 * on.reflex_peak_nm.unwrap(),
+        off.force_error_peak_n > 3.0 * on.force_error_peak_n,
         "{off:?}"
     );
     // the log carries the arm and the guard's margin at every controller sample

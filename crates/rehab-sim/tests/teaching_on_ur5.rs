@@ -33,6 +33,12 @@ fn growth(kp: f64) -> (f64, Vec<f64>, Vec<f64>) {
     r.force_n = 2.0;
     r.force_until_s = 0.09;
     r.duration_s = 6.0;
+    // a bench run of the loop's growth: the supervisor still runs, with its TCP speed,
+    // workspace and sensor-range limits opened so that a growing vibration is seen, not
+    // stopped
+    r.safety.tcp_speed_limit_m_per_s = Some(5.0);
+    r.safety.workspace_radius_m = Some(2.0);
+    r.sensor_range_n = 1e6;
     let (t, f) = run(&r).unwrap();
     let amp = |a: f64, b: f64| {
         t.iter()
@@ -49,7 +55,11 @@ fn self_excited_vibration_at_the_ns_frequency_within_3_percent() {
     let kc = ti().critical_gain().unwrap();
     let (g, t, f) = growth(1.08 * kc);
     assert!(g > 1.0, "above kp_crit the vibration grows: {g}");
-    let period = measure_period(&t, &f, 2.0).unwrap();
+    // the period while the vibration is small: once it has grown until the inner servo
+    // meets the UR5's torque limits, the commanded TCP speed is reached late and the
+    // vibration slows (a real limit the analysis' ideal velocity source does not have)
+    let n = t.iter().take_while(|x| **x < 4.0).count();
+    let period = measure_period(&t[..n], &f[..n], 1.0).unwrap();
     let f_meas = 1.0 / period;
     let f_ns = ti().ns_frequency_hz().unwrap();
     println!("UR5 teaching-in at 1.08 kp_crit: vibration {f_meas:.3} Hz, Neimark–Sacker prediction {f_ns:.3} Hz");

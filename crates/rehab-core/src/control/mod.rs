@@ -11,12 +11,14 @@
 
 pub mod assist;
 pub mod blocks;
+pub mod clock;
 pub mod force;
 pub mod guard;
 pub mod hybrid;
 pub mod impedance;
 pub mod inverse_dynamics;
 pub mod score;
+pub mod servo;
 #[cfg(feature = "std")]
 pub mod teach;
 

@@ -84,7 +84,11 @@ impl RegionConfig {
         }
     }
 
-    fn validate(&self) -> Result<(), RehabError> {
+    /// Check every field.
+    ///
+    /// # Errors
+    /// [`RehabError::OutOfRange`] naming the field.
+    pub fn validate(&self) -> Result<(), RehabError> {
         for e in self.eps {
             positive("eps", e)?;
         }

@@ -95,6 +95,13 @@ pub enum Workspace {
         /// Radius [m].
         radius_m: f64,
     },
+    /// A fixed sphere in the base frame (e.g. around the start of a hand-guided session).
+    Sphere {
+        /// Centre [m], base frame.
+        center_m: Vector3<f64>,
+        /// Radius [m].
+        radius_m: f64,
+    },
 }
 
 /// Configuration of [`Supervisor`].
@@ -151,6 +158,13 @@ pub struct SupervisorConfig {
     pub limit_stop: StopCategory,
     /// Time in `Hold` after a reset before `Passive` [s].
     pub hold_before_passive_s: f64,
+    /// Smallest normalised singularity measure γ allowed (`SafetyInput::singularity_measure`,
+    /// Sharifi et al.'s min(|shoulder|/ε_s, |elbow|/ε_e, |wrist|/ε_w)); below it a
+    /// robot-limit stop (`limit_stop`). 0: no limit (default).
+    pub min_singularity_measure: f64,
+    /// A category-1 stop engages the brakes once the arm is still (‖q̇‖ < 1e-3 rad/s) or
+    /// after this long [s] (default 0.5).
+    pub brake_after_s: f64,
 }
 
 impl SupervisorConfig {
@@ -184,6 +198,8 @@ impl SupervisorConfig {
             estop_stop: StopCategory::Cat0,
             limit_stop: StopCategory::Cat2,
             hold_before_passive_s: 1.0,
+            min_singularity_measure: 0.0,
+            brake_after_s: 0.5,
         }
     }
 
@@ -215,6 +231,8 @@ impl SupervisorConfig {
         non_negative("wall_stiffness_n_per_m", self.wall_stiffness_n_per_m)?;
         positive("sensor_range_n", self.sensor_range_n)?;
         non_negative("hold_before_passive_s", self.hold_before_passive_s)?;
+        non_negative("min_singularity_measure", self.min_singularity_measure)?;
+        non_negative("brake_after_s", self.brake_after_s)?;
         if let Some(t) = self.taught_thresholds {
             for x in t.iter() {
                 positive("taught_thresholds", *x)?;
@@ -237,6 +255,12 @@ impl SupervisorConfig {
             }
             Workspace::AroundPath { radius_m } => {
                 positive("workspace.radius_m", radius_m)?;
+            }
+            Workspace::Sphere { center_m, radius_m } => {
+                positive("workspace.radius_m", radius_m)?;
+                for x in center_m.iter() {
+                    crate::error::finite("workspace.center_m", *x)?;
+                }
             }
             Workspace::None => {}
         }
@@ -313,6 +337,8 @@ pub enum EventKind {
     EnterPassive,
     /// A non-finite command was replaced.
     NonFiniteCommand,
+    /// Too close to a singularity.
+    Singularity,
 }
 
 impl EventKind {
@@ -324,6 +350,7 @@ impl EventKind {
             Self::ContactForce => "contact-force",
             Self::TorqueLimit => "torque-limit",
             Self::SpeedLimit => "speed-limit",
+            Self::Singularity => "singularity",
             Self::TcpSpeed => "tcp-speed",
             Self::Workspace => "workspace",
             Self::SensorNonFinite => "sensor-non-finite",
@@ -383,6 +410,12 @@ pub struct SafetyInput {
     pub estop: bool,
     /// Power present.
     pub power_ok: bool,
+    /// The F/T sensor flagged this sample as saturated (the wrench may be compensated for
+    /// the payload, so its size alone does not tell).
+    pub sensor_saturated: bool,
+    /// Normalised singularity measure γ at q (Sharifi et al.; `f64::INFINITY`: not known),
+    /// checked against `min_singularity_measure`.
+    pub singularity_measure: f64,
 }
 
 /// The supervisor's output.
@@ -398,6 +431,8 @@ pub struct SafetyOutput {
     pub clipped: bool,
     /// Events raised this period (their count; read them with [`Supervisor::events`]).
     pub new_events: u32,
+    /// TCP speed of the model's tip this period [m/s] (what the TCP limit checked).
+    pub tcp_speed_m_per_s: f64,
 }
 
 const EVENTS: usize = 64;
@@ -421,7 +456,11 @@ fn hold_gains_for(
     for i in 0..6 {
         let mi = m[(i, i)].max(f64::MIN_POSITIVE);
         kp[i] = (c.hold_kp[i] / mi).min(HOLD_MAX_KP_TAU2_PER_INERTIA / (tau * tau));
-        kd[i] = (c.hold_kd[i] / mi).min(HOLD_MAX_KD_TAU_PER_INERTIA / tau);
+        // at least critical damping of the joint's own PD (2√k_p): a load hanging on the
+        // flange by a spring (the orthosis on its relaxer) is then damped by the hold too
+        kd[i] = (c.hold_kd[i] / mi)
+            .max(2.0 * kp[i].sqrt())
+            .min(HOLD_MAX_KD_TAU_PER_INERTIA / tau);
     }
     (kp, kd)
 }
@@ -469,6 +508,23 @@ impl Supervisor {
         })
     }
 
+    /// Change the limits while keeping the state, the held pose and the events (a session's
+    /// next phase, e.g. the replay's taught thresholds after teaching-in).
+    ///
+    /// # Errors
+    /// [`RehabError::OutOfRange`] naming the bad field; the old limits stay then.
+    pub fn reconfigure(&mut self, cfg: SupervisorConfig) -> Result<(), RehabError> {
+        cfg.validate()?;
+        self.cfg = cfg;
+        Ok(())
+    }
+
+    /// The limits in force.
+    #[must_use]
+    pub const fn config(&self) -> &SupervisorConfig {
+        &self.cfg
+    }
+
     /// Current state.
     #[must_use]
     pub const fn state(&self) -> SafetyState {
@@ -478,7 +534,8 @@ impl Supervisor {
     /// The hold law's gains at q, as accelerations: the hold torque is
     /// τ = g(q) + M(q)·(k_p ∘ (q_hold − q) − k_d ∘ q̇), so that each joint behaves as a unit
     /// double integrator under its own PD, decoupled through the mass matrix. Per joint,
-    /// k_p,i = min(hold_kp_i / M_ii, a/τ²) [1/s²] and k_d,i = min(hold_kd_i / M_ii, b/τ) [1/s],
+    /// k_p,i = min(hold_kp_i / M_ii, a/τ²) [1/s²] and
+    /// k_d,i = min(max(hold_kd_i / M_ii, 2√k_p,i), b/τ) [1/s] (at least critically damped),
     /// with a = [`HOLD_MAX_KP_TAU2_PER_INERTIA`] and b = [`HOLD_MAX_KD_TAU_PER_INERTIA`]:
     /// the configured gains act at fast sampling, and the sampled loop's limit takes over at
     /// slow sampling or on a light wrist (a softer hold rather than an unstable one).
@@ -564,10 +621,11 @@ impl Supervisor {
         let q_ok = all_finite(inp.q.as_slice()) && all_finite(inp.qd.as_slice());
         let q = if q_ok { inp.q } else { self.q_hold };
         let qd = if q_ok { inp.qd } else { SVector::zeros() };
-        // a category-1 stop from an earlier period brakes once the arm is still (or after 1 s)
+        // a category-1 stop from an earlier period brakes once the arm is still (or after
+        // `brake_after_s`)
         if let SafetyState::ProtectiveStop(StopCategory::Cat1) = self.state {
             self.stopped_s += c.dt_s;
-            if qd.norm() < 1e-3 || self.stopped_s > 1.0 {
+            if qd.norm() < 1e-3 || self.stopped_s > c.brake_after_s {
                 self.state = SafetyState::Braked;
             }
         }
@@ -665,6 +723,18 @@ impl Supervisor {
         if w_ok {
             let f = Vector3::new(inp.wrench[0], inp.wrench[1], inp.wrench[2]);
             let fnorm = f.norm();
+            if inp.sensor_saturated {
+                new_events += self.stop(
+                    t,
+                    EventKind::SensorSaturated,
+                    "the F/T sensor reports a saturated sample",
+                    fnorm,
+                    c.sensor_range_n,
+                    -1,
+                    c.fault_stop,
+                    &q,
+                );
+            }
             for i in 0..3 {
                 if inp.wrench[i].abs() >= c.sensor_range_n {
                     #[allow(clippy::cast_possible_wrap, clippy::cast_possible_truncation)]
@@ -822,15 +892,8 @@ impl Supervisor {
                     None
                 }
             }
-            Workspace::AroundPath { radius_m } => {
-                let e = p - inp.path_point_m;
-                let n = e.norm();
-                if n > radius_m {
-                    Some(-e * ((n - radius_m) / n))
-                } else {
-                    None
-                }
-            }
+            Workspace::AroundPath { radius_m } => outside_sphere(&p, &inp.path_point_m, radius_m),
+            Workspace::Sphere { center_m, radius_m } => outside_sphere(&p, &center_m, radius_m),
         };
         if let Some(push) = outside {
             match c.workspace_action {
@@ -852,6 +915,21 @@ impl Supervisor {
                     )
                 }
             }
+        }
+        // --- the distance to a singularity
+        if c.min_singularity_measure > 0.0
+            && !(inp.singularity_measure >= c.min_singularity_measure)
+        {
+            new_events += self.stop(
+                t,
+                EventKind::Singularity,
+                "too close to a singularity",
+                inp.singularity_measure,
+                c.min_singularity_measure,
+                -1,
+                c.limit_stop,
+                &q,
+            );
         }
         // --- reset and recovery
         if self.reset_requested {
@@ -940,6 +1018,18 @@ impl Supervisor {
             state: self.state,
             clipped,
             new_events,
+            tcp_speed_m_per_s: v.norm(),
         }
+    }
+}
+
+/// The push back onto a sphere of `radius_m` about `center` from `p` (`None` inside).
+fn outside_sphere(p: &Vector3<f64>, center: &Vector3<f64>, radius_m: f64) -> Option<Vector3<f64>> {
+    let e = p - center;
+    let n = e.norm();
+    if n > radius_m {
+        Some(-e * ((n - radius_m) / n))
+    } else {
+        None
     }
 }

@@ -1,0 +1,166 @@
+//! The sample clock: the one implementation of the sampling convention of ARCHITECTURE.md
+//! (Kovács & Stépán eqs. (3)–(4)):
+//!
+//! - the plant is integrated in physics steps of dt;
+//! - the output is sampled at t_k = k·τ, with τ = r·dt (r a whole number ≥ 1);
+//! - the command c_k is computed at once and the plant sees c_{k−d} during [t_k, t_{k+1})
+//!   through a zero-order hold (Kovács & Stépán have d = 1).
+//!
+//! The session loop of `rehab-sim`, the exact simulation of the analysis
+//! ([`crate::analysis::sim`]) and the controllers' delay lines ([`DelayLine`]) all take
+//! their timing from here, so the loop that runs is the loop the charts analyse.
+
+#[allow(unused_imports)]
+use nalgebra::ComplexField as _;
+
+use super::blocks::DelayLine;
+use crate::error::RehabError;
+
+/// Largest delay the clock's delay line holds [samples].
+pub const MAX_DELAY_SAMPLES: usize = 8;
+
+/// Physics step dt, controller period τ = r·dt and delay d [samples].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SampleClock {
+    dt_s: f64,
+    ratio: u64,
+    delay: usize,
+}
+
+impl SampleClock {
+    /// A clock with physics step `dt_s` [s], controller period `tau_s` [s] and a delay of
+    /// `delay_samples` controller samples.
+    ///
+    /// # Errors
+    /// [`RehabError::OutOfRange`] naming `dt_s` (not finite and > 0), `tau_s` (not a whole
+    /// multiple of dt, within 1e-6 of a step, or more than 1e9 steps) or `delay_samples`
+    /// (more than [`MAX_DELAY_SAMPLES`]).
+    pub fn new(dt_s: f64, tau_s: f64, delay_samples: usize) -> Result<Self, RehabError> {
+        if !(dt_s.is_finite() && dt_s > 0.0) {
+            return Err(RehabError::out_of_range("dt_s", dt_s, "finite and > 0 s"));
+        }
+        if !(tau_s.is_finite() && tau_s > 0.0) {
+            return Err(RehabError::out_of_range("tau_s", tau_s, "finite and > 0 s"));
+        }
+        let r = tau_s / dt_s;
+        if !((1.0 - 1e-6..=1e9).contains(&r) && (r - r.round()).abs() <= 1e-6 * r.max(1.0)) {
+            return Err(RehabError::out_of_range(
+                "tau_s",
+                tau_s,
+                "a whole multiple (1 to 1e9) of dt_s",
+            ));
+        }
+        if delay_samples > MAX_DELAY_SAMPLES {
+            #[allow(clippy::cast_precision_loss)]
+            return Err(RehabError::out_of_range(
+                "delay_samples",
+                delay_samples as f64,
+                "0 to 8 samples",
+            ));
+        }
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let ratio = (r.round() as u64).max(1);
+        Ok(Self {
+            dt_s,
+            ratio,
+            delay: delay_samples,
+        })
+    }
+
+    /// Physics step dt [s].
+    #[must_use]
+    pub const fn dt_s(&self) -> f64 {
+        self.dt_s
+    }
+
+    /// Controller period τ = r·dt [s].
+    #[must_use]
+    #[allow(clippy::cast_precision_loss)]
+    pub fn tau_s(&self) -> f64 {
+        self.ratio as f64 * self.dt_s
+    }
+
+    /// Physics steps per controller sample r ≥ 1.
+    #[must_use]
+    pub const fn steps_per_sample(&self) -> u64 {
+        self.ratio
+    }
+
+    /// Delay d [samples].
+    #[must_use]
+    pub const fn delay_samples(&self) -> usize {
+        self.delay
+    }
+
+    /// Whether physics step `k` starts a controller sample (t_k is a sampling instant).
+    #[must_use]
+    pub const fn is_sample(&self, k: u64) -> bool {
+        k % self.ratio == 0
+    }
+
+    /// The time of physics step `k` [s]: k·dt.
+    #[must_use]
+    #[allow(clippy::cast_precision_loss)]
+    pub fn time_s(&self, k: u64) -> f64 {
+        k as f64 * self.dt_s
+    }
+
+    /// The time of physics step `k` [ns], monotonic in k (k times dt rounded to ns, so two
+    /// steps never share a stamp while dt ≥ 1 ns).
+    #[must_use]
+    pub fn time_ns(&self, k: u64) -> u64 {
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let dt_ns = (self.dt_s * 1e9).round().max(1.0) as u64;
+        k.saturating_mul(dt_ns)
+    }
+
+    /// Physics steps in `duration_s` [s] (rounded, at least 1; `None` when the duration is
+    /// not finite and ≥ 0 or needs more than 2^53 steps).
+    #[must_use]
+    pub fn steps_for(&self, duration_s: f64) -> Option<u64> {
+        let n = (duration_s / self.dt_s).round();
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        (duration_s.is_finite() && duration_s >= 0.0 && n <= 9.007_199_254_740_992e15)
+            .then(|| (n as u64).max(1))
+    }
+
+    /// The d-sample delay line of this clock, pre-filled with `initial` (the command the
+    /// plant sees before the first d samples have been computed).
+    #[must_use]
+    pub fn delay_line<T: Copy>(&self, initial: T) -> DelayLine<T, MAX_DELAY_SAMPLES> {
+        // d ≤ MAX_DELAY_SAMPLES was checked in `new`
+        DelayLine::clamped(self.delay, initial)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn samples_every_r_steps_with_d_samples_of_delay() {
+        let c = SampleClock::new(0.001, 0.03, 1).unwrap();
+        assert_eq!(c.steps_per_sample(), 30);
+        assert!(c.is_sample(0) && c.is_sample(30) && !c.is_sample(29));
+        assert!((c.tau_s() - 0.03).abs() < 1e-15);
+        assert_eq!(c.time_ns(3), 3_000_000);
+        assert_eq!(c.steps_for(1.6), Some(1600));
+        assert_eq!(c.steps_for(f64::NAN), None);
+        let mut l = c.delay_line(0.0);
+        assert_eq!(l.step(1.0), 0.0);
+        assert_eq!(l.step(2.0), 1.0);
+    }
+
+    #[test]
+    fn refuses_what_is_not_a_clock() {
+        let e = SampleClock::new(0.001, 0.0015, 1).unwrap_err().to_string();
+        assert!(e.contains("tau_s"), "{e}");
+        // τ below dt/2 rounds to no step at all: refused, never a zero ratio
+        assert!(SampleClock::new(0.001, 0.0004, 0).is_err());
+        assert!(SampleClock::new(0.0, 0.001, 0).is_err());
+        assert!(SampleClock::new(f64::NAN, 0.001, 0).is_err());
+        assert!(SampleClock::new(0.001, 0.001, 9).is_err());
+        assert!(SampleClock::new(1e-12, 1.0, 0).is_err());
+    }
+}

@@ -1,0 +1,547 @@
+//! The one sampled-session loop. Every session kind (the therapy circle, teaching-in,
+//! Moughamir's flexion, teach → replay, the singularity pass) is a [`Law`], a [`Load`] and a
+//! builder; none has a loop of its own. One physics step (`shared/STYLE.md`, "one pipeline"):
+//!
+//! ```text
+//! plant.sense → sensor.sample (ZOH at t_k) → law.sample → delay line (d samples)
+//!             → inner servo (at dt) → supervisor (always last) → plant.apply → observers
+//! ```
+//!
+//! - The timing is the [`SampleClock`] of `rehab-core` (ARCHITECTURE.md's convention, the
+//!   one the analysis uses): the law is sampled every r physics steps, its setpoint held by
+//!   the ZOH and released d samples late.
+//! - The [`InnerServo`] turns the held setpoint into torque at the physics rate, resolving
+//!   task motion with the singularity-robust law (never a plain J⁻¹).
+//! - The [`Supervisor`] runs at the physics rate over the torque that reaches the world, in
+//!   every phase of every session: joint torque and speed limits, the TCP speed limit of the
+//!   mode, the workspace, the singularity distance, the sensor's range and the force limits.
+//!   After a stop it holds (and brakes for category 1) until the session ends: later phases
+//!   do not start.
+//! - Observers (the MCAP log, the statistics, the progress bar, the stop flag) only watch.
+//!
+//! `run` allocates nothing per step (the counting-allocator test in `tests/no_alloc.rs`).
+
+use nalgebra::{Matrix3, SVector, Vector3};
+use rehab_core::control::clock::SampleClock;
+use rehab_core::control::servo::{InnerServo, Setpoint};
+use rehab_core::robot::{Data, Model};
+use rehab_core::safety::supervisor::{
+    SafetyInput, SafetyOutput, SafetyState, Supervisor, SupervisorConfig,
+};
+
+use crate::error::SimError;
+use crate::sensor::{FtSample, FtSensor};
+use crate::summary::Summary;
+use crate::world::Ur5World;
+
+/// What the law sees at a sample t_k.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measurement {
+    /// Time since the start of the phase [s].
+    pub t_s: f64,
+    /// Joint positions [rad].
+    pub q: SVector<f64, 6>,
+    /// Joint velocities [rad/s].
+    pub qd: SVector<f64, 6>,
+    /// The F/T sample, sensor frame [N].
+    pub ft: FtSample,
+    /// The same force in the base frame [N].
+    pub force_base_n: Vector3<f64>,
+    /// The patient's force estimated from it: the sensed force less the payload's weight,
+    /// base frame [N].
+    pub patient_force_est_n: Vector3<f64>,
+    /// Handle position [m] and velocity [m/s], base frame.
+    pub handle_m: Vector3<f64>,
+    /// Handle velocity [m/s], base frame.
+    pub handle_m_per_s: Vector3<f64>,
+    /// The safety relaxer's deflection (handle relative to the sensor face), base frame [m].
+    pub relaxer_deflection_m: Vector3<f64>,
+    /// Rotation base_from_flange.
+    pub flange_rotation: Matrix3<f64>,
+    /// The supervisor's state after the last physics step.
+    pub safety: SafetyState,
+}
+
+/// What a law reports at a sample, for `/controller/state` (`docs/logging.md`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LawReport {
+    /// The mode name.
+    pub mode: &'static str,
+    /// The assistance trigger is on.
+    pub triggered: bool,
+    /// The ten float fields of the message, in message order.
+    pub v: [f64; 10],
+}
+
+impl LawReport {
+    /// A report with only the mode: no trigger, the force and path fields 0, the phase and
+    /// the stability margin NaN (not applicable), α = 1 (no Moughamir weighting).
+    #[must_use]
+    pub const fn mode(mode: &'static str) -> Self {
+        Self {
+            mode,
+            triggered: false,
+            v: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, f64::NAN, 0.0, 1.0, f64::NAN],
+        }
+    }
+
+    /// The same with field `i` of the message set to `x`.
+    #[must_use]
+    pub const fn with(mut self, i: usize, x: f64) -> Self {
+        if i < 10 {
+            self.v[i] = x;
+        }
+        self
+    }
+}
+
+/// Where a phase starts: the plant at q0 [rad] moving at q̇0 [rad/s] (at rest when a
+/// session starts; as the last phase left it otherwise), g0 the gravity torque there [N·m].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PhaseStart {
+    /// q0 [rad].
+    pub q: SVector<f64, 6>,
+    /// q̇0 [rad/s].
+    pub qd: SVector<f64, 6>,
+    /// g(q0) with the payload [N·m].
+    pub gravity_nm: SVector<f64, 6>,
+}
+
+/// `Any` for every law, so a later phase's builder can read the law before it.
+pub trait AsAny {
+    /// The law as `Any`.
+    fn as_any(&self) -> &dyn std::any::Any;
+}
+
+impl<T: std::any::Any> AsAny for T {
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
+}
+
+/// A sampled law: called at every controller sample, it returns the setpoint the inner
+/// servo holds until the next one. It never builds torques itself for another servo's
+/// interface, and never overrides the supervisor.
+pub trait Law: AsAny {
+    /// The setpoint held before the first d samples are released (default: the gravity
+    /// torque, the arm held where it is).
+    fn initial(&mut self, start: &PhaseStart) -> Setpoint {
+        Setpoint::Torque(start.gravity_nm)
+    }
+    /// One sample.
+    fn sample(&mut self, m: &Measurement) -> Setpoint;
+    /// What the last sample reported.
+    fn report(&self) -> LawReport;
+    /// The current path point [m] (for a workspace sphere around the path).
+    fn path_point(&self) -> Vector3<f64>;
+    /// A point for the patient to aim at (Moughamir's subject pushes toward the next point).
+    fn aim(&self) -> Option<Vector3<f64>> {
+        None
+    }
+    /// The law has finished its task (the session's phase ends).
+    fn done(&self) -> bool {
+        false
+    }
+    /// The phase's own duration [s], when the law knows it better than the phase (a replay
+    /// of a path taught a moment ago).
+    fn duration_s(&self) -> Option<f64> {
+        None
+    }
+    /// The supervisor's limits for the phase, from the phase's (the replay adds the taught
+    /// thresholds).
+    fn safety(&self, phase: SupervisorConfig) -> SupervisorConfig {
+        phase
+    }
+    /// New limits for the supervisor from this sample on (`None`: unchanged). The replay
+    /// arms its taught thresholds here once its lead-in is over.
+    fn safety_update(&mut self, phase: &SupervisorConfig) -> Option<SupervisorConfig> {
+        let _ = phase;
+        None
+    }
+    /// Fill in the kind's part of the summary.
+    fn summarize(&self, summary: &mut Summary);
+}
+
+/// The articulated arm's state at a step (shoulder, elbow).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmSample {
+    /// Joint angles [rad].
+    pub q: [f64; 2],
+    /// Joint rates [rad/s].
+    pub qd: [f64; 2],
+    /// The patient's joint torques [N·m].
+    pub tau: [f64; 2],
+}
+
+/// What a load sees at a physics step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoadInput {
+    /// Time since the start of the phase [s].
+    pub t_s: f64,
+    /// Handle position [m], base frame.
+    pub handle_m: Vector3<f64>,
+    /// Handle velocity [m/s], base frame.
+    pub handle_m_per_s: Vector3<f64>,
+    /// The law's aim ([`Law::aim`]).
+    pub aim: Option<Vector3<f64>>,
+}
+
+/// A patient (or therapist) acting on the handle: force profiles, the therapist's steps and
+/// ramps, the articulated arm in the cuff.
+pub trait Load {
+    /// The force on the handle, base frame [N].
+    fn force(&mut self, at: &LoadInput) -> Vector3<f64>;
+    /// The articulated arm's state, if there is one.
+    fn arm(&self) -> Option<ArmSample> {
+        None
+    }
+    /// The largest stretch-reflex torque so far [N·m], if there is an arm.
+    fn reflex_peak_nm(&self) -> Option<f64> {
+        None
+    }
+}
+
+/// The F/T sensor between the compliance and the law.
+#[derive(Debug, Clone)]
+pub enum Sensor {
+    /// The model: bias, noise, saturation, dropouts ([`FtSensor`]).
+    Model(FtSensor),
+    /// The compliance's force exactly, a fresh sample every period.
+    Ideal {
+        /// Samples so far.
+        seq: u64,
+    },
+}
+
+impl Sensor {
+    fn sample(&mut self, f: &Vector3<f64>) -> FtSample {
+        match self {
+            Self::Model(s) => s.sample(f),
+            Self::Ideal { seq } => {
+                *seq += 1;
+                FtSample {
+                    force_n: *f,
+                    seq: *seq,
+                    stale: false,
+                    saturated: false,
+                }
+            }
+        }
+    }
+}
+
+/// A later phase's law, built from the previous phase's law and the configuration reached.
+pub type LawAfter = Box<dyn FnOnce(&dyn Law, &SVector<f64, 6>) -> Result<Box<dyn Law>, SimError>>;
+
+/// Where a phase's law comes from.
+pub enum LawSource {
+    /// Built with the session.
+    Ready(Box<dyn Law>),
+    /// Built when the phase starts.
+    After(LawAfter),
+    /// Taken by the running phase (never seen outside `run`).
+    Taken,
+}
+
+/// One phase of a session (teach → replay is two).
+pub struct Phase {
+    /// Its name (`teaching-in`, `replay`, …).
+    pub name: &'static str,
+    /// Longest duration [s] (the law may finish earlier).
+    pub duration_s: f64,
+    /// The law.
+    pub law: LawSource,
+    /// Who acts on the handle.
+    pub load: Box<dyn Load>,
+    /// The supervisor's limits for this phase (its `dt_s` is the physics step).
+    pub safety: SupervisorConfig,
+}
+
+/// Everything one session needs; built by a kind's builder, run by [`run`].
+pub struct Session {
+    /// The plant.
+    pub world: Ur5World,
+    /// The sample clock.
+    pub clock: SampleClock,
+    /// The sensor.
+    pub sensor: Sensor,
+    /// The inner servo (its model's tip is the flange).
+    pub servo: InnerServo,
+    /// The supervisor's model (its tip is the TCP the limits refer to: the flange).
+    pub tcp_model: Model<6>,
+    /// Payload below the sensor [kg] (its weight is not the patient's force).
+    pub payload_kg: f64,
+    /// The phases, in order.
+    pub phases: Vec<Phase>,
+}
+
+/// One sample as observers see it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SampleRecord {
+    /// The F/T sample, sensor frame [N].
+    pub ft_sensor_n: Vector3<f64>,
+    /// The inner servo's torque command at this step [N·m] (before the supervisor).
+    pub command_nm: SVector<f64, 6>,
+    /// The law's report.
+    pub law: LawReport,
+}
+
+/// One physics step as observers see it.
+pub struct StepRecord<'a> {
+    /// Global physics step.
+    pub k: u64,
+    /// Session time [s].
+    pub t_s: f64,
+    /// Session time [ns] (monotonic in k).
+    pub t_ns: u64,
+    /// Phase index.
+    pub phase: usize,
+    /// Fraction of the planned session done (0–1).
+    pub progress: f64,
+    /// Joint positions [rad].
+    pub q: SVector<f64, 6>,
+    /// Joint velocities [rad/s].
+    pub qd: SVector<f64, 6>,
+    /// The torque that reached the world [N·m].
+    pub tau_nm: SVector<f64, 6>,
+    /// The load's force on the handle, base frame [N].
+    pub load_n: Vector3<f64>,
+    /// The articulated arm, if any.
+    pub arm: Option<ArmSample>,
+    /// At a controller sample: what it sampled and commanded.
+    pub sample: Option<SampleRecord>,
+    /// The supervisor's output at this step.
+    pub safety: SafetyOutput,
+    /// The supervisor (its events; the last `safety.new_events` are new at this step).
+    pub supervisor: &'a Supervisor,
+}
+
+/// Watches the loop; never changes a command.
+pub trait Observer {
+    /// One physics step; false ends the session (Ctrl-C, a log that cannot be written).
+    fn step(&mut self, r: &StepRecord<'_>) -> bool;
+}
+
+/// Several observers, each told every step, in order.
+pub struct Observers<'a>(pub Vec<&'a mut dyn Observer>);
+
+impl Observer for Observers<'_> {
+    fn step(&mut self, r: &StepRecord<'_>) -> bool {
+        let mut go = true;
+        for o in &mut self.0 {
+            go &= o.step(r);
+        }
+        go
+    }
+}
+
+/// What a run ended with.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outcome {
+    /// Physics steps run.
+    pub steps: u64,
+    /// Simulated time [s].
+    pub simulated_s: f64,
+    /// An observer ended the session early.
+    pub interrupted: bool,
+    /// Phases started.
+    pub phases_started: usize,
+    /// Supervisor events.
+    pub safety_events: usize,
+    /// The final supervisor state.
+    pub safety_state: SafetyState,
+}
+
+/// Run `session` to its end (every phase, unless a stop or an observer ends it), telling
+/// `observer` every step. The laws stay in the session afterwards, for their summaries.
+///
+/// # Errors
+/// A later phase's builder failing, or a supervisor configuration refused.
+pub fn run(session: &mut Session, observer: &mut dyn Observer) -> Result<Outcome, SimError> {
+    let clock = session.clock;
+    let Some(first) = session.phases.first() else {
+        return Err(SimError::World("a session needs at least one phase"));
+    };
+    let mut sup = Supervisor::new(
+        session.tcp_model.clone(),
+        at_physics_rate(&first.safety, &clock),
+    )?;
+    // gravity with the payload carried (the supervisor's model): what holds the arm at
+    // rest before the first command
+    let held_model = session.tcp_model.clone();
+    let mut data = Data::new(&held_model);
+    let g = held_model.gravity_m_per_s2;
+    let mut k = 0u64;
+    let mut interrupted = false;
+    let mut started = 0usize;
+    let mut prev: Option<Box<dyn Law>> = None;
+    let mut planned: f64 = session.phases.iter().map(|p| p.duration_s).sum();
+    for pi in 0..session.phases.len() {
+        if sup.state() != SafetyState::Normal || interrupted {
+            break;
+        }
+        let (q0, qd0) = session.world.joint_state();
+        let mut law = match std::mem::replace(&mut session.phases[pi].law, LawSource::Taken) {
+            LawSource::Ready(l) => l,
+            LawSource::After(f) => match prev.as_deref() {
+                Some(p) => f(p, &q0)?,
+                None => return Err(SimError::World("a later phase with no phase before it")),
+            },
+            LawSource::Taken => return Err(SimError::World("a phase run twice")),
+        };
+        if let Some(p) = prev.take() {
+            session.phases[pi - 1].law = LawSource::Ready(p);
+        }
+        started += 1;
+        let phase = &mut session.phases[pi];
+        sup.reconfigure(at_physics_rate(&law.safety(phase.safety), &clock))?;
+        let duration = law
+            .duration_s()
+            .map_or(phase.duration_s, |d| d.min(phase.duration_s));
+        planned += duration - phase.duration_s;
+        let g0 = held_model.gravity(&mut data, &q0);
+        // c_{−d} … c_{−1}: what the plant sees before the first d samples are released
+        let initial = law.initial(&PhaseStart {
+            q: q0,
+            qd: qd0,
+            gravity_nm: g0,
+        });
+        let mut delay = clock.delay_line(initial);
+        let mut held = initial;
+        // before the first sample: the sensor's reading at rest
+        let mut wrench = SVector::<f64, 6>::zeros();
+        let (mut seq, mut saturated) = (0u64, false);
+        let n = clock.steps_for(duration).unwrap_or(1);
+        for j in 0..n {
+            let t_phase = clock.time_s(j);
+            let (q, qd) = session.world.joint_state();
+            let f_payload = session.world.payload_force_on_flange();
+            let mut sample = None;
+            if clock.is_sample(j) {
+                let ft = session
+                    .sensor
+                    .sample(&session.world.sensor_force_in_sensor());
+                let r = session.world.flange_rotation();
+                let f_base = r * ft.force_n;
+                let est = f_base - g * session.payload_kg;
+                let (hp, hv) = session.world.handle_state();
+                let m = Measurement {
+                    t_s: t_phase,
+                    q,
+                    qd,
+                    ft,
+                    force_base_n: f_base,
+                    patient_force_est_n: est,
+                    handle_m: hp,
+                    handle_m_per_s: hv,
+                    relaxer_deflection_m: session.world.relaxer_deflection(),
+                    flange_rotation: r,
+                    safety: sup.state(),
+                };
+                held = delay.step(law.sample(&m));
+                if let Some(c) = law.safety_update(&phase.safety) {
+                    sup.reconfigure(at_physics_rate(&c, &clock))?;
+                }
+                wrench = SVector::from([est.x, est.y, est.z, 0.0, 0.0, 0.0]);
+                seq = ft.seq;
+                saturated = ft.saturated;
+                sample = Some(ft.force_n);
+            }
+            let so = session.servo.torque(&held, &q, &qd, &f_payload);
+            let out = sup.step(&SafetyInput {
+                t_s: clock.time_s(k),
+                q,
+                qd,
+                tau_cmd: so.tau_nm,
+                wrench,
+                sensor_seq: seq,
+                path_point_m: law.path_point(),
+                overrun: false,
+                estop: false,
+                power_ok: true,
+                sensor_saturated: saturated,
+                singularity_measure: so.gamma,
+            });
+            session.world.set_brakes(out.brake);
+            session.world.set_joint_torques(&out.tau_nm);
+            let (hp, hv) = session.world.handle_state();
+            let f_load = phase.load.force(&LoadInput {
+                t_s: t_phase,
+                handle_m: hp,
+                handle_m_per_s: hv,
+                aim: law.aim(),
+            });
+            session.world.set_patient_force(&f_load);
+            let rec = StepRecord {
+                k,
+                t_s: clock.time_s(k),
+                t_ns: clock.time_ns(k),
+                phase: pi,
+                progress: if planned > 0.0 {
+                    (clock.time_s(k) / planned).min(1.0)
+                } else {
+                    1.0
+                },
+                q,
+                qd,
+                tau_nm: out.tau_nm,
+                load_n: f_load,
+                arm: phase.load.arm(),
+                sample: sample.map(|f| SampleRecord {
+                    ft_sensor_n: f,
+                    command_nm: so.tau_nm,
+                    law: law.report(),
+                }),
+                safety: out,
+                supervisor: &sup,
+            };
+            if !observer.step(&rec) {
+                interrupted = true;
+                break;
+            }
+            session.world.step();
+            k += 1;
+            if law.done() {
+                break;
+            }
+        }
+        prev = Some(law);
+    }
+    if let Some(p) = prev {
+        if let Some(i) = (0..session.phases.len())
+            .rev()
+            .find(|i| matches!(session.phases[*i].law, LawSource::Taken))
+        {
+            session.phases[i].law = LawSource::Ready(p);
+        }
+    }
+    Ok(Outcome {
+        steps: k,
+        simulated_s: clock.time_s(k),
+        interrupted,
+        phases_started: started,
+        safety_events: sup.event_count(),
+        safety_state: sup.state(),
+    })
+}
+
+/// The supervisor runs at the physics rate: its period is dt, and a sample is stale after
+/// `stale_periods` controller periods (r physics steps each).
+fn at_physics_rate(c: &SupervisorConfig, clock: &SampleClock) -> SupervisorConfig {
+    let r = u32::try_from(clock.steps_per_sample()).unwrap_or(u32::MAX);
+    SupervisorConfig {
+        dt_s: clock.dt_s(),
+        stale_periods: c.stale_periods.max(1).saturating_mul(r),
+        ..*c
+    }
+}
+
+impl Session {
+    /// The laws of the phases that ran, in order.
+    pub fn laws(&self) -> impl Iterator<Item = &dyn Law> {
+        self.phases.iter().filter_map(|p| match &p.law {
+            LawSource::Ready(l) => Some(l.as_ref()),
+            _ => None,
+        })
+    }
+}

@@ -1,0 +1,340 @@
+//! The thesis's therapy circle (`controller.kind = "thesis-hybrid"`, Blokkum ch. 5–6): the
+//! hybrid position/force controller [`ThesisHybrid`] commands joint torques at τ from the
+//! sensed force less the payload's weight; the patient pushes along the circle's tangent
+//! (a force profile) or leads with the articulated arm in the cuff.
+
+use nalgebra::{Matrix4, SVector, Vector3};
+use rehab_core::control::assist::{GravityAwareReference, TriggerConfig};
+use rehab_core::control::blocks::PidConfig;
+use rehab_core::control::hybrid::{
+    CirclePath, ForceLaw, HybridOutput, ThesisHybrid, ThesisHybridConfig,
+};
+use rehab_core::control::score::{AssistanceRatio, PathScore, Stats};
+use rehab_core::control::servo::Setpoint;
+use rehab_core::robot::ur5::{inverse_kinematics_nearest, UR5_DH};
+use rehab_core::robot::Model;
+
+use super::plant::{self, SafetyDefaults};
+use crate::engine::{
+    ArmSample, Law, LawReport, LawSource, Load, LoadInput, Measurement, Phase, Session,
+};
+use crate::error::SimError;
+use crate::human_arm::HumanArm;
+use crate::patient::{default_force, Patient, PatientKind};
+use crate::scenario::Scenario;
+use crate::summary::Summary;
+use crate::world::OrthosisParams;
+
+/// The controller of a circle scenario: the thesis's UR5 circle preset
+/// ([`ThesisHybridConfig::ur5_circle`], the one place its gains live) with the scenario's
+/// path, trigger, force law and gains.
+///
+/// # Errors
+/// A gravity-aware reference refused (`controller.arm_mass_kg`).
+pub fn controller_config(sc: &Scenario) -> Result<ThesisHybridConfig, SimError> {
+    let tau = sc.session.tau_s;
+    let c = &sc.controller;
+    let law = if c.force_law == "pid" {
+        ForceLaw::Pid(PidConfig::parallel(12.0, 6.0, 6.0, 0.05, tau))
+    } else {
+        ForceLaw::LowPass {
+            gain: 1.0,
+            tau_s: 1.0,
+        }
+    };
+    Ok(ThesisHybridConfig {
+        path: path(sc),
+        deadband_m: c.deadband_m,
+        radial_kp_n_per_m: c.radial_kp_n_per_m,
+        radial_kd_n_s_per_m: c.radial_kd_n_s_per_m,
+        tangential_damping_n_s_per_m: c.tangential_damping_n_s_per_m,
+        force_law: law,
+        trigger: TriggerConfig {
+            threshold_n: c.trigger_n,
+            reference_n: c.reference_n,
+            mean_window: c.trigger_window,
+            dwell_s: c.trigger_dwell_s,
+            hysteresis_n: c.trigger_hysteresis_n,
+            adapt_max_n: c.trigger_n.max(c.reference_n),
+            ..TriggerConfig::thesis(tau)
+        },
+        gravity_ref: if c.arm_mass_kg > 0.0 {
+            Some(GravityAwareReference::new(c.arm_mass_kg, 9.81)?)
+        } else {
+            None
+        },
+        ..ThesisHybridConfig::ur5_circle(tau)
+    })
+}
+
+fn path(sc: &Scenario) -> CirclePath {
+    CirclePath {
+        center_m: Vector3::from(sc.path.center_m),
+        radius_m: sc.path.radius_m,
+        direction: sc.path.direction,
+    }
+}
+
+/// The circle's law and its statistics.
+pub struct CircleLaw {
+    ctrl: ThesisHybrid,
+    path: CirclePath,
+    tau_s: f64,
+    last: Option<HybridOutput>,
+    score: PathScore,
+    ferr: Stats,
+    total: Stats,
+    control: Stats,
+    radial: Stats,
+    assist: AssistanceRatio,
+    turns: f64,
+    last_phase: f64,
+    samples: u64,
+    triggered: u64,
+}
+
+impl Law for CircleLaw {
+    fn sample(&mut self, m: &Measurement) -> Setpoint {
+        let o = self.ctrl.step(&m.q, &m.qd, &m.patient_force_est_n);
+        self.samples += 1;
+        let tau_pi = 2.0 * std::f64::consts::PI;
+        let mut dphi = o.phase_rad - self.last_phase;
+        if dphi > std::f64::consts::PI {
+            dphi -= tau_pi;
+        }
+        if dphi < -std::f64::consts::PI {
+            dphi += tau_pi;
+        }
+        if self.samples > 1 {
+            self.turns += dphi * self.path.direction / tau_pi;
+        }
+        self.last_phase = o.phase_rad;
+        self.radial.add(o.radial_error_m);
+        if o.triggered {
+            self.triggered += 1;
+            if m.t_s > 2.0 {
+                self.ferr.add(o.reference_n - o.total_force_n);
+                self.total.add(o.total_force_n);
+            }
+        }
+        self.control.add(o.control_force_n);
+        self.assist.add(
+            o.control_force_n,
+            o.patient_force_n,
+            o.tangential_speed_m_per_s,
+            self.tau_s,
+        );
+        self.score.add(
+            self.turns.rem_euclid(1.0),
+            o.radial_error_m.abs(),
+            o.triggered && o.control_force_n > 0.05,
+        );
+        self.last = Some(o);
+        Setpoint::Torque(o.tau_nm)
+    }
+
+    fn report(&self) -> LawReport {
+        let o = self.last;
+        LawReport {
+            mode: self.ctrl.mode().name(),
+            triggered: o.is_some_and(|o| o.triggered),
+            v: o.map_or([f64::NAN; 10], |o| {
+                [
+                    o.reference_n,
+                    o.patient_force_n,
+                    o.control_force_n,
+                    o.total_force_n,
+                    o.radial_error_m,
+                    o.plane_error_m,
+                    o.phase_rad,
+                    o.tangential_speed_m_per_s,
+                    1.0,
+                    f64::NAN,
+                ]
+            }),
+        }
+    }
+
+    fn path_point(&self) -> Vector3<f64> {
+        self.path.point(self.last.map_or(0.0, |o| o.phase_rad))
+    }
+
+    fn summarize(&self, s: &mut Summary) {
+        s.score = self.score.total();
+        s.turns = self.turns;
+        s.force_error_mean_n = self.ferr.mean();
+        s.force_error_rms_n = self.ferr.rms();
+        s.force_error_peak_n = self.ferr.peak();
+        s.total_force_variance_n2 = self.total.variance();
+        s.total_force_mean_n = self.total.mean();
+        s.control_force_mean_n = self.control.mean();
+        s.assistance_ratio = self.assist.ratio();
+        s.radial_error_rms_m = self.radial.rms();
+        s.radial_error_peak_m = self.radial.peak();
+        #[allow(clippy::cast_precision_loss)]
+        {
+            s.triggered_fraction = if self.samples > 0 {
+                self.triggered as f64 / self.samples as f64
+            } else {
+                0.0
+            };
+        }
+    }
+}
+
+/// A force-profile patient along the circle's tangent at the handle.
+struct TangentPatient {
+    patient: Patient,
+    path: CirclePath,
+}
+
+impl Load for TangentPatient {
+    fn force(&mut self, at: &LoadInput) -> Vector3<f64> {
+        let (_, tan, _, _) = self.path.frame_at(&at.handle_m);
+        tan * self.patient.force(at.t_s)
+    }
+}
+
+/// The articulated arm in the cuff, aiming `lead_rad` ahead of its wrist on the circle.
+struct ArmOnCircle {
+    arm: HumanArm,
+    path: CirclePath,
+    lead_rad: f64,
+    reflex_peak_nm: f64,
+}
+
+impl Load for ArmOnCircle {
+    fn force(&mut self, at: &LoadInput) -> Vector3<f64> {
+        let f = self
+            .arm
+            .cuff_force_on_handle(&at.handle_m, &at.handle_m_per_s);
+        let (_, wrist, _) = self.arm.points();
+        let (_, _, _, phase) = self.path.frame_at(&wrist);
+        let target = self.path.point(phase + self.lead_rad * self.path.direction);
+        self.arm.step(at.t_s, &target, &f);
+        self.reflex_peak_nm = self.reflex_peak_nm.max(self.arm.reflex_nm.abs().max());
+        f
+    }
+
+    fn arm(&self) -> Option<ArmSample> {
+        Some(ArmSample {
+            q: self.arm.q.into(),
+            qd: self.arm.qd.into(),
+            tau: self.arm.tau_patient.into(),
+        })
+    }
+
+    fn reflex_peak_nm(&self) -> Option<f64> {
+        Some(self.reflex_peak_nm)
+    }
+}
+
+/// The start: the orthosis frame on the circle at θ = 0, the tool along +y of the base.
+fn start(ctrl_model: &Model<6>, cfg: &ThesisHybridConfig) -> Result<SVector<f64, 6>, SimError> {
+    let mut t0 = Matrix4::identity();
+    t0.fixed_view_mut::<3, 3>(0, 0).copy_from(&cfg.rotation_ref);
+    let flange_to_tip = ctrl_model
+        .frame("orthosis")
+        .map_or(nalgebra::Isometry3::identity(), |(_, f)| f);
+    let tool0 = ctrl_model
+        .frame("tool0")
+        .map_or(nalgebra::Isometry3::identity(), |(_, f)| f);
+    let offset = (tool0.inverse() * flange_to_tip).translation.vector;
+    let flange_p = cfg.path.point(0.0) - cfg.rotation_ref * offset;
+    t0[(0, 3)] = flange_p.x;
+    t0[(1, 3)] = flange_p.y;
+    t0[(2, 3)] = flange_p.z;
+    inverse_kinematics_nearest(
+        &UR5_DH,
+        &t0,
+        &SVector::from([1.2, -1.6, 1.6, 0.0, 1.57, 0.0]),
+    )
+    .map_err(|_| SimError::Unreachable {
+        what: "the circle's start",
+    })
+}
+
+/// The circle session.
+///
+/// # Errors
+/// An unreachable start, or a configuration refused.
+pub fn build(sc: &Scenario) -> Result<Session, SimError> {
+    let cfg = controller_config(sc)?;
+    let ctrl_model = plant::tcp_model()?;
+    let q0 = start(&ctrl_model, &cfg)?;
+    let path = cfg.path;
+    let orth = plant::orthosis(sc, OrthosisParams::default());
+    let ctrl = ThesisHybrid::new(ctrl_model, cfg)?;
+    let law = CircleLaw {
+        ctrl,
+        path,
+        tau_s: sc.session.tau_s,
+        last: None,
+        score: PathScore::new(0.02)?,
+        ferr: Stats::default(),
+        total: Stats::default(),
+        control: Stats::default(),
+        radial: Stats::default(),
+        assist: AssistanceRatio::default(),
+        turns: 0.0,
+        last_phase: 0.0,
+        samples: 0,
+        triggered: 0,
+    };
+    let start_tcp = plant::tcp_at(&q0)?;
+    let safety = plant::safety(
+        sc,
+        SafetyDefaults {
+            tcp_speed_limit_m_per_s: 1.5,
+            workspace_radius_m: 2.0 * path.radius_m + 0.1,
+            min_singularity_measure: 0.15,
+        },
+        &start_tcp,
+    );
+    let mut session = plant::session(&plant::PlantSpec::of(sc), &q0, orth, Vec::new())?;
+    let load: Box<dyn Load> = if sc.patient.kind == PatientKind::Articulated {
+        let (hp, _) = session.world.handle_state();
+        let shoulder = sc
+            .arm
+            .shoulder_m
+            .map_or(path.center_m + Vector3::new(-0.3, 0.0, 0.0), Vector3::from);
+        Box::new(ArmOnCircle {
+            arm: HumanArm::new(sc.arm, shoulder, &hp, sc.session.dt_s)?,
+            path,
+            lead_rad: sc.arm.lead_rad,
+            reflex_peak_nm: 0.0,
+        })
+    } else {
+        Box::new(TangentPatient {
+            patient: Patient::new(
+                sc.patient.kind,
+                sc.patient.force_n.unwrap_or(default_force(sc.patient.kind)),
+                sc.patient.ramp_s,
+                sc.patient.noise_n,
+                sc.session.seed,
+            )
+            .with_profile(sc.patient.force_profile()),
+            path,
+        })
+    };
+    session.phases.push(Phase {
+        name: "circle",
+        duration_s: sc.session.duration_s,
+        law: LawSource::Ready(Box::new(law)),
+        load,
+        safety,
+    });
+    Ok(session)
+}
+
+/// The circle's points for `/reference/path` [m] (101, closed).
+#[must_use]
+pub fn path_points(sc: &Scenario) -> Vec<[f64; 3]> {
+    let p = path(sc);
+    (0..=100)
+        .map(|i| {
+            let x = p.point(f64::from(i) / 100.0 * 2.0 * std::f64::consts::PI);
+            [x.x, x.y, x.z]
+        })
+        .collect()
+}

@@ -1,0 +1,267 @@
+//! Moughamir et al.'s sagittal flexion (§4; `controller.kind = "moughamir"`, `path.kind =
+//! "flexion"`) on the Rapier UR5: the hybrid force/impedance law (eq. 7) gives the flange's
+//! acceleration at τ; the inner servo turns it into torque by task-space inverse dynamics
+//! (eq. 2) at the physics rate, τ = M J⁺(ẍ − J̇q̇) + C q̇ + g − Jᵀ F_s, with the
+//! singularity-robust J⁺; the orientation is held by a stiff PD on the rotation error. The
+//! subject of eq. (11) pushes the handle toward the next point; the desired point only moves
+//! forward; the supervisor has the last word (the UR5's π rad/s, 1 m/s at the TCP).
+//!
+//! The movement is placed where the UR5 sweeps it with its shoulder joints and the flange
+//! pointing down (the wrist stays at q5 = ±π/2, far from its singularity).
+
+use nalgebra::{Matrix3, SVector, Vector3};
+use rehab_core::control::impedance::{Moughamir, MoughamirConfig, MoughamirOutput};
+use rehab_core::control::inverse_dynamics::task_error;
+use rehab_core::control::score::Stats;
+use rehab_core::control::servo::Setpoint;
+use rehab_core::robot::{Data, Model};
+
+use super::plant::{self, PlantSpec, SafetyDefaults};
+use crate::engine::{
+    Law, LawReport, LawSource, Load, LoadInput, Measurement, Phase, PhaseStart, Session,
+};
+use crate::error::SimError;
+use crate::scenario::Scenario;
+use crate::summary::Summary;
+use crate::world::OrthosisParams;
+
+/// Orientation hold [1/s²], [1/s]: ω = 50 rad/s, critically damped. The payload's moment
+/// about the flange is not measured (the sensor model gives forces), so the hold must be
+/// stiff against it.
+const ROT_KP: f64 = 2500.0;
+const ROT_KD: f64 = 100.0;
+
+/// The movement: N points from `start_deg` to `end_deg` about `center_m` in the base xz
+/// plane, the radius growing linearly from `radius_start_m` to `radius_end_m`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlexionPath {
+    /// The shoulder: centre of the movement [m], base frame.
+    pub center_m: Vector3<f64>,
+    /// Radius at the start [m] (paper 0.5).
+    pub radius_start_m: f64,
+    /// Radius at the end [m] (paper 0.6).
+    pub radius_end_m: f64,
+    /// Start angle [deg] from the horizontal, + up (paper −90).
+    pub start_deg: f64,
+    /// End angle [deg] (paper 45).
+    pub end_deg: f64,
+    /// Number of points N (paper 1000).
+    pub points: usize,
+}
+
+impl FlexionPath {
+    /// The scenario's.
+    #[must_use]
+    pub fn of(sc: &Scenario) -> Self {
+        let p = &sc.path;
+        Self {
+            center_m: Vector3::from(p.center_m),
+            radius_start_m: p.radius_m,
+            radius_end_m: p.radius_end_m,
+            start_deg: p.start_deg,
+            end_deg: p.end_deg,
+            points: p.points,
+        }
+    }
+
+    /// The points [m] (built once, before the loop).
+    #[must_use]
+    pub fn trajectory(&self) -> Vec<Vector3<f64>> {
+        let n = self.points.max(2);
+        (0..n)
+            .map(|i| {
+                #[allow(clippy::cast_precision_loss)]
+                let f = i as f64 / (n - 1) as f64;
+                let th = (self.start_deg + (self.end_deg - self.start_deg) * f).to_radians();
+                let l = self.radius_start_m + (self.radius_end_m - self.radius_start_m) * f;
+                self.center_m + Vector3::new(l * th.cos(), 0.0, l * th.sin())
+            })
+            .collect()
+    }
+}
+
+/// The hand on the end-effector through a light, stiff cuff: sensor 2e5 N/m (20 N·s/m,
+/// 0.05 kg), cuff 5000 N/m (50 N·s/m), 0.3 kg of handle.
+#[must_use]
+pub fn cuff() -> OrthosisParams {
+    OrthosisParams {
+        s1_n_per_m: 2e5,
+        d1_n_s_per_m: 20.0,
+        s2_n_per_m: 5000.0,
+        d2_n_s_per_m: 50.0,
+        m2_kg: 0.3,
+        sensor_mass_kg: 0.05,
+        ..OrthosisParams::default()
+    }
+}
+
+/// The flexion law.
+pub struct FlexionLaw {
+    ctrl: Moughamir,
+    traj: Vec<Vector3<f64>>,
+    model: Model<6>,
+    data: Data<6>,
+    rot: Matrix3<f64>,
+    last: Option<MoughamirOutput>,
+    x_flange: Vector3<f64>,
+    dist: f64,
+    err: Stats,
+    alpha: Stats,
+    completed: Option<f64>,
+}
+
+impl Law for FlexionLaw {
+    fn initial(&mut self, _: &PhaseStart) -> Setpoint {
+        Setpoint::TaskAcceleration(SVector::zeros())
+    }
+
+    fn sample(&mut self, m: &Measurement) -> Setpoint {
+        let j = *self.model.jacobian(&mut self.data, &m.q);
+        let x = self.data.tip_pos;
+        let r = self.data.tip_rot;
+        self.x_flange = x;
+        let twist = j * m.qd;
+        let xd = Vector3::new(twist[0], twist[1], twist[2]);
+        let o = self.ctrl.step(&self.traj, &x, &xd, &m.patient_force_est_n);
+        self.dist = (x - o.x_desired_m).norm();
+        self.err.add(self.dist);
+        self.alpha.add(o.alpha_index);
+        if o.index + 1 >= self.traj.len() && self.completed.is_none() {
+            self.completed = Some(m.t_s);
+        }
+        self.last = Some(o);
+        let e = task_error(&x, &r, &x, &self.rot);
+        Setpoint::TaskAcceleration(SVector::from([
+            o.accel_m_per_s2.x,
+            o.accel_m_per_s2.y,
+            o.accel_m_per_s2.z,
+            -ROT_KP * e[3] - ROT_KD * twist[3],
+            -ROT_KP * e[4] - ROT_KD * twist[4],
+            -ROT_KP * e[5] - ROT_KD * twist[5],
+        ]))
+    }
+
+    fn report(&self) -> LawReport {
+        // the radial-error field carries the distance to x_d; the path index is not a
+        // phase angle and is not logged as one
+        LawReport::mode("active-assisted")
+            .with(4, self.dist)
+            .with(8, self.last.map_or(f64::NAN, |o| o.alpha_index))
+    }
+
+    fn path_point(&self) -> Vector3<f64> {
+        self.last.map_or(self.traj[0], |o| o.x_desired_m)
+    }
+
+    fn aim(&self) -> Option<Vector3<f64>> {
+        let i = self.last.map_or(0, |o| o.index);
+        let next = self.traj[(i + 1).min(self.traj.len() - 1)];
+        let d = next - self.x_flange;
+        Some(if d.norm() > 0.0 {
+            d / d.norm()
+        } else {
+            Vector3::zeros()
+        })
+    }
+
+    fn done(&self) -> bool {
+        self.completed.is_some()
+    }
+
+    fn summarize(&self, s: &mut Summary) {
+        s.alpha_index = self.alpha.mean();
+        s.mean_position_error_m = Some(self.err.mean());
+        s.completed_s = self.completed;
+    }
+}
+
+/// The subject of eq. (11): 1 N toward the next point, its arm's weight compensated
+/// (M_d g), and the vertical disturbance A sin(2πft).
+struct Subject {
+    mass_kg: f64,
+    gravity: Vector3<f64>,
+    disturbance_n: f64,
+    disturbance_hz: f64,
+}
+
+impl Load for Subject {
+    fn force(&mut self, at: &LoadInput) -> Vector3<f64> {
+        at.aim.unwrap_or_default() - self.gravity * self.mass_kg
+            + Vector3::new(
+                0.0,
+                0.0,
+                self.disturbance_n
+                    * (2.0 * std::f64::consts::PI * self.disturbance_hz * at.t_s).sin(),
+            )
+    }
+}
+
+/// The flexion session.
+///
+/// # Errors
+/// An unreachable start, or a configuration refused.
+pub fn build(sc: &Scenario) -> Result<Session, SimError> {
+    let c = &sc.controller;
+    let traj = FlexionPath::of(sc).trajectory();
+    let q0 = plant::ik(
+        &plant::flange_down(),
+        &traj[0],
+        &SVector::from([1.2, -1.6, 1.6, -1.57, -1.57, 0.0]),
+        "the flexion's start",
+    )?;
+    let model = plant::arm_model()?;
+    let data = Data::new(&model);
+    let ctrl = Moughamir::new(MoughamirConfig {
+        gravity_m_per_s2: model.gravity_m_per_s2,
+        ..MoughamirConfig::tuned(c.mass_kg, c.max_force_n, c.max_error_m)?
+    })?;
+    let gravity = model.gravity_m_per_s2;
+    let law = FlexionLaw {
+        ctrl,
+        x_flange: traj[0],
+        traj,
+        model,
+        data,
+        rot: plant::flange_down(),
+        last: None,
+        dist: 0.0,
+        err: Stats::default(),
+        alpha: Stats::default(),
+        completed: None,
+    };
+    let start_tcp = plant::tcp_at(&q0)?;
+    let safety = plant::safety(
+        sc,
+        SafetyDefaults {
+            tcp_speed_limit_m_per_s: 1.5,
+            workspace_radius_m: 1.5,
+            min_singularity_measure: 0.15,
+        },
+        &start_tcp,
+    );
+    let orth = plant::orthosis(sc, cuff());
+    let mut session = plant::session(&PlantSpec::of(sc), &q0, orth, Vec::new())?;
+    session.phases.push(Phase {
+        name: "flexion",
+        duration_s: sc.session.duration_s,
+        law: LawSource::Ready(Box::new(law)),
+        load: Box::new(Subject {
+            mass_kg: c.mass_kg,
+            gravity,
+            disturbance_n: sc.patient.disturbance_n,
+            disturbance_hz: sc.patient.disturbance_hz,
+        }),
+        safety,
+    });
+    Ok(session)
+}
+
+/// The movement's points for `/reference/path` [m] (about 100).
+#[must_use]
+pub fn path_points(sc: &Scenario) -> Vec<[f64; 3]> {
+    let traj = FlexionPath::of(sc).trajectory();
+    traj.iter()
+        .step_by((traj.len() / 100).max(1))
+        .map(|x| [x.x, x.y, x.z])
+        .collect()
+}

@@ -1,0 +1,275 @@
+//! What every session kind shares: the Rapier world at the start pose, the sample clock, the
+//! F/T sensor, the inner servo and the supervisor's limits, from the scenario.
+
+use nalgebra::{Matrix3, Matrix4, SVector, Vector3};
+use rehab_core::control::clock::SampleClock;
+use rehab_core::control::servo::{InnerServo, ServoConfig};
+use rehab_core::robot::ur5::{inverse_kinematics_nearest, UR5_DH};
+use rehab_core::robot::{Data, Model};
+use rehab_core::safety::supervisor::{StopCategory, SupervisorConfig, Workspace};
+
+use crate::engine::{Phase, Sensor, Session};
+use crate::error::SimError;
+use crate::scenario::{SafetyCfg, Scenario, SensorCfg};
+use crate::sensor::FtSensor;
+use crate::world::{OrthosisParams, Ur5World, UR5_URDF};
+
+/// The arm model (base_link → tool0), the plant's and the servo's.
+///
+/// # Errors
+/// [`SimError::Urdf`] (never, for the embedded URDF).
+pub fn arm_model() -> Result<Model<6>, SimError> {
+    Ok(Model::<6>::from_urdf_str(UR5_URDF, "base_link", "tool0")?)
+}
+
+/// The model with the orthosis frame as tip: the TCP the limits and the therapy laws use.
+///
+/// # Errors
+/// [`SimError::Urdf`] (never, for the embedded URDF).
+pub fn tcp_model() -> Result<Model<6>, SimError> {
+    Ok(Model::<6>::from_urdf_str(
+        UR5_URDF,
+        "base_link",
+        "orthosis",
+    )?)
+}
+
+/// The supervisor's model: the bare arm with the world's payload (sensor body and handle)
+/// carried rigidly by wrist 3 at their rest positions, so the hold's gains (accelerations
+/// scaled by the mass matrix) match the joint inertias the world has. A model with the
+/// URDF's case-study orthosis on a light cuff would overstate the wrist's inertia and make
+/// the hold too stiff for the real joint (a period-2 oscillation of wrist 3); one without
+/// the payload would understate it (an undamped handle then rocks the arm).
+///
+/// # Errors
+/// [`SimError::Urdf`] or a refused model (never, for the embedded URDF).
+pub fn supervisor_model(orth: &OrthosisParams) -> Result<Model<6>, SimError> {
+    let arm = arm_model()?;
+    let mut bodies = *arm.bodies();
+    let tip = arm.last_from_tip();
+    let r = *tip.rotation.to_rotation_matrix().matrix();
+    let h = orth.sensor_height_m;
+    let m2 = orth.m2_kg;
+    let handle_i = Matrix3::from_diagonal(&Vector3::new(
+        m2 * (3.0 * 0.05f64.powi(2) + 0.04) / 12.0,
+        m2 * (3.0 * 0.05f64.powi(2) + 0.04) / 12.0,
+        m2 * 0.05f64.powi(2) / 2.0,
+    ));
+    let parts = [
+        (
+            orth.sensor_mass_kg,
+            tip * nalgebra::Point3::new(0.0, 0.0, h / 2.0),
+            Matrix3::identity() * 1e-4,
+        ),
+        (
+            m2,
+            tip * nalgebra::Point3::new(0.0, 0.0, h + 0.1),
+            r * handle_i * r.transpose(),
+        ),
+    ];
+    let b = &mut bodies[5];
+    for (m, c, i) in parts {
+        let total = b.mass_kg + m;
+        if !(total > 0.0) {
+            continue;
+        }
+        let com = (b.com_m * b.mass_kg + c.coords * m) / total;
+        let shift = |mass: f64, d: Vector3<f64>| {
+            (Matrix3::identity() * d.norm_squared() - d * d.transpose()) * mass
+        };
+        b.inertia_com =
+            b.inertia_com + shift(b.mass_kg, b.com_m - com) + i + shift(m, c.coords - com);
+        b.com_m = com;
+        b.mass_kg = total;
+    }
+    let mut m = Model::new(*arm.joints(), bodies, *tip)?;
+    m.gravity_m_per_s2 = arm.gravity_m_per_s2;
+    Ok(m)
+}
+
+/// The flange pointing down (tool z along −z of the base), the teaching-in and flexion pose.
+#[must_use]
+pub fn flange_down() -> Matrix3<f64> {
+    Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0)
+}
+
+/// The configuration nearest `seed` that puts the flange at (`rot`, `p`).
+///
+/// # Errors
+/// [`SimError::Unreachable`] naming `what`.
+pub fn ik(
+    rot: &Matrix3<f64>,
+    p: &Vector3<f64>,
+    seed: &SVector<f64, 6>,
+    what: &'static str,
+) -> Result<SVector<f64, 6>, SimError> {
+    let mut t = Matrix4::identity();
+    t.fixed_view_mut::<3, 3>(0, 0).copy_from(rot);
+    t[(0, 3)] = p.x;
+    t[(1, 3)] = p.y;
+    t[(2, 3)] = p.z;
+    inverse_kinematics_nearest(&UR5_DH, &t, seed).map_err(|_| SimError::Unreachable { what })
+}
+
+/// The supervisor limits a kind defaults to (`[safety]` overrides each).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SafetyDefaults {
+    /// TCP speed limit [m/s].
+    pub tcp_speed_limit_m_per_s: f64,
+    /// Workspace sphere radius about the start [m].
+    pub workspace_radius_m: f64,
+    /// Smallest normalised singularity measure.
+    pub min_singularity_measure: f64,
+}
+
+impl SafetyDefaults {
+    /// Hand guiding and teaching-in: 0.25 m/s (ISO 10218-1 reduced speed), 0.3 m, γ ≥ 0.15.
+    pub const HAND_GUIDING: Self = Self {
+        tcp_speed_limit_m_per_s: 0.25,
+        workspace_radius_m: 0.3,
+        min_singularity_measure: 0.15,
+    };
+}
+
+/// The supervisor's limits for `sc`: see [`safety_with`].
+#[must_use]
+pub fn safety(sc: &Scenario, d: SafetyDefaults, start_tcp_m: &Vector3<f64>) -> SupervisorConfig {
+    safety_with(
+        &sc.safety,
+        d,
+        sc.sensor.range_n,
+        sc.session.dt_s,
+        start_tcp_m,
+    )
+}
+
+/// The supervisor's limits: the UR5's (torque, joint speed π rad/s), the sensor's range
+/// [N], and the kind's TCP speed, workspace sphere about `start_tcp_m` and singularity
+/// distance, each overridden by `s` (`[safety]`).
+#[must_use]
+pub fn safety_with(
+    s: &SafetyCfg,
+    d: SafetyDefaults,
+    sensor_range_n: f64,
+    dt_s: f64,
+    start_tcp_m: &Vector3<f64>,
+) -> SupervisorConfig {
+    SupervisorConfig {
+        sensor_range_n,
+        tcp_speed_limit_m_per_s: s
+            .tcp_speed_limit_m_per_s
+            .unwrap_or(d.tcp_speed_limit_m_per_s),
+        workspace: Workspace::Sphere {
+            center_m: *start_tcp_m,
+            radius_m: s.workspace_radius_m.unwrap_or(d.workspace_radius_m),
+        },
+        min_singularity_measure: s
+            .min_singularity_measure
+            .unwrap_or(d.min_singularity_measure),
+        // a patient is strapped to the arm: a limit violation stops it under control and
+        // then brakes (IEC 60204-1 category 1), so it comes to rest even with an undamped
+        // relaxer rocking the handle
+        limit_stop: StopCategory::Cat1,
+        ..SupervisorConfig::ur5(dt_s)
+    }
+}
+
+/// The orthosis of the scenario on top of `base` (sensor mass, heights and d1 from it).
+#[must_use]
+pub fn orthosis(sc: &Scenario, base: OrthosisParams) -> OrthosisParams {
+    OrthosisParams {
+        s1_n_per_m: sc.orthosis.s1_n_per_m,
+        s2_n_per_m: sc.orthosis.s2_n_per_m,
+        m2_kg: sc.orthosis.m2_kg,
+        d2_n_s_per_m: sc.orthosis.d2_n_s_per_m,
+        ..base
+    }
+}
+
+/// The position of the supervisor's TCP (the flange, tool0) at q [m].
+///
+/// # Errors
+/// [`SimError::Urdf`] (never, for the embedded URDF).
+pub fn tcp_at(q: &SVector<f64, 6>) -> Result<Vector3<f64>, SimError> {
+    let m = arm_model()?;
+    let mut d = Data::new(&m);
+    Ok(m.tip_pose(&mut d, q).translation.vector)
+}
+
+/// The plant-side settings of a session: clock, world, sensor and servo.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantSpec {
+    /// Physics step [s].
+    pub dt_s: f64,
+    /// Controller period [s].
+    pub tau_s: f64,
+    /// Delay [samples].
+    pub delay_samples: usize,
+    /// Rapier solver iterations per step.
+    pub substeps: usize,
+    /// Viscous damping of every arm joint [N·m·s/rad].
+    pub joint_damping_nm_s_per_rad: f64,
+    /// The F/T sensor model and its seed (`None`: the compliance's force exactly).
+    pub sensor: Option<(SensorCfg, u64)>,
+    /// The inner position servo's bandwidth [rad/s].
+    pub servo_omega_rad_per_s: f64,
+}
+
+impl PlantSpec {
+    /// The scenario's.
+    #[must_use]
+    pub fn of(sc: &Scenario) -> Self {
+        let s = &sc.session;
+        Self {
+            dt_s: s.dt_s,
+            tau_s: s.tau_s,
+            delay_samples: s.delay_samples,
+            substeps: s.substeps,
+            joint_damping_nm_s_per_rad: s.joint_damping_nm_s_per_rad,
+            sensor: Some((sc.sensor, s.seed)),
+            servo_omega_rad_per_s: sc.controller.servo_omega_rad_per_s,
+        }
+    }
+}
+
+/// The session at `q0` with the payload `orth` and the phases: the world, the clock, the
+/// sensor, the servo.
+///
+/// # Errors
+/// A clock, servo or world refused.
+pub fn session(
+    spec: &PlantSpec,
+    q0: &SVector<f64, 6>,
+    orth: OrthosisParams,
+    phases: Vec<Phase>,
+) -> Result<Session, SimError> {
+    let arm = arm_model()?;
+    let world = Ur5World::builder(&arm)
+        .orthosis(orth)
+        .at(q0)
+        .dt_s(spec.dt_s)
+        .substeps(spec.substeps)
+        .joint_damping(spec.joint_damping_nm_s_per_rad)
+        .build()?;
+    let clock = SampleClock::new(spec.dt_s, spec.tau_s, spec.delay_samples)?;
+    let servo = InnerServo::new(
+        arm,
+        UR5_DH,
+        ServoConfig {
+            position_omega_rad_per_s: spec.servo_omega_rad_per_s,
+            ..ServoConfig::ur5(spec.dt_s)
+        },
+    )?;
+    Ok(Session {
+        world,
+        clock,
+        sensor: match spec.sensor {
+            Some((c, seed)) => Sensor::Model(FtSensor::new(&c, seed)),
+            None => Sensor::Ideal { seq: 0 },
+        },
+        servo,
+        tcp_model: supervisor_model(&orth)?,
+        payload_kg: orth.sensor_mass_kg + orth.m2_kg,
+        phases,
+    })
+}

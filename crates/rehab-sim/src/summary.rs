@@ -1,0 +1,139 @@
+//! The end-of-session summary: common fields, then each kind's (filled in by its law).
+
+use std::path::Path;
+
+use serde::Serialize;
+
+/// The end-of-session summary.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Summary {
+    /// Simulated time [s].
+    pub simulated_s: f64,
+    /// Wall time [s].
+    pub wall_s: f64,
+    /// Real-time factor.
+    pub real_time_factor: f64,
+    /// Path score of Blokkum §2.6 (0–100).
+    pub score: f64,
+    /// Turns around the circle.
+    pub turns: f64,
+    /// Force error F_ref − total: mean, RMS, peak [N] (while triggered).
+    pub force_error_mean_n: f64,
+    /// RMS [N].
+    pub force_error_rms_n: f64,
+    /// Peak [N].
+    pub force_error_peak_n: f64,
+    /// Variance of the total force along the path [N²] (while triggered).
+    pub total_force_variance_n2: f64,
+    /// Mean total force along the path [N] (while triggered).
+    pub total_force_mean_n: f64,
+    /// Mean robot force along the path [N].
+    pub control_force_mean_n: f64,
+    /// Share of the positive work done by the robot.
+    pub assistance_ratio: f64,
+    /// Radial error RMS [m] and peak.
+    pub radial_error_rms_m: f64,
+    /// Peak radial error [m].
+    pub radial_error_peak_m: f64,
+    /// Mean α (1: no Moughamir weighting in this controller).
+    pub alpha_index: f64,
+    /// Fraction of controller samples with the trigger on.
+    pub triggered_fraction: f64,
+    /// Safety events.
+    pub safety_events: usize,
+    /// Final supervisor state.
+    pub safety_state: String,
+    /// Messages written per topic.
+    pub messages: std::collections::BTreeMap<String, u64>,
+    /// Log file, if any.
+    pub log: Option<String>,
+    /// The session stopped early on Ctrl-C.
+    pub interrupted: bool,
+    /// Teaching-in: the steady force-error ratio |ΔF/F0| measured (Kovács & Stépán eq. 7).
+    pub force_error_ratio: Option<f64>,
+    /// Teaching-in: the frequency of the force signal's oscillation [Hz], if it oscillates.
+    pub vibration_hz: Option<f64>,
+    /// Moughamir flexion: mean distance of the flange to the desired point [m].
+    pub mean_position_error_m: Option<f64>,
+    /// Moughamir flexion: time to reach the last point [s] (None: not reached).
+    pub completed_s: Option<f64>,
+    /// Peak joint speed [rad/s] over the session (every kind; the UR5's limit is π).
+    pub peak_joint_speed_rad_per_s: Option<f64>,
+    /// Peak TCP (orthosis frame) speed [m/s] over the session.
+    pub peak_tcp_speed_m_per_s: f64,
+    /// The session kind (`controller.kind`).
+    pub kind: String,
+    /// When the supervisor first stopped the arm [s] (None: it never did).
+    pub stopped_at_s: Option<f64>,
+    /// From that stop until every joint stayed below 0.02 rad/s [s] (None: no stop, or the
+    /// session ended before the arm came to rest).
+    pub rest_after_stop_s: Option<f64>,
+    /// Singularity-robust region switches (singularity pass).
+    pub region_switches: Option<u32>,
+    /// Teaching-in with the stability guard on: what it estimated and scheduled.
+    pub guard: Option<GuardSummary>,
+    /// With the articulated arm: the largest stretch-reflex torque [N·m] (either joint).
+    pub reflex_peak_nm: Option<f64>,
+}
+
+/// The stability guard's record over a session (`rehab_core::control::guard`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct GuardSummary {
+    /// Its stiffness estimate ŝ at the end [N/m].
+    pub stiffness_n_per_m: f64,
+    /// kp_crit at that estimate, Kovács & Stépán eq. (39) [s/kg].
+    pub kp_crit_s_per_kg: f64,
+    /// The gain it scheduled at the end [s/kg].
+    pub kp_s_per_kg: f64,
+    /// The gain asked for, `controller.kp_s_per_kg` [s/kg].
+    pub kp_nominal_s_per_kg: f64,
+    /// The smallest margin 1 − kp/kp_crit over the second half of the session.
+    pub margin_min: f64,
+}
+
+impl Summary {
+    /// A summary with the clock filled in and every measure at its neutral value (each
+    /// kind's law fills in its own).
+    #[must_use]
+    pub fn timed(simulated_s: f64, wall_s: f64, out: Option<&Path>, interrupted: bool) -> Self {
+        Self {
+            simulated_s,
+            wall_s,
+            real_time_factor: if wall_s > 0.0 {
+                simulated_s / wall_s
+            } else {
+                0.0
+            },
+            score: 0.0,
+            turns: 0.0,
+            force_error_mean_n: 0.0,
+            force_error_rms_n: 0.0,
+            force_error_peak_n: 0.0,
+            total_force_variance_n2: 0.0,
+            total_force_mean_n: 0.0,
+            control_force_mean_n: 0.0,
+            assistance_ratio: 0.0,
+            radial_error_rms_m: 0.0,
+            radial_error_peak_m: 0.0,
+            alpha_index: 1.0,
+            triggered_fraction: 0.0,
+            safety_events: 0,
+            safety_state: "normal".to_string(),
+            messages: std::collections::BTreeMap::new(),
+            log: out.map(|p| p.display().to_string()),
+            interrupted,
+            force_error_ratio: None,
+            vibration_hz: None,
+            mean_position_error_m: None,
+            completed_s: None,
+            peak_joint_speed_rad_per_s: None,
+            peak_tcp_speed_m_per_s: 0.0,
+            kind: String::new(),
+            stopped_at_s: None,
+            rest_after_stop_s: None,
+            region_switches: None,
+            guard: None,
+            reflex_peak_nm: None,
+        }
+    }
+}
