@@ -18,6 +18,7 @@ EXPECTED_RATE = {  # messages per second of simulated time
     "/controller/joint_command": 500.0,
     "/controller/state": 500.0,
     "/tf": 100.0,
+    "/clock": 100.0,
 }
 LATCHED = ["/robot_description", "/tf_static", "/reference/path"]
 
@@ -96,7 +97,7 @@ def stream_count(data: bytes) -> int:
 def test_truncated_logs_read_up_to_the_last_complete_chunk(session_log):
     data = session_log["path"].read_bytes()
     full = stream_count(data)
-    assert full == 10_803  # 3 s: 3000 + 3000 + 3 × 1500 + 300 + 3 latched
+    assert full == 11_103  # 3 s: 3000 + 3000 + 3 × 1500 + 300 (/tf) + 300 (/clock) + 3 latched
     rng = random.Random(7)
     offsets = sorted(rng.randrange(len(data) // 2, len(data)) for _ in range(8))
     previous = 0

@@ -422,7 +422,7 @@ fn chart(a: &ChartArgs) -> Result<()> {
     }
     if axes.len() != 2 {
         bail!(
-            "a chart needs exactly two axes (e.g. --gamma 0:2.2:400 --p -2:3:400), got {}",
+            "a chart needs exactly two axes (e.g. --gamma 0.05:2.2:400 --p -2:3:400), got {}",
             axes.len()
         );
     }

@@ -222,3 +222,79 @@ fn sweep_across_cores_is_deterministic() {
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("session.tau_s"));
 }
+
+/// Found by a user: `chart` over 1e5 × 1e5 cells aborted with exit 134 (a failed 160 GB
+/// allocation). Now it is refused before anything is allocated, with the limit named.
+#[test]
+fn regression_a_huge_chart_grid_is_refused_not_aborted() {
+    let dir = std::env::temp_dir().join(format!("rehab-huge-{}", std::process::id()));
+    let out = bin()
+        .args([
+            "chart",
+            "teaching-in",
+            "--gamma",
+            "0.05:2.2:100000",
+            "--p",
+            "-2:3:100000",
+            "--out",
+        ])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1), "{out:?}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("10 000 000 cells"), "{err}");
+    assert!(!dir.join("chart.csv").exists());
+}
+
+/// SIGTERM ends a session like Ctrl-C: the log is finished and reads back, the summary says
+/// it was interrupted.
+#[test]
+fn sigterm_finishes_the_log_like_ctrl_c() {
+    let dir = std::env::temp_dir().join(format!("rehab-term-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mcap = dir.join("s.mcap");
+    let json = dir.join("s.json");
+    let mut child = bin()
+        .args(["run", "-q", "--set", "session.duration_s=600", "--out"])
+        .arg(&mcap)
+        .arg("--summary-json")
+        .arg(&json)
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let pid = child.id().to_string();
+    let killed = Command::new("kill").args(["-TERM", &pid]).status().unwrap();
+    assert!(killed.success());
+    let status = child.wait().unwrap();
+    assert!(status.success(), "{status:?}");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(s["interrupted"], true);
+    let back = rehab_sim::log::read_counts(&mcap).unwrap();
+    assert!(back["/joint_states"].0.len() > 100);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A full disk: the session stops with the OS's own words in the message (it said only
+/// "I/O error from writing, or reading a compression stream" before).
+#[test]
+fn a_full_disk_names_the_os_error() {
+    if !std::path::Path::new("/dev/full").exists() {
+        return;
+    }
+    let out = bin()
+        .args([
+            "run",
+            "-q",
+            "--set",
+            "session.duration_s=5",
+            "--out",
+            "/dev/full",
+        ])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("No space left on device"), "{err}");
+}

@@ -31,13 +31,11 @@ fn tcp_limit(sc: &rehab_sim::scenario::Scenario) -> f64 {
 
 fn check(file: &str, sets: &[&str]) -> String {
     let sc = common::scenario(file, sets);
-    let dir = std::env::temp_dir().join(format!(
-        "rehab-supervised-{}-{}",
-        std::process::id(),
-        file.replace(".toml", "")
-    ));
+    static CASE: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let case = CASE.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = std::env::temp_dir().join(format!("rehab-supervised-{}-{case}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let out = dir.join(format!("{}.mcap", sets.len()));
+    let out = dir.join("session.mcap");
     let s = session::run(
         &sc,
         Some(out.clone()),

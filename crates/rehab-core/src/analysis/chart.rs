@@ -135,6 +135,10 @@ impl Axis {
     }
 }
 
+/// The largest chart computed, in cells (x.n · y.n): 160 MB of results, and a CSV of about
+/// 500 MB, well inside a workstation's memory; larger grids are refused with a message.
+pub const MAX_CHART_CELLS: usize = 10_000_000;
+
 /// How the spectral radius of a cell is computed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Method {
@@ -256,6 +260,13 @@ impl TeachingInChart {
                     reason: "must stay > 0 over the whole axis",
                 });
             }
+        }
+        // refused before anything is allocated: two f64 per cell, plus the CSV a caller writes
+        if x.n.checked_mul(y.n).is_none_or(|c| c > MAX_CHART_CELLS) {
+            return Err(RehabError::BadGrid {
+                field: "x.n × y.n",
+                reason: "at most 10 000 000 cells (the product of the two axes' N)",
+            });
         }
         let mut spectral_radius = vec![0.0; x.n * y.n];
         let mut dominant_arg = vec![0.0; x.n * y.n];
