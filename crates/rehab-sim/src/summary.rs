@@ -51,8 +51,17 @@ pub struct Summary {
     pub interrupted: bool,
     /// Teaching-in: the steady force-error ratio |ΔF/F0| measured (Kovács & Stépán eq. 7).
     pub force_error_ratio: Option<f64>,
-    /// Teaching-in: the frequency of the force signal's oscillation [Hz], if it oscillates.
+    /// Teaching-in: the frequency of the sensed force's vibration [Hz], reported only when
+    /// the oscillation grows (a self-excited vibration, Kovács & Stépán §4); a decaying
+    /// oscillation is no vibration (None).
     pub vibration_hz: Option<f64>,
+    /// Teaching-in: the measured growth of the sensed force's oscillation per controller
+    /// sample, from its envelope before any stop (None: too few half cycles to measure).
+    pub growth_per_sample: Option<f64>,
+    /// Teaching-in: the spectral radius ρ the analysis gives for the same m2, s2, s1, τ and kp
+    /// (Kovács & Stépán eq. (17)); None where the analysis does not describe the session
+    /// (d ≠ 1, a damped relaxer, the guard scheduling kp, or an arm in the cuff).
+    pub spectral_radius: Option<f64>,
     /// Moughamir flexion: mean distance of the flange to the desired point [m].
     pub mean_position_error_m: Option<f64>,
     /// Moughamir flexion: time to reach the last point [s] (None: not reached).
@@ -124,6 +133,8 @@ impl Summary {
             interrupted,
             force_error_ratio: None,
             vibration_hz: None,
+            growth_per_sample: None,
+            spectral_radius: None,
             mean_position_error_m: None,
             completed_s: None,
             peak_joint_speed_rad_per_s: None,

@@ -174,6 +174,29 @@ fn teaching_in_scenarios_confirm_the_analysis() {
     let f_ns = ti.ns_frequency_hz().unwrap();
     println!("teaching-in scenarios: ratio {ratio:.4} (eq. 7: 0.6), vibration {f:.3} Hz (NS {f_ns:.3} Hz)");
     assert!((f - f_ns).abs() / f_ns < 0.03, "{f}");
+    // the growth per sample, measured from the envelope of the sensed force, against the
+    // spectral radius of the exact map for the same loop (issue #13: within 1 %)
+    let steps = session::run(
+        &scenario("teaching_in_steps.toml", &[]),
+        None,
+        &stop,
+        &mut |_| {},
+    )
+    .unwrap();
+    for (name, s) in [
+        ("stable", &stable),
+        ("oscillating", &osc),
+        ("steps", &steps),
+    ] {
+        let (g, rho) = (s.growth_per_sample.unwrap(), s.spectral_radius.unwrap());
+        println!(
+            "{name}: growth per sample {g:.4}, spectral radius {rho:.4} ({:+.2} %)",
+            (g - rho) / rho * 100.0
+        );
+        assert!((g - rho).abs() / rho < 0.01, "{name}: {g} vs {rho}");
+    }
+    // a decaying oscillation is no vibration
+    assert!(stable.growth_per_sample.unwrap() < 1.0 && stable.vibration_hz.is_none());
 }
 
 /// The therapist of the case study with steps and ramps (`kind = "profile"`): the profile

@@ -160,6 +160,57 @@ pub fn measure_period(t_s: &[f64], signal: &[f64], t_from_s: f64) -> Option<f64>
     Some((crossings[crossings.len() - 1] - crossings[0]) / periods)
 }
 
+/// The growth per sample of the dominant oscillation in a sampled signal (one value per
+/// sample, t_k = k·τ), over `t_from_s` ≤ t < `t_to_s`: the modulus of the dominant root λ of a
+/// second-order linear prediction fitted by least squares. The signal is differenced twice
+/// first, d_k = y_{k+2} − 2y_{k+1} + y_k, which removes its steady part (a constant force
+/// error, the handle's steady drift: the multiplier 1 of the map) and keeps every other mode
+/// with its λ; then d_{k+2} = a1·d_{k+1} + a2·d_k, λ the largest root of z² − a1 z − a2.
+/// For the teaching-in loop this is the spectral radius ρ of the exact map over its
+/// non-trivial multipliers (Kovács & Stépán eq. (17)); `tau_s` only names the sample period
+/// the trace is taken at. `None` with fewer than eight samples, or a degenerate fit.
+#[must_use]
+pub fn measure_growth_per_sample(
+    t_s: &[f64],
+    signal: &[f64],
+    t_from_s: f64,
+    t_to_s: f64,
+    tau_s: f64,
+) -> Option<f64> {
+    let _ = tau_s;
+    let start = t_s.iter().position(|&t| t >= t_from_s)?;
+    let end = t_s.iter().position(|&t| t >= t_to_s).unwrap_or(t_s.len());
+    if end < start + 8 {
+        return None;
+    }
+    let y = &signal[start..end];
+    let d: Vec<f64> = y.windows(3).map(|w| w[2] - 2.0 * w[1] + w[0]).collect();
+    // normal equations of [d_{k+1} d_k] [a1 a2]ᵀ = d_{k+2}
+    let (mut s11, mut s12, mut s22, mut r1, mut r2) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for w in d.windows(3) {
+        let (x1, x0, z) = (w[1], w[0], w[2]);
+        s11 += x1 * x1;
+        s12 += x1 * x0;
+        s22 += x0 * x0;
+        r1 += x1 * z;
+        r2 += x0 * z;
+    }
+    let det = s11 * s22 - s12 * s12;
+    if !(det.abs() > f64::MIN_POSITIVE) {
+        return None;
+    }
+    let a1 = (r1 * s22 - r2 * s12) / det;
+    let a2 = (s11 * r2 - s12 * r1) / det;
+    let disc = a1 * a1 + 4.0 * a2;
+    let rho = if disc < 0.0 {
+        (-a2).sqrt()
+    } else {
+        let sq = disc.sqrt();
+        ((a1 + sq) / 2.0).abs().max(((a1 - sq) / 2.0).abs())
+    };
+    rho.is_finite().then_some(rho)
+}
+
 /// Mean of `signal` over t ≥ `t_from_s`.
 #[must_use]
 pub fn mean_after(t_s: &[f64], signal: &[f64], t_from_s: f64) -> Option<f64> {
@@ -258,4 +309,34 @@ pub fn steady_force_error_ratio_exact(
         what: "steady state of the teaching-in loop",
     })?;
     Ok(ti.stiffness_n_per_m() * sol[0])
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::measure_growth_per_sample;
+
+    /// A decaying and a growing sampled oscillation on a steady part with a drift: the
+    /// measured growth is the multiplier's modulus.
+    #[test]
+    fn growth_per_sample_is_the_dominant_modulus() {
+        for rho in [0.7, 0.95, 1.03] {
+            let t: Vec<f64> = (0..60).map(|k| f64::from(k) * 0.03).collect();
+            let y: Vec<f64> = (0..60)
+                .map(|k| {
+                    let k = f64::from(k);
+                    -0.9 + 0.002 * k + 0.5 * rho_pow(rho, k) * (1.1 * k + 0.3).cos()
+                })
+                .collect();
+            let g = measure_growth_per_sample(&t, &y, 0.0, 10.0, 0.03).unwrap();
+            assert!((g - rho).abs() < 1e-9, "{g} vs {rho}");
+        }
+        // too short a window: nothing to measure
+        let t = [0.0, 0.03, 0.06];
+        assert!(measure_growth_per_sample(&t, &[1.0, 2.0, 3.0], 0.0, 1.0, 0.03).is_none());
+    }
+
+    fn rho_pow(rho: f64, k: f64) -> f64 {
+        rho.powf(k)
+    }
 }

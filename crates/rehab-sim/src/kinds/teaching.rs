@@ -194,6 +194,9 @@ pub struct TeachingLaw {
     stopped_at: Option<f64>,
     recorder: Option<(TeachingInRecorder, Model<6>, Data<6>)>,
     start_tcp: Vector3<f64>,
+    /// The analysis of this loop, where it describes it (d = 1, undamped relaxer, fixed
+    /// kp, no arm).
+    analysis: Option<rehab_core::analysis::TeachingIn>,
 }
 
 impl TeachingLaw {
@@ -306,11 +309,28 @@ impl Law for TeachingLaw {
             &f[..n_before],
             until_stop / 3.0,
         );
+        // the growth per sample from the last change of the therapist's force (three
+        // samples after it) to a stop, against the analysis' spectral radius for the loop
+        let last_change = r.profile.map_or(
+            if r.force_until_s < until_stop {
+                r.force_until_s
+            } else {
+                0.0
+            },
+            |p| p.last_time(),
+        );
+        let from = last_change + 3.0 * r.tau_s;
+        let growth =
+            rehab_core::analysis::sim::measure_growth_per_sample(t, f, from, until_stop, r.tau_s);
+        s.growth_per_sample = growth;
+        s.spectral_radius = self.analysis.map(|a| a.spectral_radius(r.kp_s_per_kg));
         s.force_error_mean_n = ferr.mean();
         s.force_error_rms_n = ferr.rms();
         s.force_error_peak_n = f.iter().fold(0.0f64, |a, x| a.max(x.abs()));
         s.force_error_ratio = (ferr.count() > 0 && f_end != 0.0).then(|| -ferr.mean() / f_end);
-        s.vibration_hz = period.map(|p| 1.0 / p);
+        s.vibration_hz = period
+            .filter(|_| growth.is_some_and(|g| g > 1.0))
+            .map(|p| 1.0 / p);
         s.guard = self.last_guard.map(|g| GuardSummary {
             stiffness_n_per_m: g.stiffness_n_per_m,
             kp_crit_s_per_kg: g.kp_crit_s_per_kg,
@@ -466,6 +486,20 @@ fn phase_parts(
         stopped_at: None,
         recorder,
         start_tcp: plant::tcp_at(q0)?,
+        analysis: (r.delay_samples == 1
+            && r.orthosis.d2_n_s_per_m == 0.0
+            && r.guard.is_none()
+            && r.arm.is_none())
+        .then(|| {
+            rehab_core::analysis::TeachingIn::new(
+                r.orthosis.m2_kg,
+                r.orthosis.s2_n_per_m,
+                r.tau_s,
+                Some(r.orthosis.s1_n_per_m),
+            )
+            .ok()
+        })
+        .flatten(),
     };
     let load = TeachingLoad {
         axis,
