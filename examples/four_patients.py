@@ -31,7 +31,9 @@ for i, patient in enumerate(patients):
     for j, law in enumerate(["pid", "lowpass"]):
         res = rehab.sim.run(scenarios / f"{patient}_circle_{law}.toml", overrides=overrides)
         s = res["summary"]
-        print(f"{patient:10} {law:8} {s['score']:6.1f} {s['force_error_rms_n']:9.3f} "
+        # the force error starts at 2 s: a shorter session has none (None, never 0)
+        ferr = "n/a" if s["force_error_rms_n"] is None else f"{s['force_error_rms_n']:.3f}"
+        print(f"{patient:10} {law:8} {s['score']:6.1f} {ferr:>9} "
               f"{s['assistance_ratio']:7.3f} {s['triggered_fraction']:5.2f} {s['radial_error_rms_m'] * 1e3:7.2f}mm")
         st = res["channels"]["/controller/state"]
         t, d = st["t_ns"] * 1e-9, st["data"]

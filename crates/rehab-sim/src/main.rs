@@ -179,12 +179,12 @@ fn sweep(
         );
         for (c, s) in &results {
             eprintln!(
-                "  {:<48} score {:5.1}  turns {:5.2}  robot force {:6.2} N  α {:.3}  events {}",
+                "  {:<48} score {:>5}  turns {:>5}  robot force {:>6} N  α {:>5}  events {}",
                 c.join(" "),
-                s.score,
-                s.turns,
-                s.control_force_mean_n,
-                s.alpha_index,
+                opt(s.score, 1.0, 1),
+                opt(s.turns, 1.0, 2),
+                opt(s.control_force_mean_n, 1.0, 2),
+                opt(s.alpha_index, 1.0, 3),
                 s.safety_events
             );
         }
@@ -252,20 +252,30 @@ fn run(a: &RunArgs) -> Result<()> {
                 ""
             }
         );
-        println!(
-            "  score {:.1}/100, {:.2} turns, radial error rms {:.2} mm (peak {:.2} mm)",
-            summary.score,
-            summary.turns,
-            summary.radial_error_rms_m * 1e3,
-            summary.radial_error_peak_m * 1e3
-        );
-        println!("  force error mean {:.3} N, rms {:.3} N, peak {:.3} N; total force {:.3} N (variance {:.4} N²)", summary.force_error_mean_n, summary.force_error_rms_n, summary.force_error_peak_n, summary.total_force_mean_n, summary.total_force_variance_n2);
-        println!(
-            "  assistance ratio {:.3}, triggered {:.0} % of the time, alpha index {:.3}",
-            summary.assistance_ratio,
-            summary.triggered_fraction * 100.0,
-            summary.alpha_index
-        );
+        if let Some(score) = summary.score {
+            println!(
+                "  score {score:.1}/100, {} turns, radial error rms {} mm (peak {} mm)",
+                opt(summary.turns, 1.0, 2),
+                opt(summary.radial_error_rms_m, 1e3, 2),
+                opt(summary.radial_error_peak_m, 1e3, 2)
+            );
+            println!(
+                "  force error mean {} N, rms {} N, peak {} N; total force {} N (variance {} N²)",
+                opt(summary.force_error_mean_n, 1.0, 3),
+                opt(summary.force_error_rms_n, 1.0, 3),
+                opt(summary.force_error_peak_n, 1.0, 3),
+                opt(summary.total_force_mean_n, 1.0, 3),
+                opt(summary.total_force_variance_n2, 1.0, 4)
+            );
+            println!(
+                "  assistance ratio {}, triggered {} % of the time",
+                opt(summary.assistance_ratio, 1.0, 3),
+                opt(summary.triggered_fraction, 100.0, 0)
+            );
+        }
+        if let Some(a) = summary.alpha_index {
+            println!("  mean alpha index {a:.3}");
+        }
         if let Some(e) = summary.mean_position_error_m {
             println!(
                 "  flexion: mean position error {:.2} cm, {}",
@@ -461,6 +471,11 @@ fn chart(a: &ChartArgs) -> Result<()> {
         chart.spectral_radius.len()
     );
     Ok(())
+}
+
+/// `x · scale` with `prec` decimals, or "n/a" where the summary has no such figure.
+fn opt(x: Option<f64>, scale: f64, prec: usize) -> String {
+    x.map_or_else(|| "n/a".to_string(), |v| format!("{:.*}", prec, v * scale))
 }
 
 fn main() -> ExitCode {

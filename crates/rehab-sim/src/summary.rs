@@ -13,32 +13,36 @@ pub struct Summary {
     pub wall_s: f64,
     /// Real-time factor.
     pub real_time_factor: f64,
-    /// Path score of Blokkum §2.6 (0–100).
-    pub score: f64,
-    /// Turns around the circle.
-    pub turns: f64,
-    /// Force error F_ref − total: mean, RMS, peak [N] (while triggered).
-    pub force_error_mean_n: f64,
-    /// RMS [N].
-    pub force_error_rms_n: f64,
-    /// Peak [N].
-    pub force_error_peak_n: f64,
-    /// Variance of the total force along the path [N²] (while triggered).
-    pub total_force_variance_n2: f64,
-    /// Mean total force along the path [N] (while triggered).
-    pub total_force_mean_n: f64,
-    /// Mean robot force along the path [N].
-    pub control_force_mean_n: f64,
-    /// Share of the positive work done by the robot.
-    pub assistance_ratio: f64,
-    /// Radial error RMS [m] and peak.
-    pub radial_error_rms_m: f64,
-    /// Peak radial error [m].
-    pub radial_error_peak_m: f64,
-    /// Mean α (1: no Moughamir weighting in this controller).
-    pub alpha_index: f64,
-    /// Fraction of controller samples with the trigger on.
-    pub triggered_fraction: f64,
+    /// Circle: the path score of Blokkum §2.6 (0–100); None for other kinds.
+    pub score: Option<f64>,
+    /// Circle: turns around the circle; None for other kinds.
+    pub turns: Option<f64>,
+    /// Force error mean [N]: the circle's F_ref − total while triggered after the first
+    /// 2 s (None when no such sample: a session of 2 s or less, or a patient who never
+    /// triggers), or teaching-in's sensed force error over its steady phase (None when a
+    /// stop cut it); None for other kinds.
+    pub force_error_mean_n: Option<f64>,
+    /// Force error RMS [N], as the mean.
+    pub force_error_rms_n: Option<f64>,
+    /// Force error peak [N], as the mean (teaching-in: over the whole run).
+    pub force_error_peak_n: Option<f64>,
+    /// Circle: variance of the total force along the path [N²] while triggered after 2 s.
+    pub total_force_variance_n2: Option<f64>,
+    /// Circle: mean total force along the path [N] while triggered after 2 s.
+    pub total_force_mean_n: Option<f64>,
+    /// Circle: mean robot force along the path [N].
+    pub control_force_mean_n: Option<f64>,
+    /// Circle: share of the positive work done by the robot.
+    pub assistance_ratio: Option<f64>,
+    /// Circle: radial error RMS [m].
+    pub radial_error_rms_m: Option<f64>,
+    /// Peak tracking error [m]: the circle's radial error, the replay's or the singularity
+    /// pass's distance to the commanded point; None for other kinds.
+    pub radial_error_peak_m: Option<f64>,
+    /// Moughamir flexion: the mean α index; None for kinds without Moughamir's weighting.
+    pub alpha_index: Option<f64>,
+    /// Circle: fraction of controller samples with the trigger on.
+    pub triggered_fraction: Option<f64>,
     /// Safety events.
     pub safety_events: usize,
     /// Final supervisor state.
@@ -101,8 +105,8 @@ pub struct GuardSummary {
 }
 
 impl Summary {
-    /// A summary with the clock filled in and every measure at its neutral value (each
-    /// kind's law fills in its own).
+    /// A summary with the clock filled in and every kind's measure absent (each kind's law
+    /// fills in its own).
     #[must_use]
     pub fn timed(simulated_s: f64, wall_s: f64, out: Option<&Path>, interrupted: bool) -> Self {
         Self {
@@ -113,19 +117,19 @@ impl Summary {
             } else {
                 0.0
             },
-            score: 0.0,
-            turns: 0.0,
-            force_error_mean_n: 0.0,
-            force_error_rms_n: 0.0,
-            force_error_peak_n: 0.0,
-            total_force_variance_n2: 0.0,
-            total_force_mean_n: 0.0,
-            control_force_mean_n: 0.0,
-            assistance_ratio: 0.0,
-            radial_error_rms_m: 0.0,
-            radial_error_peak_m: 0.0,
-            alpha_index: 1.0,
-            triggered_fraction: 0.0,
+            score: None,
+            turns: None,
+            force_error_mean_n: None,
+            force_error_rms_n: None,
+            force_error_peak_n: None,
+            total_force_variance_n2: None,
+            total_force_mean_n: None,
+            control_force_mean_n: None,
+            assistance_ratio: None,
+            radial_error_rms_m: None,
+            radial_error_peak_m: None,
+            alpha_index: None,
+            triggered_fraction: None,
             safety_events: 0,
             safety_state: "normal".to_string(),
             messages: std::collections::BTreeMap::new(),

@@ -25,10 +25,10 @@ fn flexion_on_the_ur5_matches_the_paper() {
     println!(
         "flexion on the UR5: x̃max 10 cm: mean error {:.2} cm (paper 2.88), mean α {:.3} (0.712), done in {:.2} s; 5 cm: {:.2} cm (1.61), α {:.3} (0.678), {:.2} s",
         e10 * 100.0,
-        s10.alpha_index,
+        s10.alpha_index.unwrap(),
         s10.completed_s.unwrap_or(f64::NAN),
         e5 * 100.0,
-        s5.alpha_index,
+        s5.alpha_index.unwrap(),
         s5.completed_s.unwrap_or(f64::NAN)
     );
     assert!(
@@ -48,7 +48,7 @@ fn flexion_on_the_ur5_matches_the_paper() {
     // measured with M_d = 1.5 kg: 2.15 cm / 0.785 (10 cm) and 1.62 cm / 0.675 (5 cm);
     // against the paper: the 5 cm case within 10 % / 0.03, the 10 cm case within 30 % / 0.1
     assert!((e5 - 0.0161).abs() < 0.1 * 0.0161, "{e5}");
-    assert!((s5.alpha_index - 0.678).abs() < 0.03, "{}", s5.alpha_index);
+    assert!((s5.alpha_index.unwrap() - 0.678).abs() < 0.03, "{}", s5.alpha_index.unwrap());
     assert!((e10 - 0.0288).abs() < 0.3 * 0.0288, "{e10}");
-    assert!((s10.alpha_index - 0.712).abs() < 0.1, "{}", s10.alpha_index);
+    assert!((s10.alpha_index.unwrap() - 0.712).abs() < 0.1, "{}", s10.alpha_index.unwrap());
 }

@@ -43,27 +43,27 @@ fn the_four_patients_on_the_ur5() {
     let too_weak = run("too_weak_circle_pid.toml");
     let spastic_pid = run("spastic_circle_pid.toml");
     let spastic_lp = run("spastic_circle_lowpass.toml");
-    println!("weak: robot {:.2} N, total {:.3} N, {:.2} turns; strong: robot {:.2} N, total {:.3} N; too weak: triggered {:.0} %, {:.3} turns; spastic total-force variance PID {:.4} N², low-pass {:.4} N²", weak.control_force_mean_n, weak.total_force_mean_n, weak.turns, strong.control_force_mean_n, strong.total_force_mean_n, too_weak.triggered_fraction * 100.0, too_weak.turns, spastic_pid.total_force_variance_n2, spastic_lp.total_force_variance_n2);
+    println!("weak: robot {:.2} N, total {:.3} N, {:.2} turns; strong: robot {:.2} N, total {:.3} N; too weak: triggered {:.0} %, {:.3} turns; spastic total-force variance PID {:.4} N², low-pass {:.4} N²", weak.control_force_mean_n.unwrap(), weak.total_force_mean_n.unwrap(), weak.turns.unwrap(), strong.control_force_mean_n.unwrap(), strong.total_force_mean_n.unwrap(), too_weak.triggered_fraction.unwrap() * 100.0, too_weak.turns.unwrap(), spastic_pid.total_force_variance_n2.unwrap(), spastic_lp.total_force_variance_n2.unwrap());
     // patient 1 is assisted, patient 2 resisted, both total forces at 5 N
-    assert!(weak.control_force_mean_n > 2.0, "{weak:?}");
-    assert!(strong.control_force_mean_n < -3.0, "{strong:?}");
+    assert!(weak.control_force_mean_n.unwrap() > 2.0, "{weak:?}");
+    assert!(strong.control_force_mean_n.unwrap() < -3.0, "{strong:?}");
     assert!(
-        (weak.total_force_mean_n - 5.0).abs() < 0.15
-            && (strong.total_force_mean_n - 5.0).abs() < 0.15,
+        (weak.total_force_mean_n.unwrap() - 5.0).abs() < 0.15
+            && (strong.total_force_mean_n.unwrap() - 5.0).abs() < 0.15,
         "{} {}",
-        weak.total_force_mean_n,
-        strong.total_force_mean_n
+        weak.total_force_mean_n.unwrap(),
+        strong.total_force_mean_n.unwrap()
     );
     // the UR5 follows the circle in task space
     assert!(
-        weak.turns > 0.5 && weak.radial_error_peak_m < 0.015,
+        weak.turns.unwrap() > 0.5 && weak.radial_error_peak_m.unwrap() < 0.015,
         "{weak:?}"
     );
     // patient 4 never triggers and gets no help
-    assert_eq!(too_weak.triggered_fraction, 0.0);
-    assert!(too_weak.control_force_mean_n.abs() < 1e-9);
+    assert_eq!(too_weak.triggered_fraction.unwrap(), 0.0);
+    assert!(too_weak.control_force_mean_n.unwrap().abs() < 1e-9);
     // patient 3: the PID law makes the total force smoother than the low-pass law
-    assert!(spastic_pid.total_force_variance_n2 < 0.2 * spastic_lp.total_force_variance_n2);
+    assert!(spastic_pid.total_force_variance_n2.unwrap() < 0.2 * spastic_lp.total_force_variance_n2.unwrap());
     for s in [&weak, &strong, &too_weak, &spastic_pid, &spastic_lp] {
         assert_eq!(s.safety_state, "normal", "{s:?}");
     }
@@ -74,16 +74,16 @@ fn the_four_patients_on_the_ur5() {
     let too_weak_lp = run("too_weak_circle_lowpass.toml");
     println!(
         "low-pass law: weak robot {:.2} N, total {:.3} N; strong robot {:.2} N, total {:.3} N; too weak triggered {:.0} %",
-        weak_lp.control_force_mean_n,
-        weak_lp.total_force_mean_n,
-        strong_lp.control_force_mean_n,
-        strong_lp.total_force_mean_n,
-        too_weak_lp.triggered_fraction * 100.0
+        weak_lp.control_force_mean_n.unwrap(),
+        weak_lp.total_force_mean_n.unwrap(),
+        strong_lp.control_force_mean_n.unwrap(),
+        strong_lp.total_force_mean_n.unwrap(),
+        too_weak_lp.triggered_fraction.unwrap() * 100.0
     );
-    assert!(weak_lp.control_force_mean_n > 1.0, "{weak_lp:?}");
-    assert!(strong_lp.control_force_mean_n < -1.0, "{strong_lp:?}");
-    assert_eq!(too_weak_lp.triggered_fraction, 0.0);
-    assert!(too_weak_lp.control_force_mean_n.abs() < 1e-9);
+    assert!(weak_lp.control_force_mean_n.unwrap() > 1.0, "{weak_lp:?}");
+    assert!(strong_lp.control_force_mean_n.unwrap() < -1.0, "{strong_lp:?}");
+    assert_eq!(too_weak_lp.triggered_fraction.unwrap(), 0.0);
+    assert!(too_weak_lp.control_force_mean_n.unwrap().abs() < 1e-9);
     for s in [&weak_lp, &strong_lp, &too_weak_lp] {
         assert_eq!(s.safety_state, "normal", "{s:?}");
     }
@@ -298,19 +298,19 @@ fn articulated_arm_on_the_ur5() {
     ]);
     println!(
         "articulated arm, strength 1.0: robot force {:.2} N, assistance {:.3}, triggered {:.2}, {:.2} turns; strength 0.2: robot force {:.2} N, assistance {:.3}, triggered {:.2}, {:.2} turns",
-        strong.control_force_mean_n, strong.assistance_ratio, strong.triggered_fraction, strong.turns,
-        weak.control_force_mean_n, weak.assistance_ratio, weak.triggered_fraction, weak.turns
+        strong.control_force_mean_n.unwrap(), strong.assistance_ratio.unwrap(), strong.triggered_fraction.unwrap(), strong.turns.unwrap(),
+        weak.control_force_mean_n.unwrap(), weak.assistance_ratio.unwrap(), weak.triggered_fraction.unwrap(), weak.turns.unwrap()
     );
     assert!(
-        strong.control_force_mean_n < -1.0 && strong.triggered_fraction > 0.9,
+        strong.control_force_mean_n.unwrap() < -1.0 && strong.triggered_fraction.unwrap() > 0.9,
         "{strong:?}"
     );
     assert!(
-        weak.assistance_ratio > 0.3 && weak.turns < strong.turns,
+        weak.assistance_ratio.unwrap() > 0.3 && weak.turns.unwrap() < strong.turns.unwrap(),
         "{weak:?}"
     );
     for s in [&strong, &weak] {
-        assert!(s.radial_error_rms_m < 0.01 && s.safety_events == 0, "{s:?}");
+        assert!(s.radial_error_rms_m.unwrap() < 0.01 && s.safety_events == 0, "{s:?}");
     }
     // the spastic scenario with its log
     let out = std::env::temp_dir().join(format!("rehab-arm-{}.mcap", std::process::id()));
@@ -319,7 +319,7 @@ fn articulated_arm_on_the_ur5() {
         &["session.duration_s=4.0"],
     );
     let s = session::run(&sc, Some(out.clone()), &stop, &mut |_| {}).unwrap();
-    assert!(s.turns > 0.2 && s.radial_error_rms_m < 0.01, "{s:?}");
+    assert!(s.turns.unwrap() > 0.2 && s.radial_error_rms_m.unwrap() < 0.01, "{s:?}");
     let back = rehab_sim::log::read_counts(&out).unwrap();
     let arm = &back["/patient/arm"];
     assert_eq!(arm.0.len(), 4000);
@@ -364,10 +364,10 @@ fn articulated_spastic_arm_with_the_guard_on() {
         g.kp_crit_s_per_kg,
         g.kp_s_per_kg,
         g.margin_min,
-        on.force_error_peak_n,
-        on.force_error_rms_n,
+        on.force_error_peak_n.unwrap(),
+        on.force_error_rms_n.unwrap(),
         on.reflex_peak_nm.unwrap(),
-        off.force_error_peak_n,
+        off.force_error_peak_n.unwrap(),
         off.reflex_peak_nm.unwrap(),
         off.safety_state,
         off.safety_events
@@ -387,7 +387,7 @@ fn articulated_spastic_arm_with_the_guard_on() {
     // guarded (with a 0.1 N-noise sensor): bounded by the tremor's response, no stop, a
     // quiet reflex
     assert!(
-        on.force_error_peak_n < 5.0 && on.safety_events == 0,
+        on.force_error_peak_n.unwrap() < 5.0 && on.safety_events == 0,
         "{on:?}"
     );
     assert!(on.reflex_peak_nm.unwrap() < 2.0, "{on:?}");
@@ -401,7 +401,7 @@ fn articulated_spastic_arm_with_the_guard_on() {
     assert!(off.stopped_at_s.unwrap() < 2.0, "{off:?}");
     assert!(off.rest_after_stop_s.unwrap() <= 1.0, "{off:?}");
     assert!(
-        off.force_error_peak_n > 3.0 * on.force_error_peak_n,
+        off.force_error_peak_n.unwrap() > 3.0 * on.force_error_peak_n.unwrap(),
         "{off:?}"
     );
     // the log carries the arm and the guard's margin at every controller sample
@@ -446,4 +446,33 @@ fn sensor_dropouts_and_stale_samples() {
         dead.safety_events >= 1 && dead.safety_state != "normal",
         "{dead:?}"
     );
+}
+
+/// Nothing meaningless goes out (issue #13): a teaching-in run reported score 0 and α 1.0,
+/// and a circle run of 2 s or less a force error of 0. Each kind fills in only its own
+/// figures; a figure with no samples behind it is None.
+#[test]
+fn summaries_carry_only_what_applies() {
+    let ti = run_set("teaching_in_stable.toml", &["session.duration_s=0.6"]);
+    for (name, v) in [
+        ("score", ti.score),
+        ("turns", ti.turns),
+        ("alpha_index", ti.alpha_index),
+        ("triggered_fraction", ti.triggered_fraction),
+        ("assistance_ratio", ti.assistance_ratio),
+        ("radial_error_peak_m", ti.radial_error_peak_m),
+    ] {
+        assert!(v.is_none(), "teaching-in reports {name} = {v:?}");
+    }
+    assert!(ti.force_error_peak_n.is_some() && ti.spectral_radius.is_some());
+    assert_eq!(ti.kind, "kovacs-stepan");
+    let short = run_set("spastic_circle_pid.toml", &["session.duration_s=1.5"]);
+    assert!(short.score.is_some() && short.turns.is_some());
+    assert!(
+        short.force_error_rms_n.is_none() && short.total_force_mean_n.is_none(),
+        "{short:?}"
+    );
+    assert!(short.force_error_ratio.is_none() && short.alpha_index.is_none());
+    let json = serde_json::to_value(&short).unwrap();
+    assert!(json["force_error_rms_n"].is_null());
 }

@@ -17,7 +17,7 @@ fn wrist_singularity_pass_on_the_ur5() {
     let (speed, mean, peak) = (
         ours.peak_joint_speed_rad_per_s.unwrap(),
         ours.mean_position_error_m.unwrap(),
-        ours.radial_error_peak_m,
+        ours.radial_error_peak_m.unwrap(),
     );
     let switches = ours.region_switches.unwrap();
     println!(
@@ -25,7 +25,7 @@ fn wrist_singularity_pass_on_the_ur5() {
         mean * 1e3,
         peak * 1e3,
         plain.peak_joint_speed_rad_per_s.unwrap(),
-        plain.radial_error_peak_m * 1e3
+        plain.radial_error_peak_m.unwrap() * 1e3
     );
     assert!(speed < std::f64::consts::PI, "{speed}");
     assert!(mean < 0.003 && peak < 0.01, "{mean} {peak}");

@@ -17,7 +17,7 @@ fn teaching_in_then_replay() {
     let ratio = calm.force_error_ratio.unwrap();
     let (mean, peak) = (
         calm.mean_position_error_m.unwrap(),
-        calm.radial_error_peak_m,
+        calm.radial_error_peak_m.unwrap(),
     );
     println!(
         "teach-replay: teaching-in ratio {ratio:.4} (eq. 7: 0.6); replay tracking mean {:.2} mm, peak {:.2} mm over {:.2} s, {} safety events",
@@ -43,7 +43,7 @@ fn teaching_in_then_replay() {
         "with an 8 N push: {} event(s), final state {}, peak distance to the held point {:.1} mm",
         pushed.safety_events,
         pushed.safety_state,
-        pushed.radial_error_peak_m * 1e3
+        pushed.radial_error_peak_m.unwrap() * 1e3
     );
     assert!(
         pushed.safety_events >= 1 && pushed.safety_state == "braked",
@@ -51,8 +51,8 @@ fn teaching_in_then_replay() {
     );
     assert!(pushed.completed_s.is_none());
     assert!(
-        pushed.radial_error_peak_m < 0.02,
+        pushed.radial_error_peak_m.unwrap() < 0.02,
         "{}",
-        pushed.radial_error_peak_m
+        pushed.radial_error_peak_m.unwrap()
     );
 }

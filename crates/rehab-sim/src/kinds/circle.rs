@@ -160,24 +160,23 @@ impl Law for CircleLaw {
     }
 
     fn summarize(&self, s: &mut Summary) {
-        s.score = self.score.total();
-        s.turns = self.turns;
-        s.force_error_mean_n = self.ferr.mean();
-        s.force_error_rms_n = self.ferr.rms();
-        s.force_error_peak_n = self.ferr.peak();
-        s.total_force_variance_n2 = self.total.variance();
-        s.total_force_mean_n = self.total.mean();
-        s.control_force_mean_n = self.control.mean();
-        s.assistance_ratio = self.assist.ratio();
-        s.radial_error_rms_m = self.radial.rms();
-        s.radial_error_peak_m = self.radial.peak();
+        // the force statistics start at 2 s: none before (never a 0 that means nothing)
+        let after_2s = self.ferr.count() > 0;
+        s.score = Some(self.score.total());
+        s.turns = Some(self.turns);
+        s.force_error_mean_n = after_2s.then(|| self.ferr.mean());
+        s.force_error_rms_n = after_2s.then(|| self.ferr.rms());
+        s.force_error_peak_n = after_2s.then(|| self.ferr.peak());
+        s.total_force_variance_n2 = after_2s.then(|| self.total.variance());
+        s.total_force_mean_n = after_2s.then(|| self.total.mean());
+        s.control_force_mean_n = (self.control.count() > 0).then(|| self.control.mean());
+        s.assistance_ratio = Some(self.assist.ratio());
+        s.radial_error_rms_m = (self.radial.count() > 0).then(|| self.radial.rms());
+        s.radial_error_peak_m = (self.radial.count() > 0).then(|| self.radial.peak());
         #[allow(clippy::cast_precision_loss)]
         {
-            s.triggered_fraction = if self.samples > 0 {
-                self.triggered as f64 / self.samples as f64
-            } else {
-                0.0
-            };
+            s.triggered_fraction =
+                (self.samples > 0).then(|| self.triggered as f64 / self.samples as f64);
         }
     }
 }

@@ -169,7 +169,7 @@ impl Law for FlexionLaw {
     }
 
     fn summarize(&self, s: &mut Summary) {
-        s.alpha_index = self.alpha.mean();
+        s.alpha_index = Some(self.alpha.mean());
         s.mean_position_error_m = Some(self.err.mean());
         s.completed_s = self.completed;
     }

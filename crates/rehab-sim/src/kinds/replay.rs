@@ -226,7 +226,7 @@ impl Law for ReplayLaw {
 
     fn summarize(&self, s: &mut Summary) {
         s.mean_position_error_m = Some(self.err.mean());
-        s.radial_error_peak_m = self.err.peak();
+        s.radial_error_peak_m = Some(self.err.peak());
         s.completed_s = self.done().then_some(s.simulated_s);
     }
 }

@@ -85,7 +85,7 @@ impl Law for PassLaw {
 
     fn summarize(&self, s: &mut Summary) {
         s.mean_position_error_m = Some(self.err.mean());
-        s.radial_error_peak_m = self.err.peak();
+        s.radial_error_peak_m = Some(self.err.peak());
         s.region_switches = Some(self.ctrl.switches());
     }
 }
