@@ -101,6 +101,20 @@ pub enum ScenarioError {
         /// toml's message, with line and column.
         message: String,
     },
+    /// A field that the scenario's kind does not use: refused rather than ignored.
+    #[error(
+        "{file}: `{field}` does not apply to {kind} (it would be ignored); accepted: {accepted}"
+    )]
+    NotForKind {
+        /// File.
+        file: String,
+        /// Field path.
+        field: String,
+        /// The kinds it was given with.
+        kind: String,
+        /// The fields that kind takes.
+        accepted: String,
+    },
     /// A value out of range.
     #[error("{file}: `{field}` = {value}: {expected}")]
     Invalid {

@@ -28,6 +28,23 @@ pub enum PatientKind {
     Moughamir,
 }
 
+impl PatientKind {
+    /// The name a scenario gives it.
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Weak => "weak",
+            Self::Strong => "strong",
+            Self::Spastic => "spastic",
+            Self::TooWeak => "too-weak",
+            Self::Constant => "constant",
+            Self::Profile => "profile",
+            Self::Articulated => "articulated",
+            Self::Moughamir => "moughamir",
+        }
+    }
+}
+
 /// Breakpoints (t [s], F [N]) of a force profile: linear between consecutive points (two
 /// points at the same time make a step), F of the first point before it, of the last after
 /// it. At most [`Profile::CAPACITY`] points, stored inline so the session loop allocates

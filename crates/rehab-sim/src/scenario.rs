@@ -22,7 +22,8 @@ pub struct Scenario {
     pub sensor: SensorCfg,
     /// The patient.
     pub patient: PatientCfg,
-    /// The therapy path.
+    /// The therapy path (none for teaching-in).
+    #[serde(default)]
     pub path: PathCfg,
     /// The controller.
     pub controller: ControllerCfg,
@@ -225,9 +226,11 @@ pub struct PathCfg {
     /// circle | flexion | recorded | joint-line (default circle).
     #[serde(default = "d_circle")]
     pub kind: String,
-    /// Centre [m] in the base frame (flexion: the shoulder).
+    /// Centre [m] in the base frame (flexion: the shoulder; default (0, 0.45, 0.35)).
+    #[serde(default = "d_center")]
     pub center_m: [f64; 3],
-    /// Radius [m] (flexion: at the start).
+    /// Radius [m] (flexion: at the start; default 0.15).
+    #[serde(default = "d_radius")]
     pub radius_m: f64,
     /// +1 or −1 (circle).
     #[serde(default = "d_dir")]
@@ -356,6 +359,135 @@ impl Default for LogCfg {
 fn d_circle() -> String {
     "circle".to_string()
 }
+const fn d_center() -> [f64; 3] {
+    [0.0, 0.45, 0.35]
+}
+const fn d_radius() -> f64 {
+    0.15
+}
+
+impl Default for PathCfg {
+    fn default() -> Self {
+        Self {
+            kind: d_circle(),
+            center_m: d_center(),
+            radius_m: d_radius(),
+            direction: d_dir(),
+            radius_end_m: d_r_end(),
+            start_deg: d_start_deg(),
+            end_deg: d_end_deg(),
+            points: d_points(),
+            q_start_rad: None,
+            q_end_rad: None,
+        }
+    }
+}
+
+/// The fields of `[controller]`, `[patient]` and `[path]` that reach the session of a
+/// controller kind (and `[patient]`'s by patient kind). Any other field set in a scenario is
+/// refused for that kind ([`ScenarioError::NotForKind`]): nothing is silently ignored.
+#[must_use]
+pub fn fields_for(controller_kind: &str, patient: PatientKind) -> [&'static [&'static str]; 3] {
+    let controller: &[&str] = match controller_kind {
+        "kovacs-stepan" => &["kind", "kp_s_per_kg"],
+        "teach-replay" => &[
+            "kind",
+            "kp_s_per_kg",
+            "replay_speed_m_per_s",
+            "replay_repeats",
+            "servo_omega_rad_per_s",
+            "threshold_margin",
+        ],
+        "moughamir" => &["kind", "max_error_m", "max_force_n", "mass_kg"],
+        "singularity-robust" => &[
+            "kind",
+            "omega_task_rad_per_s",
+            "omega_joint_rad_per_s",
+            "robust",
+        ],
+        _ => &[
+            "kind",
+            "force_law",
+            "reference_n",
+            "trigger_n",
+            "trigger_window",
+            "trigger_dwell_s",
+            "trigger_hysteresis_n",
+            "deadband_m",
+            "radial_kp_n_per_m",
+            "radial_kd_n_s_per_m",
+            "tangential_damping_n_s_per_m",
+            "arm_mass_kg",
+        ],
+    };
+    let articulated = patient == PatientKind::Articulated;
+    let patient: &[&str] = match controller_kind {
+        "kovacs-stepan" => &["kind", "force_n", "until_s", "profile"],
+        "teach-replay" => &[
+            "kind",
+            "force_n",
+            "until_s",
+            "profile",
+            "push_n",
+            "push_at_s",
+        ],
+        "moughamir" => &["kind", "disturbance_n", "disturbance_hz"],
+        "singularity-robust" => &["kind"],
+        // the articulated arm on the circle has no force scale, ramp or noise of its own
+        _ if articulated => &["kind"],
+        _ => &["kind", "force_n", "ramp_s", "noise_n", "profile"],
+    };
+    let path: &[&str] = match controller_kind {
+        "kovacs-stepan" => &[],
+        "teach-replay" => &["kind"],
+        "moughamir" => &[
+            "kind",
+            "center_m",
+            "radius_m",
+            "radius_end_m",
+            "start_deg",
+            "end_deg",
+            "points",
+        ],
+        "singularity-robust" => &["kind", "q_start_rad", "q_end_rad"],
+        _ => &["kind", "center_m", "radius_m", "direction"],
+    };
+    [controller, patient, path]
+}
+
+/// Refuse every field set in `raw` (the scenario's own TOML) that its kinds do not use.
+fn refuse_unused(raw: &toml::Table, sc: &Scenario, file: &str) -> Result<(), ScenarioError> {
+    let kind = sc.controller.kind.as_str();
+    let allowed = fields_for(kind, sc.patient.kind);
+    for (table, ok) in ["controller", "patient", "path"].iter().zip(allowed) {
+        if let Some(toml::Value::Table(t)) = raw.get(*table) {
+            if let Some(key) = t.keys().find(|k| !ok.contains(&k.as_str())) {
+                return Err(ScenarioError::NotForKind {
+                    file: file.to_string(),
+                    field: format!("{table}.{key}"),
+                    kind: format!(
+                        "controller.kind = {kind:?}, patient.kind = {:?}",
+                        sc.patient.kind.name()
+                    ),
+                    accepted: if ok.is_empty() {
+                        format!("none: leave [{table}] out")
+                    } else {
+                        ok.join(", ")
+                    },
+                });
+            }
+        }
+    }
+    if raw.contains_key("arm") && sc.patient.kind != PatientKind::Articulated {
+        return Err(ScenarioError::NotForKind {
+            file: file.to_string(),
+            field: "arm".to_string(),
+            kind: format!("patient.kind = {:?}", sc.patient.kind.name()),
+            accepted: "[arm] only with patient.kind = \"articulated\"".to_string(),
+        });
+    }
+    Ok(())
+}
 const fn d_r_end() -> f64 {
     0.6
 }
@@ -467,6 +599,11 @@ impl Scenario {
             message: e.to_string(),
         })?;
         s.validate(file)?;
+        let raw: toml::Table = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+            file: file.to_string(),
+            message: e.to_string(),
+        })?;
+        refuse_unused(&raw, &s, file)?;
         Ok(s)
     }
 
@@ -512,10 +649,26 @@ impl Scenario {
         })
     }
 
-    /// The resolved scenario as TOML.
+    /// The resolved scenario as TOML: every field its kinds use, with its value (the
+    /// others left out, so the text loads again as it is).
     #[must_use]
     pub fn to_toml(&self) -> String {
-        toml::to_string_pretty(self).unwrap_or_default()
+        let Ok(toml::Value::Table(mut t)) = toml::Value::try_from(self) else {
+            return String::new();
+        };
+        let allowed = fields_for(&self.controller.kind, self.patient.kind);
+        for (table, ok) in ["controller", "patient", "path"].iter().zip(allowed) {
+            if let Some(toml::Value::Table(sub)) = t.get_mut(*table) {
+                sub.retain(|k, _| ok.contains(&k));
+            }
+        }
+        if self.patient.kind != PatientKind::Articulated {
+            t.remove("arm");
+        }
+        if self.controller.kind != "kovacs-stepan" {
+            t.remove("guard");
+        }
+        toml::to_string_pretty(&t).unwrap_or_default()
     }
 
     fn validate(&self, file: &str) -> Result<(), ScenarioError> {

@@ -48,7 +48,15 @@ fn flexion_on_the_ur5_matches_the_paper() {
     // measured with M_d = 1.5 kg: 2.15 cm / 0.785 (10 cm) and 1.62 cm / 0.675 (5 cm);
     // against the paper: the 5 cm case within 10 % / 0.03, the 10 cm case within 30 % / 0.1
     assert!((e5 - 0.0161).abs() < 0.1 * 0.0161, "{e5}");
-    assert!((s5.alpha_index.unwrap() - 0.678).abs() < 0.03, "{}", s5.alpha_index.unwrap());
+    assert!(
+        (s5.alpha_index.unwrap() - 0.678).abs() < 0.03,
+        "{}",
+        s5.alpha_index.unwrap()
+    );
     assert!((e10 - 0.0288).abs() < 0.3 * 0.0288, "{e10}");
-    assert!((s10.alpha_index.unwrap() - 0.712).abs() < 0.1, "{}", s10.alpha_index.unwrap());
+    assert!(
+        (s10.alpha_index.unwrap() - 0.712).abs() < 0.1,
+        "{}",
+        s10.alpha_index.unwrap()
+    );
 }

@@ -63,7 +63,10 @@ fn the_four_patients_on_the_ur5() {
     assert_eq!(too_weak.triggered_fraction.unwrap(), 0.0);
     assert!(too_weak.control_force_mean_n.unwrap().abs() < 1e-9);
     // patient 3: the PID law makes the total force smoother than the low-pass law
-    assert!(spastic_pid.total_force_variance_n2.unwrap() < 0.2 * spastic_lp.total_force_variance_n2.unwrap());
+    assert!(
+        spastic_pid.total_force_variance_n2.unwrap()
+            < 0.2 * spastic_lp.total_force_variance_n2.unwrap()
+    );
     for s in [&weak, &strong, &too_weak, &spastic_pid, &spastic_lp] {
         assert_eq!(s.safety_state, "normal", "{s:?}");
     }
@@ -81,7 +84,10 @@ fn the_four_patients_on_the_ur5() {
         too_weak_lp.triggered_fraction.unwrap() * 100.0
     );
     assert!(weak_lp.control_force_mean_n.unwrap() > 1.0, "{weak_lp:?}");
-    assert!(strong_lp.control_force_mean_n.unwrap() < -1.0, "{strong_lp:?}");
+    assert!(
+        strong_lp.control_force_mean_n.unwrap() < -1.0,
+        "{strong_lp:?}"
+    );
     assert_eq!(too_weak_lp.triggered_fraction.unwrap(), 0.0);
     assert!(too_weak_lp.control_force_mean_n.unwrap().abs() < 1e-9);
     for s in [&weak_lp, &strong_lp, &too_weak_lp] {
@@ -310,7 +316,10 @@ fn articulated_arm_on_the_ur5() {
         "{weak:?}"
     );
     for s in [&strong, &weak] {
-        assert!(s.radial_error_rms_m.unwrap() < 0.01 && s.safety_events == 0, "{s:?}");
+        assert!(
+            s.radial_error_rms_m.unwrap() < 0.01 && s.safety_events == 0,
+            "{s:?}"
+        );
     }
     // the spastic scenario with its log
     let out = std::env::temp_dir().join(format!("rehab-arm-{}.mcap", std::process::id()));
@@ -319,7 +328,10 @@ fn articulated_arm_on_the_ur5() {
         &["session.duration_s=4.0"],
     );
     let s = session::run(&sc, Some(out.clone()), &stop, &mut |_| {}).unwrap();
-    assert!(s.turns.unwrap() > 0.2 && s.radial_error_rms_m.unwrap() < 0.01, "{s:?}");
+    assert!(
+        s.turns.unwrap() > 0.2 && s.radial_error_rms_m.unwrap() < 0.01,
+        "{s:?}"
+    );
     let back = rehab_sim::log::read_counts(&out).unwrap();
     let arm = &back["/patient/arm"];
     assert_eq!(arm.0.len(), 4000);
@@ -475,4 +487,69 @@ fn summaries_carry_only_what_applies() {
     assert!(short.force_error_ratio.is_none() && short.alpha_index.is_none());
     let json = serde_json::to_value(&short).unwrap();
     assert!(json["force_error_rms_n"].is_null());
+}
+
+/// Every documented field either reaches the session of its kind or is refused for that
+/// kind with an error that names it (issue #13): for each shipped kind, every field of
+/// `[controller]`, `[patient]` and `[path]` is set in turn; the ones the kind does not use are
+/// refused (`NotForKind`, naming the field), the ones it uses load.
+#[test]
+fn every_field_reaches_its_kind_or_is_refused() {
+    use rehab_sim::scenario::fields_for;
+    let files = [
+        "spastic_circle_pid.toml",
+        "articulated_spastic_circle.toml",
+        "teaching_in_stable.toml",
+        "teaching_then_replay.toml",
+        "moughamir_flexion_10cm.toml",
+        "singularity_pass_wrist.toml",
+    ];
+    let mut refused = 0;
+    for file in files {
+        let sc = scenario(file, &[]);
+        let path = format!("{}/../../scenarios/{file}", env!("CARGO_MANIFEST_DIR"));
+        let text = std::fs::read_to_string(&path).unwrap();
+        let allowed = fields_for(&sc.controller.kind, sc.patient.kind);
+        // every field of each table, with a valid value: the one the scenario resolves to
+        let tables = [
+            ("controller", toml::Value::try_from(&sc.controller).unwrap()),
+            ("patient", toml::Value::try_from(&sc.patient).unwrap()),
+            ("path", toml::Value::try_from(&sc.path).unwrap()),
+        ];
+        for ((table, value), ok) in tables.iter().zip(allowed) {
+            let toml::Value::Table(fields) = value else {
+                panic!()
+            };
+            for (key, v) in fields {
+                let set = format!("{table}.{key}={v}");
+                let over =
+                    Scenario::apply_overrides(&text, std::slice::from_ref(&set), file).unwrap();
+                let res = Scenario::from_toml(&over, file);
+                if ok.contains(&key.as_str()) {
+                    assert!(res.is_ok(), "{file}: {set} refused: {:?}", res.err());
+                } else {
+                    let e = res.expect_err(&format!("{file}: {set} accepted, ignored"));
+                    let msg = e.to_string();
+                    assert!(
+                        matches!(e, ScenarioError::NotForKind { .. })
+                            && msg.contains(&format!("`{table}.{key}`")),
+                        "{file}: {set}: {msg}"
+                    );
+                    refused += 1;
+                }
+            }
+        }
+        // [arm] only with the articulated arm
+        if sc.patient.kind != rehab_sim::patient::PatientKind::Articulated {
+            let over =
+                Scenario::apply_overrides(&text, &["arm.strength=0.5".to_string()], file).unwrap();
+            assert!(Scenario::from_toml(&over, file)
+                .unwrap_err()
+                .to_string()
+                .contains("`arm`"));
+        }
+        // the resolved scenario loads again as it is
+        Scenario::from_toml(&sc.to_toml(), file).unwrap();
+    }
+    assert!(refused > 60, "{refused}");
 }

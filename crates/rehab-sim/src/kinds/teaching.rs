@@ -326,7 +326,8 @@ impl Law for TeachingLaw {
         s.spectral_radius = self.analysis.map(|a| a.spectral_radius(r.kp_s_per_kg));
         s.force_error_mean_n = (ferr.count() > 0).then(|| ferr.mean());
         s.force_error_rms_n = (ferr.count() > 0).then(|| ferr.rms());
-        s.force_error_peak_n = (!f.is_empty()).then(|| f.iter().fold(0.0f64, |a, x| a.max(x.abs())));
+        s.force_error_peak_n =
+            (!f.is_empty()).then(|| f.iter().fold(0.0f64, |a, x| a.max(x.abs())));
         s.force_error_ratio = (ferr.count() > 0 && f_end != 0.0).then(|| -ferr.mean() / f_end);
         s.vibration_hz = period
             .filter(|_| growth.is_some_and(|g| g > 1.0))
