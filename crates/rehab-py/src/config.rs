@@ -526,7 +526,7 @@ impl PyField for ForceLaw {
         match (kind.as_deref(), &mut *self) {
             (Some("pid") | None, Self::Pid(p)) => p.update(&rest, name),
             (Some("pid"), Self::LowPass { tau_s, .. }) => {
-                let mut p = PidConfig::parallel(12.0, 6.0, 6.0, 0.05, (*tau_s).min(0.002));
+                let mut p = PidConfig::thesis((*tau_s).min(0.002));
                 p.update(&rest, name)?;
                 *self = Self::Pid(p);
                 Ok(())

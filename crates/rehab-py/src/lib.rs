@@ -700,13 +700,8 @@ impl ForceLaw {
         use rehab_core::control::assist::TriggerConfig;
         use rehab_core::control::hybrid::ForceLaw as L;
         let l = match law {
-            "pid" => L::Pid(rehab_core::control::blocks::PidConfig::parallel(
-                12.0, 6.0, 6.0, 0.05, dt_s,
-            )),
-            "lowpass" => L::LowPass {
-                gain: 1.0,
-                tau_s: 1.0,
-            },
+            "pid" => L::thesis_pid(dt_s),
+            "lowpass" => L::thesis_low_pass(),
             other => {
                 return Err(err(
                     py,

@@ -3,6 +3,9 @@
 
 use serde::{Deserialize, Serialize};
 
+use rehab_core::control::assist::TriggerConfig;
+use rehab_core::control::hybrid::ThesisHybridConfig;
+
 use crate::patient::PatientKind;
 
 /// The embedded default scenario (also `scenarios/spastic_circle_pid.toml`).
@@ -359,11 +362,11 @@ impl Default for LogCfg {
 fn d_circle() -> String {
     "circle".to_string()
 }
-const fn d_center() -> [f64; 3] {
-    [0.0, 0.45, 0.35]
+fn d_center() -> [f64; 3] {
+    ThesisHybridConfig::ur5_circle(0.002).path.center_m.into()
 }
-const fn d_radius() -> f64 {
-    0.15
+fn d_radius() -> f64 {
+    ThesisHybridConfig::ur5_circle(0.002).path.radius_m
 }
 
 impl Default for PathCfg {
@@ -567,23 +570,23 @@ const fn d_ramp() -> f64 {
 const fn d_dir() -> f64 {
     1.0
 }
-const fn d_ref() -> f64 {
-    5.0
+fn d_ref() -> f64 {
+    TriggerConfig::thesis(0.002).reference_n
 }
-const fn d_trig() -> f64 {
-    0.5
+fn d_trig() -> f64 {
+    TriggerConfig::thesis(0.002).threshold_n
 }
-const fn d_db() -> f64 {
-    0.005
+fn d_db() -> f64 {
+    ThesisHybridConfig::ur5_circle(0.002).deadband_m
 }
-const fn d_kp() -> f64 {
-    2000.0
+fn d_kp() -> f64 {
+    ThesisHybridConfig::ur5_circle(0.002).radial_kp_n_per_m
 }
-const fn d_kd() -> f64 {
-    80.0
+fn d_kd() -> f64 {
+    ThesisHybridConfig::ur5_circle(0.002).radial_kd_n_s_per_m
 }
-const fn d_bt() -> f64 {
-    20.0
+fn d_bt() -> f64 {
+    ThesisHybridConfig::ur5_circle(0.002).tangential_damping_n_s_per_m
 }
 
 pub use crate::error::ScenarioError;

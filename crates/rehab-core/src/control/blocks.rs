@@ -45,6 +45,13 @@ pub struct PidConfig {
 }
 
 impl PidConfig {
+    /// The thesis's force PID (Blokkum table 9.3: k_p 12, k_i 6, k_d 6, derivative filter
+    /// 0.05 s) at period `dt_s`: the one place these gains are written.
+    #[must_use]
+    pub fn thesis(dt_s: f64) -> Self {
+        Self::parallel(12.0, 6.0, 6.0, 0.05, dt_s)
+    }
+
     /// A PID from parallel gains u = k_p e + k_i ∫e + k_d ė (the thesis's table 9.3 form):
     /// T_i = k_p/k_i, T_d = k_d/k_p.
     #[must_use]

@@ -252,6 +252,23 @@ pub enum ForceLaw {
     },
 }
 
+impl ForceLaw {
+    /// The thesis's PID law (eq. (5.7)) with [`PidConfig::thesis`] gains at `dt_s`.
+    #[must_use]
+    pub fn thesis_pid(dt_s: f64) -> Self {
+        Self::Pid(PidConfig::thesis(dt_s))
+    }
+
+    /// The thesis's low-pass law (eq. (5.8)): K = 1, τ = 1 s.
+    #[must_use]
+    pub const fn thesis_low_pass() -> Self {
+        Self::LowPass {
+            gain: 1.0,
+            tau_s: 1.0,
+        }
+    }
+}
+
 /// Configuration of [`ThesisHybrid`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ThesisHybridConfig {
@@ -316,7 +333,7 @@ impl ThesisHybridConfig {
             rot_kd_nm_s_per_rad: 0.2,
             rotation_ref: Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0),
             tangential_damping_n_s_per_m: 20.0,
-            force_law: ForceLaw::Pid(PidConfig::parallel(12.0, 6.0, 6.0, 0.05, dt_s)),
+            force_law: ForceLaw::thesis_pid(dt_s),
             trigger: TriggerConfig::thesis(dt_s),
             gravity_ref: None,
             mode: Mode::ActiveAssisted,

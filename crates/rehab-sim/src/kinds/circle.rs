@@ -5,7 +5,6 @@
 
 use nalgebra::{Matrix4, SVector, Vector3};
 use rehab_core::control::assist::{GravityAwareReference, TriggerConfig};
-use rehab_core::control::blocks::PidConfig;
 use rehab_core::control::hybrid::{
     CirclePath, ForceLaw, HybridOutput, ThesisHybrid, ThesisHybridConfig,
 };
@@ -35,12 +34,9 @@ pub fn controller_config(sc: &Scenario) -> Result<ThesisHybridConfig, SimError> 
     let tau = sc.session.tau_s;
     let c = &sc.controller;
     let law = if c.force_law == "pid" {
-        ForceLaw::Pid(PidConfig::parallel(12.0, 6.0, 6.0, 0.05, tau))
+        ForceLaw::thesis_pid(tau)
     } else {
-        ForceLaw::LowPass {
-            gain: 1.0,
-            tau_s: 1.0,
-        }
+        ForceLaw::thesis_low_pass()
     };
     Ok(ThesisHybridConfig {
         path: path(sc),
