@@ -58,6 +58,13 @@ fn check(file: &str, sets: &[&str]) -> String {
         (peak - s.peak_joint_speed_rad_per_s.unwrap()).abs() < 1e-12,
         "{what}"
     );
+    // the sensed force never beyond the sensor's range (each axis, its own frame)
+    let ft_peak = back["/ft_sensor/wrench"]
+        .1
+        .iter()
+        .map(|r| r[..3].iter().fold(0.0f64, |a, x| a.max(x.abs())))
+        .fold(0.0f64, f64::max);
+    assert!(ft_peak <= sc.sensor.range_n, "sensed {ft_peak} N: {what}");
     // the TCP within the mode's limit
     let limit = tcp_limit(&sc);
     assert!(

@@ -164,3 +164,29 @@ mod tests {
         assert!(SampleClock::new(1e-12, 1.0, 0).is_err());
     }
 }
+
+#[cfg(test)]
+mod properties {
+    use super::SampleClock;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// No panic for any τ/dt (issue #13: `k % ratio` with ratio 0 panicked when
+        /// τ < dt/2): a clock is refused or has r ≥ 1, samples at step 0 and every r steps.
+        #[test]
+        fn any_tau_and_dt_is_a_clock_or_an_error(
+            dt in prop_oneof![Just(0.0), Just(f64::NAN), Just(f64::INFINITY), -1.0..1.0f64, 1e-9..1e-1f64],
+            tau in prop_oneof![Just(0.0), Just(f64::NAN), -1.0..1.0f64, 1e-9..10.0f64],
+            d in 0usize..20,
+            k in 0u64..1_000_000,
+        ) {
+            if let Ok(c) = SampleClock::new(dt, tau, d) {
+                prop_assert!(c.steps_per_sample() >= 1);
+                prop_assert!(c.is_sample(0));
+                prop_assert_eq!(c.is_sample(k), k % c.steps_per_sample() == 0);
+                prop_assert!(c.time_s(k).is_finite() && c.time_ns(k + 1) > c.time_ns(k));
+                prop_assert!(d <= super::MAX_DELAY_SAMPLES);
+            }
+        }
+    }
+}
