@@ -181,10 +181,10 @@ fn sweep(
             eprintln!(
                 "  {:<48} score {:>5}  turns {:>5}  robot force {:>6} N  α {:>5}  events {}",
                 c.join(" "),
-                opt(s.score, 1.0, 1),
-                opt(s.turns, 1.0, 2),
-                opt(s.control_force_mean_n, 1.0, 2),
-                opt(s.alpha_index, 1.0, 3),
+                opt(s.circle.map(|c| c.score), 1.0, 1),
+                opt(s.circle.map(|c| c.turns), 1.0, 2),
+                opt(s.circle.and_then(|c| c.control_force_mean_n), 1.0, 2),
+                opt(s.flexion.map(|f| f.alpha_index), 1.0, 3),
                 s.safety_events
             );
         }
@@ -252,46 +252,66 @@ fn run(a: &RunArgs) -> Result<()> {
                 ""
             }
         );
-        if let Some(score) = summary.score {
+        if let Some(c) = summary.circle {
             println!(
-                "  score {score:.1}/100, {} turns, radial error rms {} mm (peak {} mm)",
-                opt(summary.turns, 1.0, 2),
-                opt(summary.radial_error_rms_m, 1e3, 2),
-                opt(summary.radial_error_peak_m, 1e3, 2)
+                "  score {:.1}/100, {:.2} turns, radial error rms {} mm (peak {} mm)",
+                c.score,
+                c.turns,
+                opt(c.radial_error_rms_m, 1e3, 2),
+                opt(c.radial_error_peak_m, 1e3, 2)
             );
             println!(
                 "  force error mean {} N, rms {} N, peak {} N; total force {} N (variance {} N²)",
-                opt(summary.force_error_mean_n, 1.0, 3),
-                opt(summary.force_error_rms_n, 1.0, 3),
-                opt(summary.force_error_peak_n, 1.0, 3),
-                opt(summary.total_force_mean_n, 1.0, 3),
-                opt(summary.total_force_variance_n2, 1.0, 4)
+                opt(c.force_error_mean_n, 1.0, 3),
+                opt(c.force_error_rms_n, 1.0, 3),
+                opt(c.force_error_peak_n, 1.0, 3),
+                opt(c.total_force_mean_n, 1.0, 3),
+                opt(c.total_force_variance_n2, 1.0, 4)
             );
             println!(
-                "  assistance ratio {}, triggered {} % of the time",
-                opt(summary.assistance_ratio, 1.0, 3),
-                opt(summary.triggered_fraction, 100.0, 0)
+                "  assistance ratio {:.3}, triggered {} % of the time",
+                c.assistance_ratio,
+                opt(c.triggered_fraction, 100.0, 0)
             );
         }
-        if let Some(a) = summary.alpha_index {
-            println!("  mean alpha index {a:.3}");
-        }
-        if let Some(e) = summary.mean_position_error_m {
+        if let Some(f) = summary.flexion {
             println!(
-                "  flexion: mean position error {:.2} cm, {}",
-                e * 100.0,
-                summary.completed_s.map_or_else(
+                "  flexion: mean position error {:.2} cm, mean alpha {:.3}, {}",
+                f.mean_position_error_m * 100.0,
+                f.alpha_index,
+                f.completed_s.map_or_else(
                     || "not completed".to_string(),
                     |t| format!("completed in {t:.2} s")
                 )
             );
         }
-        if let Some(r) = summary.force_error_ratio {
+        if let Some(t) = summary.teaching {
             println!(
-                "  teaching-in: force-error ratio {r:.4}{}",
-                summary
-                    .vibration_hz
+                "  teaching-in: force-error ratio {}, growth per sample {} (analysis {}){}",
+                opt(t.force_error_ratio, 1.0, 4),
+                opt(t.growth_per_sample, 1.0, 4),
+                opt(t.spectral_radius, 1.0, 4),
+                t.vibration_hz
                     .map_or_else(String::new, |f| format!(", vibration {f:.3} Hz"))
+            );
+        }
+        if let Some(r) = summary.replay {
+            println!(
+                "  replay: tracking mean {:.2} mm, peak {:.2} mm, {}",
+                r.mean_position_error_m * 1e3,
+                r.radial_error_peak_m * 1e3,
+                r.completed_s.map_or_else(
+                    || "not completed".to_string(),
+                    |t| format!("done at {t:.2} s")
+                )
+            );
+        }
+        if let Some(p) = summary.singular_pass {
+            println!(
+                "  singularity pass: tracking mean {:.2} mm, peak {:.2} mm, {} region switches",
+                p.mean_position_error_m * 1e3,
+                p.radial_error_peak_m * 1e3,
+                p.region_switches
             );
         }
         println!(

@@ -1,4 +1,7 @@
-//! The end-of-session summary: common fields, then each kind's (filled in by its law).
+//! The end-of-session summary: the fields every session has, then one section per kind,
+//! filled in by that kind's law. A section that does not apply is absent (and so are its
+//! fields in the JSON, which stays flat: `summary["score"]` for a circle session); a figure
+//! with nothing behind it is None, never a neutral 0.
 
 use std::path::Path;
 
@@ -7,86 +10,139 @@ use serde::Serialize;
 /// The end-of-session summary.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Summary {
+    /// The session kind (`controller.kind`).
+    pub kind: String,
     /// Simulated time [s].
     pub simulated_s: f64,
     /// Wall time [s].
     pub wall_s: f64,
     /// Real-time factor.
     pub real_time_factor: f64,
-    /// Circle: the path score of Blokkum §2.6 (0–100); None for other kinds.
-    pub score: Option<f64>,
-    /// Circle: turns around the circle; None for other kinds.
-    pub turns: Option<f64>,
-    /// Force error mean [N]: the circle's F_ref − total while triggered after the first
-    /// 2 s (None when no such sample: a session of 2 s or less, or a patient who never
-    /// triggers), or teaching-in's sensed force error over its steady phase (None when a
-    /// stop cut it); None for other kinds.
-    pub force_error_mean_n: Option<f64>,
-    /// Force error RMS [N], as the mean.
-    pub force_error_rms_n: Option<f64>,
-    /// Force error peak [N], as the mean (teaching-in: over the whole run).
-    pub force_error_peak_n: Option<f64>,
-    /// Circle: variance of the total force along the path [N²] while triggered after 2 s.
-    pub total_force_variance_n2: Option<f64>,
-    /// Circle: mean total force along the path [N] while triggered after 2 s.
-    pub total_force_mean_n: Option<f64>,
-    /// Circle: mean robot force along the path [N].
-    pub control_force_mean_n: Option<f64>,
-    /// Circle: share of the positive work done by the robot.
-    pub assistance_ratio: Option<f64>,
-    /// Circle: radial error RMS [m].
-    pub radial_error_rms_m: Option<f64>,
-    /// Peak tracking error [m]: the circle's radial error, the replay's or the singularity
-    /// pass's distance to the commanded point; None for other kinds.
-    pub radial_error_peak_m: Option<f64>,
-    /// Moughamir flexion: the mean α index; None for kinds without Moughamir's weighting.
-    pub alpha_index: Option<f64>,
-    /// Circle: fraction of controller samples with the trigger on.
-    pub triggered_fraction: Option<f64>,
-    /// Safety events.
+    /// Safety events (each also on `/safety/events`).
     pub safety_events: usize,
     /// Final supervisor state.
     pub safety_state: String,
-    /// Messages written per topic.
-    pub messages: std::collections::BTreeMap<String, u64>,
-    /// Log file, if any.
-    pub log: Option<String>,
-    /// The session stopped early on Ctrl-C.
-    pub interrupted: bool,
-    /// Teaching-in: the steady force-error ratio |ΔF/F0| measured (Kovács & Stépán eq. 7).
-    pub force_error_ratio: Option<f64>,
-    /// Teaching-in: the frequency of the sensed force's vibration [Hz], reported only when
-    /// the oscillation grows (a self-excited vibration, Kovács & Stépán §4); a decaying
-    /// oscillation is no vibration (None).
-    pub vibration_hz: Option<f64>,
-    /// Teaching-in: the measured growth of the sensed force's oscillation per controller
-    /// sample, from its envelope before any stop (None: too few half cycles to measure).
-    pub growth_per_sample: Option<f64>,
-    /// Teaching-in: the spectral radius ρ the analysis gives for the same m2, s2, s1, τ and kp
-    /// (Kovács & Stépán eq. (17)); None where the analysis does not describe the session
-    /// (d ≠ 1, a damped relaxer, the guard scheduling kp, or an arm in the cuff).
-    pub spectral_radius: Option<f64>,
-    /// Moughamir flexion: mean distance of the flange to the desired point [m].
-    pub mean_position_error_m: Option<f64>,
-    /// Moughamir flexion: time to reach the last point [s] (None: not reached).
-    pub completed_s: Option<f64>,
-    /// Peak joint speed [rad/s] over the session (every kind; the UR5's limit is π).
-    pub peak_joint_speed_rad_per_s: Option<f64>,
-    /// Peak TCP (orthosis frame) speed [m/s] over the session.
-    pub peak_tcp_speed_m_per_s: f64,
-    /// The session kind (`controller.kind`).
-    pub kind: String,
     /// When the supervisor first stopped the arm [s] (None: it never did).
     pub stopped_at_s: Option<f64>,
     /// From that stop until every joint stayed below 0.02 rad/s [s] (None: no stop, or the
     /// session ended before the arm came to rest).
     pub rest_after_stop_s: Option<f64>,
-    /// Singularity-robust region switches (singularity pass).
-    pub region_switches: Option<u32>,
-    /// Teaching-in with the stability guard on: what it estimated and scheduled.
-    pub guard: Option<GuardSummary>,
+    /// Peak joint speed [rad/s] over the session (the UR5's limit is π).
+    pub peak_joint_speed_rad_per_s: Option<f64>,
+    /// Peak TCP (flange) speed [m/s] over the session.
+    pub peak_tcp_speed_m_per_s: f64,
     /// With the articulated arm: the largest stretch-reflex torque [N·m] (either joint).
     pub reflex_peak_nm: Option<f64>,
+    /// Messages written per topic.
+    pub messages: std::collections::BTreeMap<String, u64>,
+    /// Log file, if any.
+    pub log: Option<String>,
+    /// The session stopped early on Ctrl-C or SIGTERM.
+    pub interrupted: bool,
+    /// The therapy circle's section (`thesis-hybrid`).
+    #[serde(flatten, skip_serializing_if = "Option::is_none")]
+    pub circle: Option<CircleSummary>,
+    /// Teaching-in's section (`kovacs-stepan`, and the first phase of `teach-replay`).
+    #[serde(flatten, skip_serializing_if = "Option::is_none")]
+    pub teaching: Option<TeachingSummary>,
+    /// Moughamir's flexion's section (`moughamir`).
+    #[serde(flatten, skip_serializing_if = "Option::is_none")]
+    pub flexion: Option<FlexionSummary>,
+    /// The replay's section (`teach-replay`).
+    #[serde(flatten, skip_serializing_if = "Option::is_none")]
+    pub replay: Option<TrackingSummary>,
+    /// The singularity pass's section (`singularity-robust`).
+    #[serde(flatten, skip_serializing_if = "Option::is_none")]
+    pub singular_pass: Option<PassSummary>,
+}
+
+/// The therapy circle (Blokkum §2.6 and ch. 6).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct CircleSummary {
+    /// Path score (0–100), Blokkum §2.6.
+    pub score: f64,
+    /// Turns around the circle.
+    pub turns: f64,
+    /// Force error F_ref − total, mean [N], while triggered after the first 2 s (None: no
+    /// such sample, e.g. a session of 2 s or less, or a patient who never triggers).
+    pub force_error_mean_n: Option<f64>,
+    /// Its RMS [N].
+    pub force_error_rms_n: Option<f64>,
+    /// Its peak [N].
+    pub force_error_peak_n: Option<f64>,
+    /// Variance of the total force along the path [N²], as the force error.
+    pub total_force_variance_n2: Option<f64>,
+    /// Mean total force along the path [N], as the force error.
+    pub total_force_mean_n: Option<f64>,
+    /// Mean robot force along the path [N].
+    pub control_force_mean_n: Option<f64>,
+    /// Share of the positive work done by the robot.
+    pub assistance_ratio: f64,
+    /// Radial error RMS [m].
+    pub radial_error_rms_m: Option<f64>,
+    /// Peak radial error [m].
+    pub radial_error_peak_m: Option<f64>,
+    /// Fraction of controller samples with the trigger on.
+    pub triggered_fraction: Option<f64>,
+}
+
+/// Teaching-in (Kovács & Stépán).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TeachingSummary {
+    /// The sensed force error over the steady phase, mean [N] (None when a stop cut it).
+    pub force_error_mean_n: Option<f64>,
+    /// Its RMS [N].
+    pub force_error_rms_n: Option<f64>,
+    /// The largest sensed force error over the run [N].
+    pub force_error_peak_n: Option<f64>,
+    /// The steady force-error ratio |ΔF/F0| measured (Kovács & Stépán eq. 7).
+    pub force_error_ratio: Option<f64>,
+    /// The frequency of the sensed force's vibration [Hz], reported only when the
+    /// oscillation grows (a self-excited vibration, Kovács & Stépán §4); a decaying
+    /// oscillation is no vibration (None).
+    pub vibration_hz: Option<f64>,
+    /// The measured growth of the sensed force's oscillation per controller sample, before
+    /// any stop (None: too few samples to measure).
+    pub growth_per_sample: Option<f64>,
+    /// The spectral radius ρ the analysis gives for the same m2, s2, s1, τ and kp (Kovács &
+    /// Stépán eq. (17)); None where the analysis does not describe the session (d ≠ 1, a
+    /// damped relaxer, the guard scheduling kp, or an arm in the cuff).
+    pub spectral_radius: Option<f64>,
+    /// With the stability guard on: what it estimated and scheduled.
+    pub guard: Option<GuardSummary>,
+}
+
+/// Moughamir et al.'s flexion.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FlexionSummary {
+    /// Mean α index, 1 − ‖x̃‖/x̃max.
+    pub alpha_index: f64,
+    /// Mean distance of the flange to the desired point [m].
+    pub mean_position_error_m: f64,
+    /// Time to reach the last point [s] (None: not reached).
+    pub completed_s: Option<f64>,
+}
+
+/// A tracked path (the replay).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TrackingSummary {
+    /// Mean distance of the flange to the commanded point in force [m].
+    pub mean_position_error_m: f64,
+    /// Its peak [m].
+    pub radial_error_peak_m: f64,
+    /// When the replay ended, all legs done [s] (None: a stop ended it).
+    pub completed_s: Option<f64>,
+}
+
+/// The singularity pass (Sharifi et al.).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PassSummary {
+    /// Mean position error of the orthosis frame to the line [m].
+    pub mean_position_error_m: f64,
+    /// Its peak [m].
+    pub radial_error_peak_m: f64,
+    /// Singularity-robust region switches.
+    pub region_switches: u32,
 }
 
 /// The stability guard's record over a session (`rehab_core::control::guard`).
@@ -105,11 +161,12 @@ pub struct GuardSummary {
 }
 
 impl Summary {
-    /// A summary with the clock filled in and every kind's measure absent (each kind's law
-    /// fills in its own).
+    /// A summary with the clock filled in and no kind's section yet (each kind's law fills
+    /// in its own).
     #[must_use]
     pub fn timed(simulated_s: f64, wall_s: f64, out: Option<&Path>, interrupted: bool) -> Self {
         Self {
+            kind: String::new(),
             simulated_s,
             wall_s,
             real_time_factor: if wall_s > 0.0 {
@@ -117,38 +174,21 @@ impl Summary {
             } else {
                 0.0
             },
-            score: None,
-            turns: None,
-            force_error_mean_n: None,
-            force_error_rms_n: None,
-            force_error_peak_n: None,
-            total_force_variance_n2: None,
-            total_force_mean_n: None,
-            control_force_mean_n: None,
-            assistance_ratio: None,
-            radial_error_rms_m: None,
-            radial_error_peak_m: None,
-            alpha_index: None,
-            triggered_fraction: None,
             safety_events: 0,
             safety_state: "normal".to_string(),
+            stopped_at_s: None,
+            rest_after_stop_s: None,
+            peak_joint_speed_rad_per_s: None,
+            peak_tcp_speed_m_per_s: 0.0,
+            reflex_peak_nm: None,
             messages: std::collections::BTreeMap::new(),
             log: out.map(|p| p.display().to_string()),
             interrupted,
-            force_error_ratio: None,
-            vibration_hz: None,
-            growth_per_sample: None,
-            spectral_radius: None,
-            mean_position_error_m: None,
-            completed_s: None,
-            peak_joint_speed_rad_per_s: None,
-            peak_tcp_speed_m_per_s: 0.0,
-            kind: String::new(),
-            stopped_at_s: None,
-            rest_after_stop_s: None,
-            region_switches: None,
-            guard: None,
-            reflex_peak_nm: None,
+            circle: None,
+            teaching: None,
+            flexion: None,
+            replay: None,
+            singular_pass: None,
         }
     }
 }

@@ -19,20 +19,20 @@ fn flexion_on_the_ur5_matches_the_paper() {
     let s10 = run("moughamir_flexion_10cm.toml");
     let s5 = run("moughamir_flexion_5cm.toml");
     let (e10, e5) = (
-        s10.mean_position_error_m.unwrap(),
-        s5.mean_position_error_m.unwrap(),
+        s10.flexion.unwrap().mean_position_error_m,
+        s5.flexion.unwrap().mean_position_error_m,
     );
     println!(
         "flexion on the UR5: x̃max 10 cm: mean error {:.2} cm (paper 2.88), mean α {:.3} (0.712), done in {:.2} s; 5 cm: {:.2} cm (1.61), α {:.3} (0.678), {:.2} s",
         e10 * 100.0,
-        s10.alpha_index.unwrap(),
-        s10.completed_s.unwrap_or(f64::NAN),
+        s10.flexion.unwrap().alpha_index,
+        s10.flexion.unwrap().completed_s.unwrap_or(f64::NAN),
         e5 * 100.0,
-        s5.alpha_index.unwrap(),
-        s5.completed_s.unwrap_or(f64::NAN)
+        s5.flexion.unwrap().alpha_index,
+        s5.flexion.unwrap().completed_s.unwrap_or(f64::NAN)
     );
     assert!(
-        s10.completed_s.is_some() && s5.completed_s.is_some(),
+        s10.flexion.unwrap().completed_s.is_some() && s5.flexion.unwrap().completed_s.is_some(),
         "the movement must complete"
     );
     assert!(e5 < e10, "the smaller workspace gives the smaller error");
@@ -49,14 +49,14 @@ fn flexion_on_the_ur5_matches_the_paper() {
     // against the paper: the 5 cm case within 10 % / 0.03, the 10 cm case within 30 % / 0.1
     assert!((e5 - 0.0161).abs() < 0.1 * 0.0161, "{e5}");
     assert!(
-        (s5.alpha_index.unwrap() - 0.678).abs() < 0.03,
+        (s5.flexion.unwrap().alpha_index - 0.678).abs() < 0.03,
         "{}",
-        s5.alpha_index.unwrap()
+        s5.flexion.unwrap().alpha_index
     );
     assert!((e10 - 0.0288).abs() < 0.3 * 0.0288, "{e10}");
     assert!(
-        (s10.alpha_index.unwrap() - 0.712).abs() < 0.1,
+        (s10.flexion.unwrap().alpha_index - 0.712).abs() < 0.1,
         "{}",
-        s10.alpha_index.unwrap()
+        s10.flexion.unwrap().alpha_index
     );
 }

@@ -43,29 +43,36 @@ fn the_four_patients_on_the_ur5() {
     let too_weak = run("too_weak_circle_pid.toml");
     let spastic_pid = run("spastic_circle_pid.toml");
     let spastic_lp = run("spastic_circle_lowpass.toml");
-    println!("weak: robot {:.2} N, total {:.3} N, {:.2} turns; strong: robot {:.2} N, total {:.3} N; too weak: triggered {:.0} %, {:.3} turns; spastic total-force variance PID {:.4} N², low-pass {:.4} N²", weak.control_force_mean_n.unwrap(), weak.total_force_mean_n.unwrap(), weak.turns.unwrap(), strong.control_force_mean_n.unwrap(), strong.total_force_mean_n.unwrap(), too_weak.triggered_fraction.unwrap() * 100.0, too_weak.turns.unwrap(), spastic_pid.total_force_variance_n2.unwrap(), spastic_lp.total_force_variance_n2.unwrap());
+    println!("weak: robot {:.2} N, total {:.3} N, {:.2} turns; strong: robot {:.2} N, total {:.3} N; too weak: triggered {:.0} %, {:.3} turns; spastic total-force variance PID {:.4} N², low-pass {:.4} N²", weak.circle.unwrap().control_force_mean_n.unwrap(), weak.circle.unwrap().total_force_mean_n.unwrap(), weak.circle.unwrap().turns, strong.circle.unwrap().control_force_mean_n.unwrap(), strong.circle.unwrap().total_force_mean_n.unwrap(), too_weak.circle.unwrap().triggered_fraction.unwrap() * 100.0, too_weak.circle.unwrap().turns, spastic_pid.circle.unwrap().total_force_variance_n2.unwrap(), spastic_lp.circle.unwrap().total_force_variance_n2.unwrap());
     // patient 1 is assisted, patient 2 resisted, both total forces at 5 N
-    assert!(weak.control_force_mean_n.unwrap() > 2.0, "{weak:?}");
-    assert!(strong.control_force_mean_n.unwrap() < -3.0, "{strong:?}");
     assert!(
-        (weak.total_force_mean_n.unwrap() - 5.0).abs() < 0.15
-            && (strong.total_force_mean_n.unwrap() - 5.0).abs() < 0.15,
+        weak.circle.unwrap().control_force_mean_n.unwrap() > 2.0,
+        "{weak:?}"
+    );
+    assert!(
+        strong.circle.unwrap().control_force_mean_n.unwrap() < -3.0,
+        "{strong:?}"
+    );
+    assert!(
+        (weak.circle.unwrap().total_force_mean_n.unwrap() - 5.0).abs() < 0.15
+            && (strong.circle.unwrap().total_force_mean_n.unwrap() - 5.0).abs() < 0.15,
         "{} {}",
-        weak.total_force_mean_n.unwrap(),
-        strong.total_force_mean_n.unwrap()
+        weak.circle.unwrap().total_force_mean_n.unwrap(),
+        strong.circle.unwrap().total_force_mean_n.unwrap()
     );
     // the UR5 follows the circle in task space
     assert!(
-        weak.turns.unwrap() > 0.5 && weak.radial_error_peak_m.unwrap() < 0.015,
+        weak.circle.unwrap().turns > 0.5
+            && weak.circle.unwrap().radial_error_peak_m.unwrap() < 0.015,
         "{weak:?}"
     );
     // patient 4 never triggers and gets no help
-    assert_eq!(too_weak.triggered_fraction.unwrap(), 0.0);
-    assert!(too_weak.control_force_mean_n.unwrap().abs() < 1e-9);
+    assert_eq!(too_weak.circle.unwrap().triggered_fraction.unwrap(), 0.0);
+    assert!(too_weak.circle.unwrap().control_force_mean_n.unwrap().abs() < 1e-9);
     // patient 3: the PID law makes the total force smoother than the low-pass law
     assert!(
-        spastic_pid.total_force_variance_n2.unwrap()
-            < 0.2 * spastic_lp.total_force_variance_n2.unwrap()
+        spastic_pid.circle.unwrap().total_force_variance_n2.unwrap()
+            < 0.2 * spastic_lp.circle.unwrap().total_force_variance_n2.unwrap()
     );
     for s in [&weak, &strong, &too_weak, &spastic_pid, &spastic_lp] {
         assert_eq!(s.safety_state, "normal", "{s:?}");
@@ -77,19 +84,30 @@ fn the_four_patients_on_the_ur5() {
     let too_weak_lp = run("too_weak_circle_lowpass.toml");
     println!(
         "low-pass law: weak robot {:.2} N, total {:.3} N; strong robot {:.2} N, total {:.3} N; too weak triggered {:.0} %",
-        weak_lp.control_force_mean_n.unwrap(),
-        weak_lp.total_force_mean_n.unwrap(),
-        strong_lp.control_force_mean_n.unwrap(),
-        strong_lp.total_force_mean_n.unwrap(),
-        too_weak_lp.triggered_fraction.unwrap() * 100.0
+        weak_lp.circle.unwrap().control_force_mean_n.unwrap(),
+        weak_lp.circle.unwrap().total_force_mean_n.unwrap(),
+        strong_lp.circle.unwrap().control_force_mean_n.unwrap(),
+        strong_lp.circle.unwrap().total_force_mean_n.unwrap(),
+        too_weak_lp.circle.unwrap().triggered_fraction.unwrap() * 100.0
     );
-    assert!(weak_lp.control_force_mean_n.unwrap() > 1.0, "{weak_lp:?}");
     assert!(
-        strong_lp.control_force_mean_n.unwrap() < -1.0,
+        weak_lp.circle.unwrap().control_force_mean_n.unwrap() > 1.0,
+        "{weak_lp:?}"
+    );
+    assert!(
+        strong_lp.circle.unwrap().control_force_mean_n.unwrap() < -1.0,
         "{strong_lp:?}"
     );
-    assert_eq!(too_weak_lp.triggered_fraction.unwrap(), 0.0);
-    assert!(too_weak_lp.control_force_mean_n.unwrap().abs() < 1e-9);
+    assert_eq!(too_weak_lp.circle.unwrap().triggered_fraction.unwrap(), 0.0);
+    assert!(
+        too_weak_lp
+            .circle
+            .unwrap()
+            .control_force_mean_n
+            .unwrap()
+            .abs()
+            < 1e-9
+    );
     for s in [&weak_lp, &strong_lp, &too_weak_lp] {
         assert_eq!(s.safety_state, "normal", "{s:?}");
     }
@@ -164,7 +182,7 @@ fn teaching_in_scenarios_confirm_the_analysis() {
         &mut |_| {},
     )
     .unwrap();
-    let ratio = stable.force_error_ratio.unwrap();
+    let ratio = stable.teaching.unwrap().force_error_ratio.unwrap();
     assert!(
         (ratio - ti.force_error_ratio(0.01)).abs() / 0.6 < 0.02,
         "{ratio}"
@@ -176,7 +194,7 @@ fn teaching_in_scenarios_confirm_the_analysis() {
         &mut |_| {},
     )
     .unwrap();
-    let f = osc.vibration_hz.unwrap();
+    let f = osc.teaching.unwrap().vibration_hz.unwrap();
     let f_ns = ti.ns_frequency_hz().unwrap();
     println!("teaching-in scenarios: ratio {ratio:.4} (eq. 7: 0.6), vibration {f:.3} Hz (NS {f_ns:.3} Hz)");
     assert!((f - f_ns).abs() / f_ns < 0.03, "{f}");
@@ -194,7 +212,10 @@ fn teaching_in_scenarios_confirm_the_analysis() {
         ("oscillating", &osc),
         ("steps", &steps),
     ] {
-        let (g, rho) = (s.growth_per_sample.unwrap(), s.spectral_radius.unwrap());
+        let (g, rho) = (
+            s.teaching.unwrap().growth_per_sample.unwrap(),
+            s.teaching.unwrap().spectral_radius.unwrap(),
+        );
         println!(
             "{name}: growth per sample {g:.4}, spectral radius {rho:.4} ({:+.2} %)",
             (g - rho) / rho * 100.0
@@ -202,7 +223,10 @@ fn teaching_in_scenarios_confirm_the_analysis() {
         assert!((g - rho).abs() / rho < 0.01, "{name}: {g} vs {rho}");
     }
     // a decaying oscillation is no vibration
-    assert!(stable.growth_per_sample.unwrap() < 1.0 && stable.vibration_hz.is_none());
+    assert!(
+        stable.teaching.unwrap().growth_per_sample.unwrap() < 1.0
+            && stable.teaching.unwrap().vibration_hz.is_none()
+    );
 }
 
 /// The therapist of the case study with steps and ramps (`kind = "profile"`): the profile
@@ -221,7 +245,7 @@ fn therapist_steps_and_ramps() {
     assert!(Profile::new(&[[0.0, f64::NAN]]).is_none());
     let sc = scenario("teaching_in_steps.toml", &[]);
     let s = session::run(&sc, None, &Arc::new(AtomicBool::new(false)), &mut |_| {}).unwrap();
-    let ratio = s.force_error_ratio.unwrap();
+    let ratio = s.teaching.unwrap().force_error_ratio.unwrap();
     let ti = rehab_core::analysis::TeachingIn::case_study(true);
     println!("steps and ramps: ratio at the final 1.5 N level {ratio:.4} (eq. 7: 0.6)");
     assert!(
@@ -304,20 +328,22 @@ fn articulated_arm_on_the_ur5() {
     ]);
     println!(
         "articulated arm, strength 1.0: robot force {:.2} N, assistance {:.3}, triggered {:.2}, {:.2} turns; strength 0.2: robot force {:.2} N, assistance {:.3}, triggered {:.2}, {:.2} turns",
-        strong.control_force_mean_n.unwrap(), strong.assistance_ratio.unwrap(), strong.triggered_fraction.unwrap(), strong.turns.unwrap(),
-        weak.control_force_mean_n.unwrap(), weak.assistance_ratio.unwrap(), weak.triggered_fraction.unwrap(), weak.turns.unwrap()
+        strong.circle.unwrap().control_force_mean_n.unwrap(), strong.circle.unwrap().assistance_ratio, strong.circle.unwrap().triggered_fraction.unwrap(), strong.circle.unwrap().turns,
+        weak.circle.unwrap().control_force_mean_n.unwrap(), weak.circle.unwrap().assistance_ratio, weak.circle.unwrap().triggered_fraction.unwrap(), weak.circle.unwrap().turns
     );
     assert!(
-        strong.control_force_mean_n.unwrap() < -1.0 && strong.triggered_fraction.unwrap() > 0.9,
+        strong.circle.unwrap().control_force_mean_n.unwrap() < -1.0
+            && strong.circle.unwrap().triggered_fraction.unwrap() > 0.9,
         "{strong:?}"
     );
     assert!(
-        weak.assistance_ratio.unwrap() > 0.3 && weak.turns.unwrap() < strong.turns.unwrap(),
+        weak.circle.unwrap().assistance_ratio > 0.3
+            && weak.circle.unwrap().turns < strong.circle.unwrap().turns,
         "{weak:?}"
     );
     for s in [&strong, &weak] {
         assert!(
-            s.radial_error_rms_m.unwrap() < 0.01 && s.safety_events == 0,
+            s.circle.unwrap().radial_error_rms_m.unwrap() < 0.01 && s.safety_events == 0,
             "{s:?}"
         );
     }
@@ -329,7 +355,7 @@ fn articulated_arm_on_the_ur5() {
     );
     let s = session::run(&sc, Some(out.clone()), &stop, &mut |_| {}).unwrap();
     assert!(
-        s.turns.unwrap() > 0.2 && s.radial_error_rms_m.unwrap() < 0.01,
+        s.circle.unwrap().turns > 0.2 && s.circle.unwrap().radial_error_rms_m.unwrap() < 0.01,
         "{s:?}"
     );
     let back = rehab_sim::log::read_counts(&out).unwrap();
@@ -363,7 +389,7 @@ fn articulated_spastic_arm_with_the_guard_on() {
         &mut |_| {},
     )
     .unwrap();
-    let g = on.guard.unwrap();
+    let g = on.teaching.unwrap().guard.unwrap();
     let crit = rehab_core::analysis::TeachingIn::new(3.0, 1800.0, 0.03, None)
         .unwrap()
         .critical_gain()
@@ -376,10 +402,10 @@ fn articulated_spastic_arm_with_the_guard_on() {
         g.kp_crit_s_per_kg,
         g.kp_s_per_kg,
         g.margin_min,
-        on.force_error_peak_n.unwrap(),
-        on.force_error_rms_n.unwrap(),
+        on.teaching.unwrap().force_error_peak_n.unwrap(),
+        on.teaching.unwrap().force_error_rms_n.unwrap(),
         on.reflex_peak_nm.unwrap(),
-        off.force_error_peak_n.unwrap(),
+        off.teaching.unwrap().force_error_peak_n.unwrap(),
         off.reflex_peak_nm.unwrap(),
         off.safety_state,
         off.safety_events
@@ -399,7 +425,7 @@ fn articulated_spastic_arm_with_the_guard_on() {
     // guarded (with a 0.1 N-noise sensor): bounded by the tremor's response, no stop, a
     // quiet reflex
     assert!(
-        on.force_error_peak_n.unwrap() < 5.0 && on.safety_events == 0,
+        on.teaching.unwrap().force_error_peak_n.unwrap() < 5.0 && on.safety_events == 0,
         "{on:?}"
     );
     assert!(on.reflex_peak_nm.unwrap() < 2.0, "{on:?}");
@@ -413,7 +439,8 @@ fn articulated_spastic_arm_with_the_guard_on() {
     assert!(off.stopped_at_s.unwrap() < 2.0, "{off:?}");
     assert!(off.rest_after_stop_s.unwrap() <= 1.0, "{off:?}");
     assert!(
-        off.force_error_peak_n.unwrap() > 3.0 * on.force_error_peak_n.unwrap(),
+        off.teaching.unwrap().force_error_peak_n.unwrap()
+            > 3.0 * on.teaching.unwrap().force_error_peak_n.unwrap(),
         "{off:?}"
     );
     // the log carries the arm and the guard's margin at every controller sample
@@ -461,32 +488,39 @@ fn sensor_dropouts_and_stale_samples() {
 }
 
 /// Nothing meaningless goes out (issue #13): a teaching-in run reported score 0 and α 1.0,
-/// and a circle run of 2 s or less a force error of 0. Each kind fills in only its own
-/// figures; a figure with no samples behind it is None.
+/// and a circle run of 2 s or less a force error of 0. The summary has the common fields and
+/// one section per kind; the others are absent, in Rust and in the JSON, and a figure with
+/// no samples behind it is None.
 #[test]
 fn summaries_carry_only_what_applies() {
     let ti = run_set("teaching_in_stable.toml", &["session.duration_s=0.6"]);
-    for (name, v) in [
-        ("score", ti.score),
-        ("turns", ti.turns),
-        ("alpha_index", ti.alpha_index),
-        ("triggered_fraction", ti.triggered_fraction),
-        ("assistance_ratio", ti.assistance_ratio),
-        ("radial_error_peak_m", ti.radial_error_peak_m),
-    ] {
-        assert!(v.is_none(), "teaching-in reports {name} = {v:?}");
-    }
-    assert!(ti.force_error_peak_n.is_some() && ti.spectral_radius.is_some());
+    assert!(ti.circle.is_none() && ti.flexion.is_none() && ti.replay.is_none());
+    let t = ti.teaching.unwrap();
+    assert!(t.force_error_peak_n.is_some() && t.spectral_radius.is_some());
     assert_eq!(ti.kind, "kovacs-stepan");
+    let json = serde_json::to_value(&ti).unwrap();
+    for key in [
+        "score",
+        "turns",
+        "alpha_index",
+        "triggered_fraction",
+        "assistance_ratio",
+        "radial_error_peak_m",
+    ] {
+        assert!(json.get(key).is_none(), "teaching-in reports {key}: {json}");
+    }
+    assert!(json["force_error_ratio"].is_number());
     let short = run_set("spastic_circle_pid.toml", &["session.duration_s=1.5"]);
-    assert!(short.score.is_some() && short.turns.is_some());
+    let c = short.circle.unwrap();
+    assert!(c.score.is_finite() && c.turns.is_finite());
     assert!(
-        short.force_error_rms_n.is_none() && short.total_force_mean_n.is_none(),
+        c.force_error_rms_n.is_none() && c.total_force_mean_n.is_none(),
         "{short:?}"
     );
-    assert!(short.force_error_ratio.is_none() && short.alpha_index.is_none());
+    assert!(short.teaching.is_none() && short.flexion.is_none());
     let json = serde_json::to_value(&short).unwrap();
-    assert!(json["force_error_rms_n"].is_null());
+    assert!(json["force_error_rms_n"].is_null() && json["score"].is_number());
+    assert!(json.get("force_error_ratio").is_none() && json.get("alpha_index").is_none());
 }
 
 /// Every documented field either reaches the session of its kind or is refused for that

@@ -16,16 +16,16 @@ fn wrist_singularity_pass_on_the_ur5() {
     let plain = run(&["controller.robust=false"]);
     let (speed, mean, peak) = (
         ours.peak_joint_speed_rad_per_s.unwrap(),
-        ours.mean_position_error_m.unwrap(),
-        ours.radial_error_peak_m.unwrap(),
+        ours.singular_pass.unwrap().mean_position_error_m,
+        ours.singular_pass.unwrap().radial_error_peak_m,
     );
-    let switches = ours.region_switches.unwrap();
+    let switches = ours.singular_pass.unwrap().region_switches;
     println!(
         "wrist pass on the UR5: singularity-robust peak joint speed {speed:.3} rad/s, tracking mean {:.2} mm, peak {:.2} mm, {switches} region switches; plain J⁻¹ peak {:.1} rad/s, peak error {:.1} mm",
         mean * 1e3,
         peak * 1e3,
         plain.peak_joint_speed_rad_per_s.unwrap(),
-        plain.radial_error_peak_m.unwrap() * 1e3
+        plain.singular_pass.unwrap().radial_error_peak_m * 1e3
     );
     assert!(speed < std::f64::consts::PI, "{speed}");
     assert!(mean < 0.003 && peak < 0.01, "{mean} {peak}");

@@ -14,10 +14,10 @@ fn run(sets: &[&str]) -> rehab_sim::session::Summary {
 fn teaching_in_then_replay() {
     let ti = rehab_core::analysis::TeachingIn::case_study(true);
     let calm = run(&[]);
-    let ratio = calm.force_error_ratio.unwrap();
+    let ratio = calm.teaching.unwrap().force_error_ratio.unwrap();
     let (mean, peak) = (
-        calm.mean_position_error_m.unwrap(),
-        calm.radial_error_peak_m.unwrap(),
+        calm.replay.unwrap().mean_position_error_m,
+        calm.replay.unwrap().radial_error_peak_m,
     );
     println!(
         "teach-replay: teaching-in ratio {ratio:.4} (eq. 7: 0.6); replay tracking mean {:.2} mm, peak {:.2} mm over {:.2} s, {} safety events",
@@ -32,7 +32,7 @@ fn teaching_in_then_replay() {
     );
     assert!(mean < 0.002 && peak < 0.005, "{mean} {peak}");
     assert!(
-        calm.completed_s.is_some() && calm.safety_events == 0,
+        calm.replay.unwrap().completed_s.is_some() && calm.safety_events == 0,
         "{calm:?}"
     );
     assert_eq!(calm.safety_state, "normal");
@@ -43,16 +43,16 @@ fn teaching_in_then_replay() {
         "with an 8 N push: {} event(s), final state {}, peak distance to the held point {:.1} mm",
         pushed.safety_events,
         pushed.safety_state,
-        pushed.radial_error_peak_m.unwrap() * 1e3
+        pushed.replay.unwrap().radial_error_peak_m * 1e3
     );
     assert!(
         pushed.safety_events >= 1 && pushed.safety_state == "braked",
         "{pushed:?}"
     );
-    assert!(pushed.completed_s.is_none());
+    assert!(pushed.replay.unwrap().completed_s.is_none());
     assert!(
-        pushed.radial_error_peak_m.unwrap() < 0.02,
+        pushed.replay.unwrap().radial_error_peak_m < 0.02,
         "{}",
-        pushed.radial_error_peak_m.unwrap()
+        pushed.replay.unwrap().radial_error_peak_m
     );
 }

@@ -21,7 +21,7 @@ use crate::error::SimError;
 use crate::human_arm::HumanArm;
 use crate::patient::{default_force, Patient, PatientKind};
 use crate::scenario::Scenario;
-use crate::summary::Summary;
+use crate::summary::{CircleSummary, Summary};
 use crate::world::OrthosisParams;
 
 /// The controller of a circle scenario: the thesis's UR5 circle preset
@@ -158,22 +158,22 @@ impl Law for CircleLaw {
     fn summarize(&self, s: &mut Summary) {
         // the force statistics start at 2 s: none before (never a 0 that means nothing)
         let after_2s = self.ferr.count() > 0;
-        s.score = Some(self.score.total());
-        s.turns = Some(self.turns);
-        s.force_error_mean_n = after_2s.then(|| self.ferr.mean());
-        s.force_error_rms_n = after_2s.then(|| self.ferr.rms());
-        s.force_error_peak_n = after_2s.then(|| self.ferr.peak());
-        s.total_force_variance_n2 = after_2s.then(|| self.total.variance());
-        s.total_force_mean_n = after_2s.then(|| self.total.mean());
-        s.control_force_mean_n = (self.control.count() > 0).then(|| self.control.mean());
-        s.assistance_ratio = Some(self.assist.ratio());
-        s.radial_error_rms_m = (self.radial.count() > 0).then(|| self.radial.rms());
-        s.radial_error_peak_m = (self.radial.count() > 0).then(|| self.radial.peak());
         #[allow(clippy::cast_precision_loss)]
-        {
-            s.triggered_fraction =
-                (self.samples > 0).then(|| self.triggered as f64 / self.samples as f64);
-        }
+        let triggered = (self.samples > 0).then(|| self.triggered as f64 / self.samples as f64);
+        s.circle = Some(CircleSummary {
+            score: self.score.total(),
+            turns: self.turns,
+            force_error_mean_n: after_2s.then(|| self.ferr.mean()),
+            force_error_rms_n: after_2s.then(|| self.ferr.rms()),
+            force_error_peak_n: after_2s.then(|| self.ferr.peak()),
+            total_force_variance_n2: after_2s.then(|| self.total.variance()),
+            total_force_mean_n: after_2s.then(|| self.total.mean()),
+            control_force_mean_n: (self.control.count() > 0).then(|| self.control.mean()),
+            assistance_ratio: self.assist.ratio(),
+            radial_error_rms_m: (self.radial.count() > 0).then(|| self.radial.rms()),
+            radial_error_peak_m: (self.radial.count() > 0).then(|| self.radial.peak()),
+            triggered_fraction: triggered,
+        });
     }
 }
 

@@ -22,7 +22,7 @@ use crate::engine::{
 };
 use crate::error::SimError;
 use crate::scenario::Scenario;
-use crate::summary::Summary;
+use crate::summary::{FlexionSummary, Summary};
 use crate::world::OrthosisParams;
 
 /// Orientation hold [1/s²], [1/s]: ω = 50 rad/s, critically damped. The payload's moment
@@ -169,9 +169,11 @@ impl Law for FlexionLaw {
     }
 
     fn summarize(&self, s: &mut Summary) {
-        s.alpha_index = Some(self.alpha.mean());
-        s.mean_position_error_m = Some(self.err.mean());
-        s.completed_s = self.completed;
+        s.flexion = Some(FlexionSummary {
+            alpha_index: self.alpha.mean(),
+            mean_position_error_m: self.err.mean(),
+            completed_s: self.completed,
+        });
     }
 }
 

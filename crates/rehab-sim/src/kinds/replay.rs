@@ -27,7 +27,7 @@ use crate::engine::{
 };
 use crate::error::SimError;
 use crate::scenario::Scenario;
-use crate::summary::Summary;
+use crate::summary::{Summary, TrackingSummary};
 
 /// The point at arc length `s` [m] on a polyline with cumulative lengths `cum`.
 fn at_length(points: &[Vector3<f64>], cum: &[f64], s: f64) -> Vector3<f64> {
@@ -225,9 +225,11 @@ impl Law for ReplayLaw {
     }
 
     fn summarize(&self, s: &mut Summary) {
-        s.mean_position_error_m = Some(self.err.mean());
-        s.radial_error_peak_m = Some(self.err.peak());
-        s.completed_s = self.done().then_some(s.simulated_s);
+        s.replay = Some(TrackingSummary {
+            mean_position_error_m: self.err.mean(),
+            radial_error_peak_m: self.err.peak(),
+            completed_s: self.done().then_some(s.simulated_s),
+        });
     }
 }
 

@@ -20,7 +20,7 @@ use super::plant::{self, PlantSpec, SafetyDefaults};
 use crate::engine::{Law, LawReport, LawSource, Load, LoadInput, Measurement, Phase, Session};
 use crate::error::SimError;
 use crate::scenario::Scenario;
-use crate::summary::Summary;
+use crate::summary::{PassSummary, Summary};
 use crate::world::OrthosisParams;
 
 /// The pass's law and statistics.
@@ -84,9 +84,11 @@ impl Law for PassLaw {
     }
 
     fn summarize(&self, s: &mut Summary) {
-        s.mean_position_error_m = Some(self.err.mean());
-        s.radial_error_peak_m = Some(self.err.peak());
-        s.region_switches = Some(self.ctrl.switches());
+        s.singular_pass = Some(PassSummary {
+            mean_position_error_m: self.err.mean(),
+            radial_error_peak_m: self.err.peak(),
+            region_switches: self.ctrl.switches(),
+        });
     }
 }
 

@@ -28,7 +28,7 @@ use crate::error::SimError;
 use crate::human_arm::{ArmCfg, HumanArm};
 use crate::patient::{default_force, PatientKind, Profile};
 use crate::scenario::{SafetyCfg, Scenario, SensorCfg};
-use crate::summary::{GuardSummary, Summary};
+use crate::summary::{GuardSummary, Summary, TeachingSummary};
 use crate::world::OrthosisParams;
 
 /// Most force samples a teaching-in law keeps for its ratio and vibration (2^22: 35 h at
@@ -322,22 +322,24 @@ impl Law for TeachingLaw {
         let from = last_change + 3.0 * r.tau_s;
         let growth =
             rehab_core::analysis::sim::measure_growth_per_sample(t, f, from, until_stop, r.tau_s);
-        s.growth_per_sample = growth;
-        s.spectral_radius = self.analysis.map(|a| a.spectral_radius(r.kp_s_per_kg));
-        s.force_error_mean_n = (ferr.count() > 0).then(|| ferr.mean());
-        s.force_error_rms_n = (ferr.count() > 0).then(|| ferr.rms());
-        s.force_error_peak_n =
-            (!f.is_empty()).then(|| f.iter().fold(0.0f64, |a, x| a.max(x.abs())));
-        s.force_error_ratio = (ferr.count() > 0 && f_end != 0.0).then(|| -ferr.mean() / f_end);
-        s.vibration_hz = period
-            .filter(|_| growth.is_some_and(|g| g > 1.0))
-            .map(|p| 1.0 / p);
-        s.guard = self.last_guard.map(|g| GuardSummary {
-            stiffness_n_per_m: g.stiffness_n_per_m,
-            kp_crit_s_per_kg: g.kp_crit_s_per_kg,
-            kp_s_per_kg: g.kp_s_per_kg,
-            kp_nominal_s_per_kg: r.kp_s_per_kg,
-            margin_min: self.margin_min,
+        s.teaching = Some(TeachingSummary {
+            force_error_mean_n: (ferr.count() > 0).then(|| ferr.mean()),
+            force_error_rms_n: (ferr.count() > 0).then(|| ferr.rms()),
+            force_error_peak_n: (!f.is_empty())
+                .then(|| f.iter().fold(0.0f64, |a, x| a.max(x.abs()))),
+            force_error_ratio: (ferr.count() > 0 && f_end != 0.0).then(|| -ferr.mean() / f_end),
+            vibration_hz: period
+                .filter(|_| growth.is_some_and(|g| g > 1.0))
+                .map(|p| 1.0 / p),
+            growth_per_sample: growth,
+            spectral_radius: self.analysis.map(|a| a.spectral_radius(r.kp_s_per_kg)),
+            guard: self.last_guard.map(|g| GuardSummary {
+                stiffness_n_per_m: g.stiffness_n_per_m,
+                kp_crit_s_per_kg: g.kp_crit_s_per_kg,
+                kp_s_per_kg: g.kp_s_per_kg,
+                kp_nominal_s_per_kg: r.kp_s_per_kg,
+                margin_min: self.margin_min,
+            }),
         });
     }
 }
