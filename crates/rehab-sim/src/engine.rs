@@ -406,7 +406,7 @@ pub fn run(session: &mut Session, observer: &mut dyn Observer) -> Result<Outcome
             qd: qd0,
             gravity_nm: g0,
         });
-        let mut delay = clock.delay_line(initial);
+        let mut delay = clock.delay_line(initial)?;
         let mut held = initial;
         // before the first sample: the sensor's reading at rest
         let mut wrench = SVector::<f64, 6>::zeros();

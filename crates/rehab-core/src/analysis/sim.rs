@@ -7,6 +7,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use crate::control::clock::SampleClock;
 use crate::error::{positive, RehabError};
 
 use super::sampled::SampledLoop;
@@ -92,41 +93,36 @@ impl Simulator {
         let tau = self.lp.tau_s;
         #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
         let samples = (duration_s / tau).ceil() as usize;
-        let d = self.lp.delay_samples;
         let m = plant.n_inputs();
+        // the clock of the session loop: sub-steps of h = τ/M, a sample every M, d samples of
+        // delay (ARCHITECTURE.md's convention, one implementation)
+        #[allow(clippy::cast_precision_loss)]
+        let h = tau / self.substeps as f64;
+        let clock = SampleClock::new(h, tau, self.lp.delay_samples)?;
+        let mut line = clock.delay_queue(&DVector::zeros(m));
         let mut x = x0.clone();
         let mut xi = DVector::zeros(ctrl.ac.nrows());
-        let mut line: Vec<DVector<f64>> = vec![DVector::zeros(m); d];
         let cap = samples * self.substeps + 1;
         let mut tr = Trace {
             t_s: Vec::with_capacity(cap),
             outputs: Vec::with_capacity(cap),
             inputs: Vec::with_capacity(cap),
         };
-        #[allow(clippy::cast_precision_loss)]
-        let h = tau / self.substeps as f64;
-        for k in 0..samples {
-            #[allow(clippy::cast_precision_loss)]
-            let t_k = k as f64 * tau;
-            let y = &plant.c * &x;
-            let c_k = &ctrl.cc * &xi + &ctrl.dc * &y;
-            xi = &ctrl.ac * &xi + &ctrl.bc * &y;
-            let u = if d == 0 {
-                c_k
-            } else {
-                let oldest = line[d - 1].clone();
-                line.rotate_right(1);
-                line[0] = c_k;
-                oldest
-            };
-            let wk = w(t_k);
-            for s in 0..self.substeps {
-                #[allow(clippy::cast_precision_loss)]
-                tr.t_s.push(t_k + s as f64 * h);
-                tr.outputs.push(&plant.c * &x);
-                tr.inputs.push(u.clone());
-                x = &self.phi_h * &x + &self.gam_h * &u + &self.gamw_h * &wk;
+        let mut u = DVector::zeros(m);
+        let mut wk = DVector::zeros(0);
+        for j in 0..(samples * self.substeps) as u64 {
+            if clock.is_sample(j) {
+                let t_k = clock.time_s(j);
+                let y = &plant.c * &x;
+                let c_k = &ctrl.cc * &xi + &ctrl.dc * &y;
+                xi = &ctrl.ac * &xi + &ctrl.bc * &y;
+                u = line.step(c_k);
+                wk = w(t_k);
             }
+            tr.t_s.push(clock.time_s(j));
+            tr.outputs.push(&plant.c * &x);
+            tr.inputs.push(u.clone());
+            x = &self.phi_h * &x + &self.gam_h * &u + &self.gamw_h * &wk;
         }
         #[allow(clippy::cast_precision_loss)]
         tr.t_s.push(samples as f64 * tau);

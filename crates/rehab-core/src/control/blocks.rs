@@ -384,16 +384,6 @@ impl<T: Copy, const CAP: usize> DelayLine<T, CAP> {
         })
     }
 
-    /// A delay of `min(d, CAP)` samples, pre-filled with `zero` (never fails).
-    #[must_use]
-    pub const fn clamped(d: usize, zero: T) -> Self {
-        Self {
-            buf: [zero; CAP],
-            d: if d > CAP { CAP } else { d },
-            head: 0,
-        }
-    }
-
     /// Delay in samples.
     #[must_use]
     pub const fn delay(&self) -> usize {

@@ -16,8 +16,12 @@ use nalgebra::ComplexField as _;
 use super::blocks::DelayLine;
 use crate::error::RehabError;
 
-/// Largest delay the clock's delay line holds [samples].
+/// Largest delay the clock's fixed-size delay line holds [samples] (a controller's, in a
+/// real-time loop).
 pub const MAX_DELAY_SAMPLES: usize = 8;
+
+/// Largest delay a clock takes at all [samples] (the analysis' delay queue).
+pub const MAX_ANY_DELAY_SAMPLES: usize = 10_000;
 
 /// Physics step dt, controller period τ = r·dt and delay d [samples].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -34,7 +38,7 @@ impl SampleClock {
     /// # Errors
     /// [`RehabError::OutOfRange`] naming `dt_s` (not finite and > 0), `tau_s` (not a whole
     /// multiple of dt, within 1e-6 of a step, or more than 1e9 steps) or `delay_samples`
-    /// (more than [`MAX_DELAY_SAMPLES`]).
+    /// (more than [`MAX_ANY_DELAY_SAMPLES`]).
     pub fn new(dt_s: f64, tau_s: f64, delay_samples: usize) -> Result<Self, RehabError> {
         if !(dt_s.is_finite() && dt_s > 0.0) {
             return Err(RehabError::out_of_range("dt_s", dt_s, "finite and > 0 s"));
@@ -50,12 +54,12 @@ impl SampleClock {
                 "a whole multiple (1 to 1e9) of dt_s",
             ));
         }
-        if delay_samples > MAX_DELAY_SAMPLES {
+        if delay_samples > MAX_ANY_DELAY_SAMPLES {
             #[allow(clippy::cast_precision_loss)]
             return Err(RehabError::out_of_range(
                 "delay_samples",
                 delay_samples as f64,
-                "0 to 8 samples",
+                "0 to 10 000 samples",
             ));
         }
         #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
@@ -125,11 +129,50 @@ impl SampleClock {
     }
 
     /// The d-sample delay line of this clock, pre-filled with `initial` (the command the
-    /// plant sees before the first d samples have been computed).
+    /// plant sees before the first d samples have been computed): fixed size, for a
+    /// real-time loop.
+    ///
+    /// # Errors
+    /// [`RehabError::OutOfRange`] naming `delay_samples` when d > [`MAX_DELAY_SAMPLES`].
+    pub fn delay_line<T: Copy>(
+        &self,
+        initial: T,
+    ) -> Result<DelayLine<T, MAX_DELAY_SAMPLES>, RehabError> {
+        DelayLine::new(self.delay, initial)
+    }
+}
+
+/// The clock's d-sample delay for values that are not `Copy` (the analysis' dynamic
+/// vectors): push c_k, get c_{k−d} (the initial value for the first d samples).
+#[cfg(feature = "std")]
+#[derive(Debug, Clone, PartialEq)]
+pub struct DelayQueue<T: Clone> {
+    buf: Vec<T>,
+    head: usize,
+}
+
+#[cfg(feature = "std")]
+impl<T: Clone> DelayQueue<T> {
+    /// Push this sample's command, get the one from d samples ago.
+    pub fn step(&mut self, x: T) -> T {
+        if self.buf.is_empty() {
+            return x;
+        }
+        let out = std::mem::replace(&mut self.buf[self.head], x);
+        self.head = (self.head + 1) % self.buf.len();
+        out
+    }
+}
+
+#[cfg(feature = "std")]
+impl SampleClock {
+    /// The d-sample delay for non-`Copy` values, pre-filled with `initial`.
     #[must_use]
-    pub fn delay_line<T: Copy>(&self, initial: T) -> DelayLine<T, MAX_DELAY_SAMPLES> {
-        // d ≤ MAX_DELAY_SAMPLES was checked in `new`
-        DelayLine::clamped(self.delay, initial)
+    pub fn delay_queue<T: Clone>(&self, initial: &T) -> DelayQueue<T> {
+        DelayQueue {
+            buf: vec![initial.clone(); self.delay],
+            head: 0,
+        }
     }
 }
 
@@ -147,7 +190,7 @@ mod tests {
         assert_eq!(c.time_ns(3), 3_000_000);
         assert_eq!(c.steps_for(1.6), Some(1600));
         assert_eq!(c.steps_for(f64::NAN), None);
-        let mut l = c.delay_line(0.0);
+        let mut l = c.delay_line(0.0).unwrap();
         assert_eq!(l.step(1.0), 0.0);
         assert_eq!(l.step(2.0), 1.0);
     }
@@ -160,7 +203,18 @@ mod tests {
         assert!(SampleClock::new(0.001, 0.0004, 0).is_err());
         assert!(SampleClock::new(0.0, 0.001, 0).is_err());
         assert!(SampleClock::new(f64::NAN, 0.001, 0).is_err());
-        assert!(SampleClock::new(0.001, 0.001, 9).is_err());
+        assert!(SampleClock::new(0.001, 0.001, 9)
+            .unwrap()
+            .delay_line(0.0)
+            .is_err());
+        assert!(SampleClock::new(0.001, 0.001, 10_001).is_err());
+        let mut q = SampleClock::new(0.001, 0.001, 20)
+            .unwrap()
+            .delay_queue(&0.0);
+        for k in 0..40 {
+            let out = q.step(f64::from(k));
+            assert_eq!(out, if k < 20 { 0.0 } else { f64::from(k - 20) });
+        }
         assert!(SampleClock::new(1e-12, 1.0, 0).is_err());
     }
 }
@@ -185,7 +239,7 @@ mod properties {
                 prop_assert!(c.is_sample(0));
                 prop_assert_eq!(c.is_sample(k), k % c.steps_per_sample() == 0);
                 prop_assert!(c.time_s(k).is_finite() && c.time_ns(k + 1) > c.time_ns(k));
-                prop_assert!(d <= super::MAX_DELAY_SAMPLES);
+                prop_assert_eq!(c.delay_line(0.0).is_ok(), d <= super::MAX_DELAY_SAMPLES);
             }
         }
     }
