@@ -458,6 +458,17 @@ pub fn fields_for(controller_kind: &str, patient: PatientKind) -> [&'static [&'s
     [controller, patient, path]
 }
 
+/// The `[arm]` fields a controller kind does not use: the circle's arm aims ahead on the
+/// path (`lead_rad`), teaching-in's reaches forward (`reach_m`, `reach_s`).
+#[must_use]
+pub fn arm_fields_unused_by(controller_kind: &str) -> &'static [&'static str] {
+    if controller_kind == "thesis-hybrid" {
+        &["reach_m", "reach_s"]
+    } else {
+        &["lead_rad"]
+    }
+}
+
 /// Refuse every field set in `raw` (the scenario's own TOML) that its kinds do not use.
 fn refuse_unused(raw: &toml::Table, sc: &Scenario, file: &str) -> Result<(), ScenarioError> {
     let kind = sc.controller.kind.as_str();
@@ -479,6 +490,18 @@ fn refuse_unused(raw: &toml::Table, sc: &Scenario, file: &str) -> Result<(), Sce
                     },
                 });
             }
+        }
+    }
+    // within [arm]: the circle's arm aims ahead on the path, teaching-in's reaches forward
+    let not_for_arm = arm_fields_unused_by(kind);
+    if let Some(toml::Value::Table(t)) = raw.get("arm") {
+        if let Some(key) = t.keys().find(|k| not_for_arm.contains(&k.as_str())) {
+            return Err(ScenarioError::NotForKind {
+                file: file.to_string(),
+                field: format!("arm.{key}"),
+                kind: format!("controller.kind = {kind:?}"),
+                accepted: "every [arm] field but ".to_string() + &not_for_arm.join(", "),
+            });
         }
     }
     if raw.contains_key("arm") && sc.patient.kind != PatientKind::Articulated {
@@ -667,6 +690,9 @@ impl Scenario {
         }
         if self.patient.kind != PatientKind::Articulated {
             t.remove("arm");
+        } else if let Some(toml::Value::Table(arm)) = t.get_mut("arm") {
+            let drop = arm_fields_unused_by(&self.controller.kind);
+            arm.retain(|k, _| !drop.contains(&k));
         }
         if self.controller.kind != "kovacs-stepan" {
             t.remove("guard");

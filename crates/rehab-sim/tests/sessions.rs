@@ -533,6 +533,7 @@ fn every_field_reaches_its_kind_or_is_refused() {
     let files = [
         "spastic_circle_pid.toml",
         "articulated_spastic_circle.toml",
+        "articulated_spastic_guarded.toml",
         "teaching_in_stable.toml",
         "teaching_then_replay.toml",
         "moughamir_flexion_10cm.toml",
@@ -581,6 +582,22 @@ fn every_field_reaches_its_kind_or_is_refused() {
                 .unwrap_err()
                 .to_string()
                 .contains("`arm`"));
+        }
+        // within [arm]: the circle's arm aims ahead, teaching-in's reaches forward
+        if sc.patient.kind == rehab_sim::patient::PatientKind::Articulated {
+            let (used, unused) = if sc.controller.kind == "thesis-hybrid" {
+                ("arm.lead_rad=0.2", "arm.reach_m=0.1")
+            } else {
+                ("arm.reach_m=0.05", "arm.lead_rad=0.2")
+            };
+            let ok = Scenario::apply_overrides(&text, &[used.to_string()], file).unwrap();
+            Scenario::from_toml(&ok, file).unwrap();
+            let bad = Scenario::apply_overrides(&text, &[unused.to_string()], file).unwrap();
+            let e = Scenario::from_toml(&bad, file).unwrap_err().to_string();
+            assert!(
+                e.contains(&format!("`{}`", unused.split('=').next().unwrap())),
+                "{e}"
+            );
         }
         // the resolved scenario loads again as it is
         Scenario::from_toml(&sc.to_toml(), file).unwrap();
