@@ -40,14 +40,16 @@ fn growth(kp: f64) -> (f64, Vec<f64>, Vec<f64>) {
     r.safety.workspace_radius_m = Some(2.0);
     r.sensor_range_n = 1e6;
     let (t, f) = run(&r).unwrap();
-    let amp = |a: f64, b: f64| {
-        t.iter()
-            .zip(&f)
-            .filter(|(t, _)| **t >= a && **t < b)
-            .map(|(_, f)| f.abs())
-            .fold(0.0f64, f64::max)
-    };
-    (amp(4.5, 6.0) / amp(1.5, 3.0), t, f)
+    // the growth per sample while the vibration is small (before the UR5's joint speed
+    // limit stops a growing one), as the summary measures it
+    // (and up to where it reaches 10 N, a large one's stop comes later)
+    let to = t
+        .iter()
+        .zip(&f)
+        .find(|(_, f)| f.abs() > 10.0)
+        .map_or(3.0, |(t, _)| t.min(3.0));
+    let g = rehab_core::analysis::sim::measure_growth_per_sample(&t, &f, 0.2, to, r.tau_s).unwrap();
+    (g, t, f)
 }
 
 #[test]
@@ -55,10 +57,10 @@ fn self_excited_vibration_at_the_ns_frequency_within_3_percent() {
     let kc = ti().critical_gain().unwrap();
     let (g, t, f) = growth(1.08 * kc);
     assert!(g > 1.0, "above kp_crit the vibration grows: {g}");
-    // the period while the vibration is small: once it has grown until the inner servo
+    // the period while the vibration is small (t < 3 s): once it has grown until the inner servo
     // meets the UR5's torque limits, the commanded TCP speed is reached late and the
     // vibration slows (a real limit the analysis' ideal velocity source does not have)
-    let n = t.iter().take_while(|x| **x < 4.0).count();
+    let n = t.iter().take_while(|x| **x < 3.0).count();
     let period = measure_period(&t[..n], &f[..n], 1.0).unwrap();
     let f_meas = 1.0 / period;
     let f_ns = ti().ns_frequency_hz().unwrap();

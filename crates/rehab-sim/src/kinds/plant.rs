@@ -6,7 +6,7 @@ use rehab_core::control::clock::SampleClock;
 use rehab_core::control::servo::{InnerServo, ServoConfig};
 use rehab_core::robot::ur5::{inverse_kinematics_nearest, UR5_DH};
 use rehab_core::robot::{Data, Model};
-use rehab_core::safety::supervisor::{StopCategory, SupervisorConfig, Workspace};
+use rehab_core::safety::supervisor::{LimitAction, StopCategory, SupervisorConfig, Workspace};
 
 use crate::engine::{Phase, Sensor, Session};
 use crate::error::SimError;
@@ -170,6 +170,9 @@ pub fn safety_with(
         // then brakes (IEC 60204-1 category 1), so it comes to rest even with an undamped
         // relaxer rocking the handle
         limit_stop: StopCategory::Cat1,
+        // a joint past the UR5's π rad/s is a stop, not a brake on the excess: a law that
+        // drives a joint that fast (a plain J⁻¹ at a singularity) is not to be trusted on
+        speed_action: LimitAction::Stop,
         ..SupervisorConfig::ur5(dt_s)
     }
 }
