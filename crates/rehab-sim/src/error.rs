@@ -56,13 +56,22 @@ pub enum SimError {
         /// What the writer reported.
         reason: String,
     },
-    /// A file could not be read or written.
-    #[error("{path}: {source}")]
+    /// A file could not be read or written (the OS error in the message, not as a source,
+    /// so an error chain prints it once).
+    #[error("{path}: {err}")]
     Io {
         /// The file.
         path: String,
         /// The OS error.
-        source: std::io::Error,
+        err: std::io::Error,
+    },
+    /// The log file could not be created (a bad path fails before the session starts).
+    #[error("cannot create log {path}: {err}")]
+    LogCreate {
+        /// The file.
+        path: String,
+        /// The OS error.
+        err: std::io::Error,
     },
 }
 

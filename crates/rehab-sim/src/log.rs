@@ -150,9 +150,9 @@ impl Logger {
     /// # Errors
     /// When the file cannot be created or the MCAP header cannot be written.
     pub fn start(opts: LogOptions, model: Model<6>) -> Result<Self, SimError> {
-        let file = File::create(&opts.path).map_err(|e| SimError::Io {
+        let file = File::create(&opts.path).map_err(|e| SimError::LogCreate {
             path: opts.path.display().to_string(),
-            source: e,
+            err: e,
         })?;
         let wopts = mcap::WriteOptions::new()
             .profile("ros2")
@@ -258,7 +258,7 @@ impl Logger {
             })
             .map_err(|e| SimError::Io {
                 path: "mcap-writer thread".to_string(),
-                source: e,
+                err: e,
             })?;
         Ok(Self {
             tx: Some(tx),
@@ -577,7 +577,7 @@ pub type ChannelArrays = (Vec<u64>, Vec<Vec<f64>>);
 pub fn read_counts(path: &Path) -> Result<BTreeMap<String, ChannelArrays>, SimError> {
     let bytes = std::fs::read(path).map_err(|e| SimError::Io {
         path: path.display().to_string(),
-        source: e,
+        err: e,
     })?;
     let mut out: BTreeMap<String, ChannelArrays> = BTreeMap::new();
     for m in mcap::MessageStream::new(&bytes)? {
@@ -627,7 +627,7 @@ pub type StaticFrames = (Vec<(String, String)>, BTreeMap<String, bool>);
 pub fn read_static_frames(path: &Path) -> Result<StaticFrames, SimError> {
     let bytes = std::fs::read(path).map_err(|e| SimError::Io {
         path: path.display().to_string(),
-        source: e,
+        err: e,
     })?;
     let mut frames = Vec::new();
     let mut qos = BTreeMap::new();
