@@ -123,96 +123,16 @@ fn bench(c: &mut Criterion) {
     println!("MCAP size: {size} bytes for 10 s simulated = {per_min:.1} MB per simulated minute");
 }
 
+#[path = "../tests/support/loop_share.rs"]
+mod loop_share_step;
+
 /// The loop's own share of a physics step, without Rapier (issue #13: at most 6 % of
-/// Rapier's step): the circle law at every sample (the default scenario samples every 2nd
-/// step), the inner servo, the supervisor and the statistics observer, per physics step.
+/// Rapier's step): the circle law at every second step (the default scenario's 500 Hz), the
+/// inner servo, the supervisor and the statistics observer, per physics step.
 fn loop_share(c: &mut Criterion) {
-    use nalgebra::{SVector, Vector3};
-    use rehab::core::safety::supervisor::{SafetyInput, Supervisor};
-    use rehab::sim::engine::{LawSource, LoadInput, Measurement, Observer, StepRecord};
-    use rehab::sim::observe::SafetyStats;
-    use rehab::sim::sensor::FtSample;
-    let sc = scenario(10.0, 1);
-    let mut s = session::build(&sc).unwrap();
-    let mut sup = Supervisor::new(s.tcp_model.clone(), s.phases[0].safety).unwrap();
-    let mut stats = SafetyStats::default();
-    let (q0, _) = s.world.joint_state();
-    let (hp, hv) = s.world.handle_state();
-    let r = s.world.flange_rotation();
-    let f = s.world.payload_force_on_flange();
-    let phase = &mut s.phases[0];
-    let LawSource::Ready(law) = &mut phase.law else {
-        return;
-    };
-    let (load, servo) = (&mut phase.load, &mut s.servo);
-    let mut held = rehab::core::control::servo::Setpoint::Torque(SVector::zeros());
-    let mut k = 0u64;
+    let mut share = loop_share_step::LoopShare::new(&scenario(10.0, 1));
     c.bench_function("loop_share_per_physics_step", |b| {
-        b.iter(|| {
-            k += 1;
-            #[allow(clippy::cast_precision_loss)]
-            let t = k as f64 * 1e-3;
-            let mut q = q0;
-            q[0] += 1e-3 * (t * 0.5).sin();
-            let qd = SVector::repeat(0.1);
-            if k % 2 == 0 {
-                held = law.sample(&Measurement {
-                    t_s: t,
-                    q,
-                    qd,
-                    ft: FtSample {
-                        force_n: r.transpose() * f,
-                        seq: k,
-                        stale: false,
-                        saturated: false,
-                    },
-                    force_base_n: f,
-                    patient_force_est_n: Vector3::new(3.0, 0.0, 0.0),
-                    handle_m: hp,
-                    handle_m_per_s: hv,
-                    relaxer_deflection_m: Vector3::zeros(),
-                    flange_rotation: r,
-                    safety: sup.state(),
-                });
-            }
-            let so = servo.torque(&held, &q, &qd, &f);
-            let out = sup.step(&SafetyInput {
-                t_s: t,
-                q,
-                qd,
-                tau_cmd: so.tau_nm,
-                wrench: SVector::from([3.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
-                sensor_seq: k / 2,
-                path_point_m: law.path_point(),
-                overrun: false,
-                estop: false,
-                power_ok: true,
-                sensor_saturated: false,
-                singularity_measure: so.gamma,
-            });
-            let fl = load.force(&LoadInput {
-                t_s: t,
-                handle_m: hp,
-                handle_m_per_s: hv,
-                aim: law.aim(),
-            });
-            stats.step(&StepRecord {
-                k,
-                t_s: t,
-                t_ns: k * 1_000_000,
-                phase: 0,
-                progress: 0.5,
-                q,
-                qd,
-                tau_nm: out.tau_nm,
-                load_n: fl,
-                arm: None,
-                sample: None,
-                safety: out,
-                supervisor: &sup,
-            });
-            out.tau_nm[0]
-        });
+        b.iter(|| share.step(2, 3.0));
     });
 }
 

@@ -334,21 +334,18 @@ fn the_counter_counts() {
     assert_eq!(n, 1);
 }
 
+#[path = "support/loop_share.rs"]
+mod loop_share;
+
 /// The session loop's own share of a physics step allocates nothing (issue #13): every kind's
 /// law at its samples and its load, the inner servo on what the law returns, the supervisor
-/// over it (through stops, the hold and the brake) and the statistics observer. Rapier's own
-/// step is third-party and not counted here (its cost is in `cargo bench --bench session`).
+/// over it (through a stop, the hold and the brake: a 400 N contact force from step 1500 trips
+/// the ISO/TS 15066 limit) and the statistics observer. Rapier's own step is third-party and
+/// not counted here (its cost is in `cargo bench --bench session`).
 #[test]
 fn the_session_loop_allocates_nothing() {
-    use rehab::core::safety::supervisor::{SafetyInput, SafetyState, Supervisor};
-    use rehab::sim::engine::{LawSource, LoadInput, Measurement, Observer, StepRecord};
-    use rehab::sim::observe::SafetyStats;
+    use rehab::core::safety::supervisor::SafetyState;
     use rehab::sim::scenario::Scenario;
-    use rehab::sim::sensor::FtSample;
-    let scenario = |file: &str| {
-        let path = format!("{}/scenarios/{file}", env!("CARGO_MANIFEST_DIR"));
-        Scenario::from_toml(&std::fs::read_to_string(&path).unwrap(), &path).unwrap()
-    };
     for file in [
         "spastic_circle_pid.toml",
         "articulated_spastic_circle.toml",
@@ -357,99 +354,18 @@ fn the_session_loop_allocates_nothing() {
         "moughamir_flexion_10cm.toml",
         "singularity_pass_wrist.toml",
     ] {
-        let sc = scenario(file);
-        let mut s = rehab::sim::session::build(&sc).unwrap();
-        let mut sup = Supervisor::new(s.tcp_model.clone(), s.phases[0].safety).unwrap();
-        let mut stats = SafetyStats::default();
-        let (q0, _) = s.world.joint_state();
-        let (hp, hv) = s.world.handle_state();
-        let r = s.world.flange_rotation();
-        let f = s.world.payload_force_on_flange();
-        let phase = &mut s.phases[0];
-        let LawSource::Ready(law) = &mut phase.law else {
-            panic!("{file}: no law")
-        };
-        let load_of = &mut phase.load;
-        let servo = &mut s.servo;
+        let path = format!("{}/scenarios/{file}", env!("CARGO_MANIFEST_DIR"));
+        let sc = Scenario::from_toml(&std::fs::read_to_string(&path).unwrap(), &path).unwrap();
+        let mut share = loop_share::LoopShare::new(&sc);
         let mut sink = 0.0;
         let n = allocations(|| {
-            for k in 0..3000u64 {
-                #[allow(clippy::cast_precision_loss)]
-                let t = k as f64 * 1e-3;
-                let mut q = q0;
-                q[4] += 0.05 * (t * 3.0).sin();
-                let qd = SVector::repeat(0.2 * (t * 2.0).cos());
-                let m = Measurement {
-                    t_s: t,
-                    q,
-                    qd,
-                    ft: FtSample {
-                        force_n: r.transpose() * f,
-                        seq: k,
-                        stale: false,
-                        saturated: false,
-                    },
-                    force_base_n: f,
-                    patient_force_est_n: Vector3::new(2.0 * (t * 5.0).sin(), 0.0, 0.0),
-                    handle_m: hp,
-                    handle_m_per_s: hv,
-                    relaxer_deflection_m: Vector3::zeros(),
-                    flange_rotation: r,
-                    safety: sup.state(),
-                };
-                let sp = law.sample(&m);
-                let report = law.report();
-                let so = servo.torque(&sp, &q, &qd, &f);
-                let out = sup.step(&SafetyInput {
-                    t_s: t,
-                    q,
-                    qd,
-                    tau_cmd: so.tau_nm,
-                    // a contact force that trips the ISO/TS 15066 limit: the stop, the hold
-                    // and the brake run too
-                    wrench: SVector::from([
-                        if k > 1500 { 400.0 } else { 1.0 },
-                        0.0,
-                        0.0,
-                        0.0,
-                        0.0,
-                        0.0,
-                    ]),
-                    sensor_seq: k,
-                    path_point_m: law.path_point(),
-                    overrun: false,
-                    estop: false,
-                    power_ok: true,
-                    sensor_saturated: false,
-                    singularity_measure: so.gamma,
-                });
-                let load = load_of.force(&LoadInput {
-                    t_s: t,
-                    handle_m: hp,
-                    handle_m_per_s: hv,
-                    aim: law.aim(),
-                });
-                stats.step(&StepRecord {
-                    k,
-                    t_s: t,
-                    t_ns: k * 1_000_000,
-                    phase: 0,
-                    progress: 0.5,
-                    q,
-                    qd,
-                    tau_nm: out.tau_nm,
-                    load_n: load,
-                    arm: load_of.arm(),
-                    sample: None,
-                    safety: out,
-                    supervisor: &sup,
-                });
-                sink += out.tau_nm[0] + load.x + report.v[1];
+            for k in 0..3000 {
+                sink += share.step(1, if k > 1500 { 400.0 } else { 1.0 });
             }
         });
         assert!(sink.is_finite(), "{file}");
         assert!(
-            sup.state() != SafetyState::Normal,
+            share.state() != SafetyState::Normal,
             "{file}: the stop did not run"
         );
         assert_eq!(n, 0, "{file}: {n} allocations in the loop's share");

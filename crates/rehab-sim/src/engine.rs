@@ -74,14 +74,14 @@ pub struct LawReport {
 }
 
 impl LawReport {
-    /// A report with only the mode: no trigger, the force and path fields 0, the phase and
-    /// the stability margin NaN (not applicable), α = 1 (no Moughamir weighting).
+    /// A report with only the mode: no trigger, every field NaN (not applicable to the
+    /// kind, never a 0 or a neutral 1 that reads as a measurement); a law sets its own.
     #[must_use]
     pub const fn mode(mode: &'static str) -> Self {
         Self {
             mode,
             triggered: false,
-            v: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, f64::NAN, 0.0, 1.0, f64::NAN],
+            v: [f64::NAN; 10],
         }
     }
 

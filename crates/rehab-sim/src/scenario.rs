@@ -504,6 +504,21 @@ fn refuse_unused(raw: &toml::Table, sc: &Scenario, file: &str) -> Result<(), Sce
             });
         }
     }
+    // [guard] schedules the Kovács–Stépán gain and nothing else (`guard.enabled = false` is
+    // its off switch: the settings stay, to switch it on again with one override)
+    if let Some(toml::Value::Table(g)) = raw.get("guard") {
+        if kind != "kovacs-stepan" {
+            return Err(ScenarioError::NotForKind {
+                file: file.to_string(),
+                field: g
+                    .keys()
+                    .next()
+                    .map_or_else(|| "guard".to_string(), |k| format!("guard.{k}")),
+                kind: format!("controller.kind = {kind:?}"),
+                accepted: "[guard] only with controller.kind = \"kovacs-stepan\"".to_string(),
+            });
+        }
+    }
     if raw.contains_key("arm") && sc.patient.kind != PatientKind::Articulated {
         return Err(ScenarioError::NotForKind {
             file: file.to_string(),

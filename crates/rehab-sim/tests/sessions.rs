@@ -574,6 +574,15 @@ fn every_field_reaches_its_kind_or_is_refused() {
                 }
             }
         }
+        // [guard] only with the Kovács–Stépán law (teach-replay's teaching-in has none)
+        let over =
+            Scenario::apply_overrides(&text, &["guard.margin=0.6".to_string()], file).unwrap();
+        let res = Scenario::from_toml(&over, file);
+        assert_eq!(
+            res.is_ok(),
+            sc.controller.kind == "kovacs-stepan",
+            "{file}: {res:?}"
+        );
         // [arm] only with the articulated arm
         if sc.patient.kind != rehab_sim::patient::PatientKind::Articulated {
             let over =

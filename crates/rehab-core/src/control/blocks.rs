@@ -392,14 +392,20 @@ impl<T: Copy, const CAP: usize> DelayLine<T, CAP> {
 
     /// Push x, pop the value from d samples ago.
     pub fn step(&mut self, x: T) -> T {
-        if self.d == 0 {
-            return x;
-        }
-        let out = self.buf[self.head];
-        self.buf[self.head] = x;
-        self.head = (self.head + 1) % self.d;
-        out
+        ring_step(&mut self.buf[..self.d], &mut self.head, x)
     }
+}
+
+/// The one delay of the sampling convention: `ring` holds the last d commands, `head` the
+/// oldest; push `x` in its place and return the oldest (`x` itself when d = 0). Both the
+/// fixed [`DelayLine`] and the clock's heap-backed `DelayQueue` step through it.
+pub fn ring_step<T>(ring: &mut [T], head: &mut usize, x: T) -> T {
+    if ring.is_empty() {
+        return x;
+    }
+    let out = core::mem::replace(&mut ring[*head], x);
+    *head = (*head + 1) % ring.len();
+    out
 }
 
 #[cfg(test)]

@@ -155,12 +155,7 @@ pub struct DelayQueue<T: Clone> {
 impl<T: Clone> DelayQueue<T> {
     /// Push this sample's command, get the one from d samples ago.
     pub fn step(&mut self, x: T) -> T {
-        if self.buf.is_empty() {
-            return x;
-        }
-        let out = std::mem::replace(&mut self.buf[self.head], x);
-        self.head = (self.head + 1) % self.buf.len();
-        out
+        super::blocks::ring_step(&mut self.buf, &mut self.head, x)
     }
 }
 

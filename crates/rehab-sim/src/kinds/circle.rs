@@ -3,14 +3,13 @@
 //! sensed force less the payload's weight; the patient pushes along the circle's tangent
 //! (a force profile) or leads with the articulated arm in the cuff.
 
-use nalgebra::{Matrix4, SVector, Vector3};
+use nalgebra::{SVector, Vector3};
 use rehab_core::control::assist::{GravityAwareReference, TriggerConfig};
 use rehab_core::control::hybrid::{
     CirclePath, ForceLaw, HybridOutput, ThesisHybrid, ThesisHybridConfig,
 };
 use rehab_core::control::score::{AssistanceRatio, PathScore, Stats};
 use rehab_core::control::servo::Setpoint;
-use rehab_core::robot::ur5::{inverse_kinematics_nearest, UR5_DH};
 use rehab_core::robot::Model;
 
 use super::plant::{self, SafetyDefaults};
@@ -226,27 +225,20 @@ impl Load for ArmOnCircle {
 
 /// The start: the orthosis frame on the circle at θ = 0, the tool along +y of the base.
 fn start(ctrl_model: &Model<6>, cfg: &ThesisHybridConfig) -> Result<SVector<f64, 6>, SimError> {
-    let mut t0 = Matrix4::identity();
-    t0.fixed_view_mut::<3, 3>(0, 0).copy_from(&cfg.rotation_ref);
-    let flange_to_tip = ctrl_model
-        .frame("orthosis")
-        .map_or(nalgebra::Isometry3::identity(), |(_, f)| f);
-    let tool0 = ctrl_model
-        .frame("tool0")
-        .map_or(nalgebra::Isometry3::identity(), |(_, f)| f);
-    let offset = (tool0.inverse() * flange_to_tip).translation.vector;
-    let flange_p = cfg.path.point(0.0) - cfg.rotation_ref * offset;
-    t0[(0, 3)] = flange_p.x;
-    t0[(1, 3)] = flange_p.y;
-    t0[(2, 3)] = flange_p.z;
-    inverse_kinematics_nearest(
-        &UR5_DH,
-        &t0,
+    let frame = |name| {
+        ctrl_model
+            .frame(name)
+            .map_or(nalgebra::Isometry3::identity(), |(_, f)| f)
+    };
+    let offset = (frame("tool0").inverse() * frame("orthosis"))
+        .translation
+        .vector;
+    plant::ik(
+        &cfg.rotation_ref,
+        &(cfg.path.point(0.0) - cfg.rotation_ref * offset),
         &SVector::from([1.2, -1.6, 1.6, 0.0, 1.57, 0.0]),
+        "the circle's start",
     )
-    .map_err(|_| SimError::Unreachable {
-        what: "the circle's start",
-    })
 }
 
 /// The circle session.
