@@ -1,23 +1,74 @@
 #!/usr/bin/env bash
 # Every check and every test, Rust and Python. CI (.ci/run) calls exactly this.
+# The time of each stage is printed at the end (also when a stage fails).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh
-echo "== fmt";      cargo fmt --all -- --check
-echo "== clippy";   cargo clippy --workspace --exclude rehab-py --all-targets --all-features -- -D warnings
+
+stage_name=""
+stage_start=$SECONDS
+times=()
+stage() {
+  if [ -n "$stage_name" ]; then times+=("$stage_name $((SECONDS - stage_start)) s"); fi
+  stage_name="$1"
+  stage_start=$SECONDS
+  echo "== $1"
+}
+report() {
+  local rc=$?
+  if [ -n "$stage_name" ]; then times+=("$stage_name $((SECONDS - stage_start)) s"); fi
+  echo "== stage times (total ${SECONDS} s):"
+  printf '   %s\n' "${times[@]}"
+  exit $rc
+}
+trap report EXIT
+
+stage setup;    bash scripts/setup.sh
+stage fmt;      cargo fmt --all -- --check
+stage clippy;   cargo clippy --workspace --exclude rehab-py --all-targets --all-features -- -D warnings
 cargo clippy -p rehab-py -- -D warnings
-echo "== no_std";   cargo build -p rehab-core --no-default-features
-echo "== docs";     RUSTDOCFLAGS="-D warnings" cargo doc --no-deps -p rehab-core -p rehab-sim
-echo "== tests";    cargo test --workspace
-echo "== python"
+stage no_std;   cargo build -p rehab-core --no-default-features
+stage no-blas   # everything but the robust certificate builds without BLAS
+cargo build --no-default-features
+stage deps      # no TLS stack in the tree (openblas-src's build dependencies brought one)
+if cargo tree --workspace -e normal,build --prefix none | grep -E '^(ureq|rustls|aws-lc|openssl)'; then
+  echo "a TLS crate is in the dependency tree" >&2; exit 1
+fi
+stage blas-trap # the library hidden: the build stops naming the packages; in place: it links
+trap_dir=$(mktemp -d)
+if REHAB_OPENBLAS_LIB_DIR="$trap_dir" cargo test -q -p rehab-core --features robust \
+     --test links_openblas --no-run 2>"$trap_dir/err"; then
+  echo "built without OpenBLAS" >&2; exit 1
+fi
+grep -q "libopenblas-dev" "$trap_dir/err" && grep -q "scripts/setup.sh" "$trap_dir/err" \
+  || { cat "$trap_dir/err" >&2; echo "the error does not name the packages" >&2; exit 1; }
+lib=$(ls /usr/lib/*/openblas-pthread/libopenblas.so /usr/lib/*/libopenblas.so 2>/dev/null | head -n 1)
+ln -s "$lib" "$trap_dir/libopenblas.so"   # "installed": the same build, no cleaning
+REHAB_OPENBLAS_LIB_DIR="$trap_dir" cargo test -q -p rehab-core --features robust --test links_openblas
+rm -rf "$trap_dir"
+stage docs;     RUSTDOCFLAGS="-D warnings" cargo doc --no-deps -p rehab-core -p rehab-sim
+stage tests;    cargo test --workspace
+stage python
 cargo build --release -p rehab-sim
 # test dependencies: MCAP readers (log checks), matplotlib (plots, examples), Dask (the
 # sweep on a LocalCluster), mypy (stubtest of the .pyi), pandas (read_mcap's DataFrames)
-python3 -m pip install -q --disable-pip-version-check mcap mcap-ros2-support pytest \
-  matplotlib "dask[distributed]" mypy pandas
+test_deps=(numpy mcap mcap-ros2-support pytest matplotlib "dask[distributed]" mypy pandas)
+python3 -m pip install -q --disable-pip-version-check "${test_deps[@]}"
+# `pip install .` from the source tree
 python3 -m pip install -q --disable-pip-version-check .
-echo "== sdist"     # builds, and the unpacked sdist compiles on its own (shared target dir)
+(cd /tmp && python3 -c "import rehab; assert rehab.analysis.TeachingIn(m2=3.0, s2=1200.0, tau=0.03).critical_gain() > 0")
+stage sdist     # builds, and the unpacked sdist compiles on its own (shared target dir)
 rm -rf target/sdist && python3 -m maturin sdist -o target/sdist 2>/dev/null
 tar xzf target/sdist/rehab-*.tar.gz -C target/sdist
 (cd target/sdist/rehab-*/ && CARGO_TARGET_DIR="$PWD/../.." cargo check -q --offline -p rehab-py)
-python3 -m pytest -q tests/python
+stage wheel     # the self-contained wheel in a fresh venv: BLAS from the wheel, every test
+rm -rf target/wheels-ci target/venv-ci
+bash scripts/build-wheel.sh target/wheels-ci
+python3 -m venv target/venv-ci
+target/venv-ci/bin/python -m pip install -q --disable-pip-version-check "${test_deps[@]}" target/wheels-ci/rehab-*manylinux*.whl
+venv_py="$PWD/target/venv-ci/bin/python"
+ext=$(cd /tmp && "$venv_py" -c "import rehab._rehab as m; print(m.__file__)")
+ldd "$ext" | grep -E "openblas|gfortran"
+if ldd "$ext" | grep -E "openblas|gfortran" | grep -v "rehab.libs"; then
+  echo "the installed extension resolves BLAS outside the wheel" >&2; exit 1
+fi
+target/venv-ci/bin/python -m pytest -q tests/python

@@ -185,3 +185,15 @@ def test_guarded_spastic_arm_from_python():
     margin = g["channels"]["/controller/state"]["data"][:, cols.index("stability_margin")]
     assert np.all(np.isfinite(margin)) and margin[-1] == pytest.approx(0.3, abs=1e-6)
     assert "/patient/arm" in g["channels"]
+
+
+def test_certify_cli_matches_python(sim_bin):
+    """`rehab-sim certify --json` (issue #16) gives Python's certificate for the same request."""
+    out = subprocess.run([str(sim_bin), "certify", "--json"], capture_output=True, text=True, check=True)
+    cli = json.loads(out.stdout)
+    py = rehab.analysis.certify(m2=3.0, kp=0.015, tau=0.03, s2_range=(800.0, 1600.0))
+    assert cli["certified"] and py["certified"]
+    assert cli["maps"] == py["maps"]
+    assert cli["decay_rate"] == pytest.approx(py["decay_rate"], abs=1e-12)
+    assert cli["worst_frozen_radius"] == pytest.approx(py["worst_frozen_radius"], abs=1e-12)
+    assert cli["max_certified_gain_s_per_kg"] == pytest.approx(0.0150, abs=0.5e-4)

@@ -28,6 +28,3 @@ pub mod robot;
 pub mod error;
 
 pub use error::RehabError;
-
-#[cfg(feature = "robust")]
-extern crate openblas_src as _;

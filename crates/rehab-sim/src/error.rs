@@ -33,6 +33,9 @@ pub enum SimError {
         /// Longest reach [m].
         max_m: f64,
     },
+    /// A certification request refused (`rehab-sim certify`; the message names the flag).
+    #[error("{0}")]
+    Certify(String),
     /// The sweep's thread pool could not start.
     #[error("the sweep's thread pool could not start: {0}")]
     Threads(String),
@@ -130,7 +133,7 @@ pub enum ScenarioError {
         /// File.
         file: String,
         /// Field path.
-        field: &'static str,
+        field: String,
         /// Value.
         value: String,
         /// What is accepted.

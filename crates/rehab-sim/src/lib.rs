@@ -19,9 +19,12 @@
 //! - [`sweep`]: grids of overrides run in parallel;
 //! - [`plot`]: stability charts drawn as PNG in the style of Kovács & Stépán Fig. 7;
 //! - [`report`]: JSON reports of the analysis for the command line;
+//! - `certify` (feature `robust`, default): the robust certificate for `rehab-sim certify`;
 //! - [`error`]: [`error::SimError`], the library's one error type.
 
 pub mod cdr;
+#[cfg(feature = "robust")]
+pub mod certify;
 pub mod engine;
 pub mod error;
 pub mod human_arm;

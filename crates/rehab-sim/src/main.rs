@@ -65,6 +65,11 @@ enum Cmd {
         #[arg(short, long)]
         quiet: bool,
     },
+    /// Robust certificate of the teaching-in loop: one quadratic Lyapunov function common to
+    /// the exact maps over intervals of s2, τ and d at gain kp, and the largest gain so
+    /// certified (defaults: the Kovács–Stépán case study, s2 ∈ [800, 1600] N/m).
+    #[cfg(feature = "robust")]
+    Certify(CertifyArgs),
     /// Robot model queries on `urdf/ur5.urdf` (JSON out).
     Robot {
         /// What to compute: gravity | fk.
@@ -111,6 +116,109 @@ fn robot(what: &str, q: &str, tip: &str) -> Result<()> {
         }
         other => bail!("unknown robot query `{other}`: expected gravity or fk"),
     }
+    Ok(())
+}
+
+#[cfg(feature = "robust")]
+#[derive(Args, Debug)]
+struct CertifyArgs {
+    /// Handle mass m2 [kg].
+    #[arg(
+        long,
+        value_name = "KG",
+        default_value_t = 3.0,
+        allow_negative_numbers = true
+    )]
+    m2: f64,
+    /// F/T-sensor stiffness s1 [N/m] (default: rigid sensor).
+    #[arg(long, value_name = "N_PER_M", allow_negative_numbers = true)]
+    s1: Option<f64>,
+    /// Relaxer stiffness interval s2 [N/m], MIN:MAX (or one value).
+    #[arg(long, value_name = "MIN:MAX", default_value = "800:1600")]
+    s2: String,
+    /// Sampling-time interval τ [s], MIN:MAX (or one value).
+    #[arg(long, value_name = "MIN:MAX", default_value = "0.03")]
+    tau: String,
+    /// Delays d [samples], comma-separated (1..=8).
+    #[arg(long, value_name = "D1,D2,...", default_value = "1")]
+    delay: String,
+    /// The gain to certify kp [s/kg].
+    #[arg(
+        long,
+        value_name = "S_PER_KG",
+        default_value_t = 0.015,
+        allow_negative_numbers = true
+    )]
+    kp: f64,
+    /// Grid points per interval (the maps: points² × delays, at most 4096).
+    #[arg(long, default_value_t = 12)]
+    points: usize,
+    /// Skip the search of the largest certifiable gain.
+    #[arg(long)]
+    no_max_gain: bool,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+#[cfg(feature = "robust")]
+fn certify(a: &CertifyArgs) -> Result<()> {
+    use rehab_sim::certify::{certify, parse_interval, Request};
+    let delays = a
+        .delay
+        .split(',')
+        .map(|d| d.trim().parse::<usize>())
+        .collect::<Result<Vec<_>, _>>()
+        .with_context(|| {
+            format!(
+                "--delay `{}`: expected delays 1..=8, comma-separated",
+                a.delay
+            )
+        })?;
+    let req = Request {
+        m2_kg: a.m2,
+        s1_n_per_m: a.s1,
+        s2_n_per_m: parse_interval(&a.s2, "--s2")?,
+        tau_s: parse_interval(&a.tau, "--tau")?,
+        delays,
+        points: a.points,
+        kp_s_per_kg: a.kp,
+        max_gain: !a.no_max_gain,
+    };
+    let rep = certify(&req)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&rep)?);
+        return Ok(());
+    }
+    let r = &rep.request;
+    println!(
+        "teaching-in, m2 = {} kg, s2 ∈ [{}, {}] N/m, τ ∈ [{}, {}] s, d ∈ {:?}: {} maps",
+        r.m2_kg, r.s2_n_per_m.0, r.s2_n_per_m.1, r.tau_s.0, r.tau_s.1, r.delays, rep.maps
+    );
+    println!(
+        "  kp = {} s/kg: {}",
+        r.kp_s_per_kg,
+        rep.decay_rate.map_or_else(
+            || format!(
+                "not certified (worst frozen radius {:.5})",
+                rep.worst_frozen_radius
+            ),
+            |rho| format!(
+                "certified, decay rate {rho:.5} per sample (worst frozen radius {:.5})",
+                rep.worst_frozen_radius
+            )
+        )
+    );
+    if r.max_gain {
+        println!(
+            "  largest certified kp: {} (frozen limit at the stiffest, slowest corner: {})",
+            rep.max_certified_gain_s_per_kg
+                .map_or_else(|| "none".to_string(), |k| format!("{k:.5} s/kg")),
+            rep.frozen_limit_s_per_kg
+                .map_or_else(|| "none".to_string(), |k| format!("{k:.5} s/kg"))
+        );
+    }
+    println!("  limits: {}", rep.limits);
     Ok(())
 }
 
@@ -515,6 +623,8 @@ fn main() -> ExitCode {
             load_scenario(Some(scenario), &[]).map(|_| println!("{}: ok", scenario.display()))
         }
         Cmd::Robot { what, q, tip } => robot(what, q, tip),
+        #[cfg(feature = "robust")]
+        Cmd::Certify(a) => certify(a),
         Cmd::Sweep {
             scenario,
             set,

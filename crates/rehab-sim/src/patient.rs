@@ -29,6 +29,24 @@ pub enum PatientKind {
 }
 
 impl PatientKind {
+    /// Every kind.
+    pub const ALL: [Self; 8] = [
+        Self::Weak,
+        Self::Strong,
+        Self::Spastic,
+        Self::TooWeak,
+        Self::Constant,
+        Self::Profile,
+        Self::Articulated,
+        Self::Moughamir,
+    ];
+
+    /// The kind a scenario names `name`.
+    #[must_use]
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == name)
+    }
+
     /// The name a scenario gives it.
     #[must_use]
     pub const fn name(self) -> &'static str {

@@ -2,11 +2,16 @@
 //! loads without error can run. The embedded default is the spastic patient on the circle.
 
 use serde::{Deserialize, Serialize};
+use serde_aux::serde_introspection::serde_introspect;
 
-use rehab_core::control::assist::TriggerConfig;
-use rehab_core::control::hybrid::ThesisHybridConfig;
+use rehab_core::control::hybrid::CirclePath;
+use rehab_core::control::settings::{
+    FlexionPath, KovacsStepanSettings, MoughamirSettings, SingularityPassSettings,
+    TeachReplaySettings, ThesisHybridSettings,
+};
+use rehab_core::RehabError;
 
-use crate::patient::PatientKind;
+use crate::patient::{default_force, PatientKind};
 
 /// The embedded default scenario (also `scenarios/spastic_circle_pid.toml`).
 pub const DEFAULT_SCENARIO: &str = include_str!("../../../scenarios/spastic_circle_pid.toml");
@@ -25,10 +30,11 @@ pub struct Scenario {
     pub sensor: SensorCfg,
     /// The patient.
     pub patient: PatientCfg,
-    /// The therapy path (none for teaching-in).
-    #[serde(default)]
-    pub path: PathCfg,
-    /// The controller.
+    /// The therapy path (none for teaching-in; left out: the controller's default).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub path: Option<PathCfg>,
+    /// The controller (`kind` left out: `"thesis-hybrid"`).
+    #[serde(deserialize_with = "controller_with_default_kind")]
     pub controller: ControllerCfg,
     /// The articulated arm (with `patient.kind = "articulated"`; defaults otherwise).
     #[serde(default)]
@@ -172,169 +178,388 @@ impl Default for SensorCfg {
     }
 }
 
-/// `[patient]`.
+/// `[patient]`, by `kind`: the thesis's four patients and the therapist's constant force
+/// (`weak`, `strong`, `spastic`, `too-weak`, `constant`), a force `profile`, the
+/// `articulated` arm of `[arm]`, or Moughamir et al.'s subject (`moughamir`). Which of a
+/// kind's fields a session reads depends on the controller too ([`fields_for`]); the others
+/// are refused.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PatientCfg {
-    /// weak | strong | spastic | too-weak | constant.
-    pub kind: PatientKind,
-    /// Force scale [N] (default: the kind's nominal force).
-    pub force_n: Option<f64>,
-    /// Ramp-up [s] (default 1).
-    #[serde(default = "d_ramp")]
-    pub ramp_s: f64,
-    /// Force noise σ [N] (default 0).
-    #[serde(default)]
-    pub noise_n: f64,
-    /// The force is applied for t < `until_s` [s] (default: the whole session).
-    #[serde(default)]
-    pub until_s: Option<f64>,
-    /// Teach-replay: a push on the handle along base x during the replay [N] (default 0).
-    #[serde(default)]
-    pub push_n: f64,
-    /// Teach-replay: when the 0.2 s push starts [s into the replay] (default 1).
-    #[serde(default = "d_push_at")]
-    pub push_at_s: f64,
-    /// `kind = "moughamir"`: the vertical disturbance of eq. (11) [N] (default 20).
-    #[serde(default = "d_dist")]
-    pub disturbance_n: f64,
-    /// `kind = "moughamir"`: its frequency [Hz] (default 3, i.e. sin(6πt)).
-    #[serde(default = "d_dist_hz")]
-    pub disturbance_hz: f64,
-    /// `kind = "profile"`: breakpoints [[t_s, force_n], ...], times non-decreasing, at most
-    /// 32; linear between points (a repeated time is a step), held after the last.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub profile: Option<Vec<[f64; 2]>>,
+#[serde(tag = "kind", rename_all = "kebab-case")]
+pub enum PatientCfg {
+    /// Patient 1: weak, needs assistance (rises to 2 N).
+    Weak(ForcePatient),
+    /// Patient 2: strong, gets resistance (rises to 9 N).
+    Strong(ForcePatient),
+    /// Patient 3: spastic, 5 N with 3 N spasms at 4 Hz in bursts and a 9 Hz tremor.
+    Spastic(ForcePatient),
+    /// Patient 4: too weak, 0.3 N, below the 0.5 N trigger.
+    TooWeak(ForcePatient),
+    /// A therapist's constant force F0 from t = 0 (Kovács & Stépán Fig. 9).
+    Constant(ForcePatient),
+    /// A therapist's force profile of steps and ramps.
+    Profile(ProfilePatient),
+    /// The articulated arm of `[arm]` ([`crate::human_arm`]).
+    Articulated(ArticulatedPatient),
+    /// Moughamir et al.'s subject (eq. 11), with `controller.kind = "moughamir"`.
+    Moughamir(MoughamirPatient),
 }
 
-impl PatientCfg {
-    /// The profile of a `profile` patient (validated when the scenario loads).
-    #[must_use]
-    pub fn force_profile(&self) -> Option<crate::patient::Profile> {
-        self.profile
-            .as_deref()
-            .and_then(crate::patient::Profile::new)
+/// A patient of a force model (`weak`, `strong`, `spastic`, `too-weak`, `constant`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ForcePatient {
+    /// Force scale [N] (default: the kind's nominal force, [`default_force`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub force_n: Option<f64>,
+    /// Circle: ramp-up [s] (default 1), ≥ 0.
+    pub ramp_s: f64,
+    /// Circle: force noise σ [N] (default 0), ≥ 0.
+    pub noise_n: f64,
+    /// Teaching-in: the force is applied for t < `until_s` [s] (default: the whole session).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub until_s: Option<f64>,
+    /// Teach-replay: a 0.2 s push on the handle along base x during the replay [N]
+    /// (default 0).
+    pub push_n: f64,
+    /// Teach-replay: when the push starts [s into the replay] (default 1), ≥ 0.
+    pub push_at_s: f64,
+}
+
+impl Default for ForcePatient {
+    fn default() -> Self {
+        Self {
+            force_n: None,
+            ramp_s: 1.0,
+            noise_n: 0.0,
+            until_s: None,
+            push_n: 0.0,
+            push_at_s: 1.0,
+        }
     }
 }
 
-/// `[path]`: the circle in the xz plane (Blokkum §5.1, `kind = "circle"`, default) or
-/// Moughamir et al.'s sagittal flexion (§4, `kind = "flexion"`): N points from
-/// `start_deg` to `end_deg` about `center_m` (the shoulder) in the xz plane, the radius
-/// growing linearly from `radius_m` to `radius_end_m` (shoulder-axis misalignment), or the
-/// path recorded during teaching-in (`kind = "recorded"`, with `controller.kind =
-/// "teach-replay"`; `center_m` and `radius_m` are then unused).
+/// A therapist's force profile (`kind = "profile"`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct PathCfg {
-    /// circle | flexion | recorded | joint-line (default circle).
-    #[serde(default = "d_circle")]
-    pub kind: String,
-    /// Centre [m] in the base frame (flexion: the shoulder; default (0, 0.45, 0.35)).
-    #[serde(default = "d_center")]
-    pub center_m: [f64; 3],
-    /// Radius [m] (flexion: at the start; default 0.15).
-    #[serde(default = "d_radius")]
-    pub radius_m: f64,
-    /// +1 or −1 (circle).
-    #[serde(default = "d_dir")]
-    pub direction: f64,
-    /// Flexion: radius at the end [m] (default 0.6).
-    #[serde(default = "d_r_end")]
-    pub radius_end_m: f64,
-    /// Flexion: start angle [deg] from the horizontal, + up (default −90).
-    #[serde(default = "d_start_deg")]
-    pub start_deg: f64,
-    /// Flexion: end angle [deg] (default 45).
-    #[serde(default = "d_end_deg")]
-    pub end_deg: f64,
-    /// Flexion: number of points N (default 1000).
-    #[serde(default = "d_points")]
-    pub points: usize,
-    /// Joint line (`kind = "joint-line"`): the configuration whose tip pose starts the line
-    /// [rad].
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub q_start_rad: Option<[f64; 6]>,
-    /// Joint line: the configuration whose tip pose ends it [rad].
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub q_end_rad: Option<[f64; 6]>,
+pub struct ProfilePatient {
+    /// Breakpoints [[t_s, force_n], ...]: times non-decreasing, at most 32; linear between
+    /// points (a repeated time is a step), held after the last.
+    pub profile: Vec<[f64; 2]>,
+    /// Circle: force noise σ [N] (default 0), ≥ 0.
+    #[serde(default)]
+    pub noise_n: f64,
+    /// Teach-replay: the push during the replay [N] (default 0).
+    #[serde(default)]
+    pub push_n: f64,
+    /// Teach-replay: when it starts [s into the replay] (default 1), ≥ 0.
+    #[serde(default = "d_push_at")]
+    pub push_at_s: f64,
 }
 
-/// `[controller]`: the thesis hybrid controller (`kind = "thesis-hybrid"`, default), the
-/// Kovács–Stépán teaching-in law (`kind = "kovacs-stepan"`) or Moughamir et al.'s hybrid
-/// force/impedance law on the flexion path (`kind = "moughamir"`), or teaching-in followed by
-/// the replay of the recorded path under a position servo (`kind = "teach-replay"`).
+impl ProfilePatient {
+    /// The profile (validated when the scenario loads).
+    #[must_use]
+    pub fn force_profile(&self) -> Option<crate::patient::Profile> {
+        crate::patient::Profile::new(&self.profile)
+    }
+}
+
+/// The articulated arm (`kind = "articulated"`): its own dynamics and joint torques push
+/// the handle; on teaching-in a therapist may push as well.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ArticulatedPatient {
+    /// Teaching-in: the therapist's push on the handle besides the arm [N] (default 0).
+    pub force_n: f64,
+    /// Teaching-in: the push lasts for t < `until_s` [s] (default: the whole session).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub until_s: Option<f64>,
+    /// Teach-replay: the push during the replay [N] (default 0).
+    pub push_n: f64,
+    /// Teach-replay: when it starts [s into the replay] (default 1), ≥ 0.
+    pub push_at_s: f64,
+}
+
+impl Default for ArticulatedPatient {
+    fn default() -> Self {
+        Self {
+            force_n: 0.0,
+            until_s: None,
+            push_n: 0.0,
+            push_at_s: d_push_at(),
+        }
+    }
+}
+
+/// Moughamir et al.'s subject (eq. 11): 1 N toward the next point, the ideal weight
+/// machine's gravity compensated, plus a vertical disturbance.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MoughamirPatient {
+    /// The vertical disturbance's amplitude [N] (default 20, the paper's).
+    pub disturbance_n: f64,
+    /// Its frequency [Hz] (default 3, i.e. sin(6πt)), > 0.
+    pub disturbance_hz: f64,
+}
+
+impl Default for MoughamirPatient {
+    fn default() -> Self {
+        Self {
+            disturbance_n: 20.0,
+            disturbance_hz: 3.0,
+        }
+    }
+}
+
+/// What a session reads of a patient, whatever its kind.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PatientForce {
+    /// Force scale or F0 [N].
+    pub force_n: f64,
+    /// Ramp-up [s].
+    pub ramp_s: f64,
+    /// Noise σ [N].
+    pub noise_n: f64,
+    /// End of the force [s] (∞: none).
+    pub until_s: f64,
+    /// The replay's push [N] and its start [s].
+    pub push: (f64, f64),
+}
+
+impl PatientCfg {
+    /// The model kind.
+    #[must_use]
+    pub const fn kind(&self) -> PatientKind {
+        match self {
+            Self::Weak(_) => PatientKind::Weak,
+            Self::Strong(_) => PatientKind::Strong,
+            Self::Spastic(_) => PatientKind::Spastic,
+            Self::TooWeak(_) => PatientKind::TooWeak,
+            Self::Constant(_) => PatientKind::Constant,
+            Self::Profile(_) => PatientKind::Profile,
+            Self::Articulated(_) => PatientKind::Articulated,
+            Self::Moughamir(_) => PatientKind::Moughamir,
+        }
+    }
+
+    /// The force settings (the defaults where a kind has none).
+    #[must_use]
+    pub fn force(&self) -> PatientForce {
+        let kind = self.kind();
+        match self {
+            Self::Weak(p)
+            | Self::Strong(p)
+            | Self::Spastic(p)
+            | Self::TooWeak(p)
+            | Self::Constant(p) => PatientForce {
+                force_n: p.force_n.unwrap_or(default_force(kind)),
+                ramp_s: p.ramp_s,
+                noise_n: p.noise_n,
+                until_s: p.until_s.unwrap_or(f64::INFINITY),
+                push: (p.push_n, p.push_at_s),
+            },
+            Self::Profile(p) => PatientForce {
+                force_n: 0.0,
+                ramp_s: 0.0,
+                noise_n: p.noise_n,
+                until_s: f64::INFINITY,
+                push: (p.push_n, p.push_at_s),
+            },
+            Self::Articulated(p) => PatientForce {
+                force_n: p.force_n,
+                ramp_s: 0.0,
+                noise_n: 0.0,
+                until_s: p.until_s.unwrap_or(f64::INFINITY),
+                push: (p.push_n, p.push_at_s),
+            },
+            Self::Moughamir(_) => PatientForce {
+                force_n: 0.0,
+                ramp_s: 0.0,
+                noise_n: 0.0,
+                until_s: f64::INFINITY,
+                push: (0.0, d_push_at()),
+            },
+        }
+    }
+
+    /// The profile of a `profile` patient.
+    #[must_use]
+    pub fn force_profile(&self) -> Option<crate::patient::Profile> {
+        match self {
+            Self::Profile(p) => p.force_profile(),
+            _ => None,
+        }
+    }
+
+    /// The fields this kind has (besides `kind`).
+    fn fields(kind: &str) -> Option<&'static [&'static str]> {
+        Some(match kind {
+            "weak" | "strong" | "spastic" | "too-weak" | "constant" => {
+                serde_introspect::<ForcePatient>()
+            }
+            "profile" => serde_introspect::<ProfilePatient>(),
+            "articulated" => serde_introspect::<ArticulatedPatient>(),
+            "moughamir" => serde_introspect::<MoughamirPatient>(),
+            _ => return None,
+        })
+    }
+}
+
+/// `[path]`, by `kind`: the thesis circle in the xz plane (`circle`, Blokkum §5.1, with
+/// `controller.kind = "thesis-hybrid"`), Moughamir et al.'s sagittal flexion (`flexion`,
+/// §4, with `"moughamir"`), the path recorded during teaching-in (`recorded`, with
+/// `"teach-replay"`) or a straight tip line between two configurations (`joint-line`, with
+/// `"singularity-robust"`). Teaching-in (`"kovacs-stepan"`) has none. Left out, the path is
+/// its controller's default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case")]
+pub enum PathCfg {
+    /// The circle (defaults: [`CirclePath::default`], the thesis's).
+    Circle(CirclePath),
+    /// The flexion (defaults: [`FlexionPath::default`], the paper's).
+    Flexion(FlexionPath),
+    /// What the therapist taught.
+    Recorded(RecordedPath),
+    /// The tip's straight line from one configuration's pose to another's.
+    JointLine(JointLine),
+}
+
+/// The path taught during teaching-in (no fields of its own).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct ControllerCfg {
-    /// thesis-hybrid | kovacs-stepan | moughamir | teach-replay | singularity-robust.
-    #[serde(default = "d_kind")]
-    pub kind: String,
-    /// Kovács–Stépán gain kp [s/kg] (default 0.01).
-    #[serde(default = "d_kp_ks")]
-    pub kp_s_per_kg: f64,
-    /// pid | lowpass (thesis-hybrid).
-    #[serde(default = "d_law")]
-    pub force_law: String,
-    /// Force reference [N] (default 5).
-    #[serde(default = "d_ref")]
-    pub reference_n: f64,
-    /// Trigger [N] (default 0.5).
-    #[serde(default = "d_trig")]
-    pub trigger_n: f64,
-    /// Trigger moving-mean window [samples] (default 1).
-    #[serde(default = "d_one")]
-    pub trigger_window: usize,
-    /// Trigger dwell [s] (default 0).
-    #[serde(default)]
-    pub trigger_dwell_s: f64,
-    /// Trigger hysteresis [N] (default 0).
-    #[serde(default)]
-    pub trigger_hysteresis_n: f64,
-    /// Deadband [m] (default 0.005).
-    #[serde(default = "d_db")]
-    pub deadband_m: f64,
-    /// Radial stiffness [N/m] (default 2000; negative: error amplification).
-    #[serde(default = "d_kp")]
-    pub radial_kp_n_per_m: f64,
-    /// Radial damping [N·s/m] (default 80).
-    #[serde(default = "d_kd")]
-    pub radial_kd_n_s_per_m: f64,
-    /// Tangential viscous guide [N·s/m] (default 20).
-    #[serde(default = "d_bt")]
-    pub tangential_damping_n_s_per_m: f64,
-    /// Gravity-aware reference arm mass [kg] (0: off; thesis 5.7).
-    #[serde(default)]
-    pub arm_mass_kg: f64,
-    /// Moughamir: x̃max [m], the position error at which α reaches 0 (default 0.1).
-    #[serde(default = "d_max_err")]
-    pub max_error_m: f64,
-    /// Moughamir: f_max [N] for the tuning rules k = f_max/x̃max (default 100).
-    #[serde(default = "d_fmax")]
-    pub max_force_n: f64,
-    /// Moughamir: the ideal weight machine's mass M_d [kg] (default 1).
-    #[serde(default = "d_md")]
-    pub mass_kg: f64,
-    /// Teach-replay: the replay's largest speed along the path [m/s] (default 0.05).
-    #[serde(default = "d_replay_speed")]
-    pub replay_speed_m_per_s: f64,
-    /// Teach-replay: forward-and-back legs (default 2).
-    #[serde(default = "d_two")]
-    pub replay_repeats: usize,
-    /// Teach-replay: position-servo bandwidth [rad/s] (default 30).
-    #[serde(default = "d_servo")]
-    pub servo_omega_rad_per_s: f64,
-    /// Teach-replay: margin on the recorded peak forces for the thresholds (default 0.5).
-    #[serde(default = "d_margin")]
-    pub threshold_margin: f64,
-    /// Singularity-robust: task-space natural frequency [rad/s] (default 10).
-    #[serde(default = "d_w_task")]
-    pub omega_task_rad_per_s: f64,
-    /// Singularity-robust: joint-level natural frequency [rad/s] (default 20).
-    #[serde(default = "d_w_joint")]
-    pub omega_joint_rad_per_s: f64,
-    /// Singularity-robust: the switching on (false: plain J⁻¹, for comparison; default true).
-    #[serde(default = "d_true")]
-    pub robust: bool,
+pub struct RecordedPath {}
+
+/// The singularity pass's line: from the tip pose at `q_start_rad` to that at `q_end_rad`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointLine {
+    /// The configuration whose tip pose starts the line [rad].
+    pub q_start_rad: [f64; 6],
+    /// The configuration whose tip pose ends it [rad].
+    pub q_end_rad: [f64; 6],
+}
+
+impl PathCfg {
+    /// The kind's name.
+    #[must_use]
+    pub const fn name(&self) -> &'static str {
+        match self {
+            Self::Circle(_) => "circle",
+            Self::Flexion(_) => "flexion",
+            Self::Recorded(_) => "recorded",
+            Self::JointLine(_) => "joint-line",
+        }
+    }
+
+    fn fields(kind: &str) -> Option<&'static [&'static str]> {
+        Some(match kind {
+            "circle" => serde_introspect::<CirclePath>(),
+            "flexion" => serde_introspect::<FlexionPath>(),
+            "recorded" => serde_introspect::<RecordedPath>(),
+            "joint-line" => serde_introspect::<JointLine>(),
+            _ => return None,
+        })
+    }
+}
+
+/// `[controller]`, by `kind` (default `"thesis-hybrid"`), each holding rehab-core's own
+/// settings ([`rehab_core::control::settings`], whose defaults are the presets).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case")]
+pub enum ControllerCfg {
+    /// Blokkum's hybrid position/force controller on the circle.
+    ThesisHybrid(ThesisHybridSettings),
+    /// Kovács & Stépán's sampled teaching-in law.
+    KovacsStepan(KovacsStepanSettings),
+    /// Moughamir et al.'s hybrid force/impedance law on the flexion.
+    Moughamir(MoughamirSettings),
+    /// Teaching-in, then the replay of the taught path.
+    TeachReplay(TeachReplaySettings),
+    /// Sharifi et al.'s singularity-robust law on a pass through a singularity.
+    SingularityRobust(SingularityPassSettings),
+}
+
+impl Default for ControllerCfg {
+    fn default() -> Self {
+        Self::ThesisHybrid(ThesisHybridSettings::default())
+    }
+}
+
+/// The controller kind of a `[controller]` without one.
+pub const DEFAULT_CONTROLLER: &str = "thesis-hybrid";
+
+impl ControllerCfg {
+    /// The kind's name.
+    #[must_use]
+    pub const fn name(&self) -> &'static str {
+        match self {
+            Self::ThesisHybrid(_) => "thesis-hybrid",
+            Self::KovacsStepan(_) => "kovacs-stepan",
+            Self::Moughamir(_) => "moughamir",
+            Self::TeachReplay(_) => "teach-replay",
+            Self::SingularityRobust(_) => "singularity-robust",
+        }
+    }
+
+    /// The teaching-in gain kp [s/kg] of a law that teaches.
+    #[must_use]
+    pub const fn teaching_kp(&self) -> Option<f64> {
+        match self {
+            Self::KovacsStepan(c) => Some(c.kp_s_per_kg),
+            Self::TeachReplay(c) => Some(c.kp_s_per_kg),
+            _ => None,
+        }
+    }
+
+    fn fields(kind: &str) -> Option<&'static [&'static str]> {
+        Some(match kind {
+            "thesis-hybrid" => serde_introspect::<ThesisHybridSettings>(),
+            "kovacs-stepan" => serde_introspect::<KovacsStepanSettings>(),
+            "moughamir" => serde_introspect::<MoughamirSettings>(),
+            "teach-replay" => serde_introspect::<TeachReplaySettings>(),
+            "singularity-robust" => serde_introspect::<SingularityPassSettings>(),
+            _ => return None,
+        })
+    }
+
+    /// The path kind this controller runs on (`None`: teaching-in, no path).
+    #[must_use]
+    pub const fn path_kind(kind: &str) -> Option<&'static str> {
+        match kind.as_bytes() {
+            b"thesis-hybrid" => Some("circle"),
+            b"moughamir" => Some("flexion"),
+            b"teach-replay" => Some("recorded"),
+            b"singularity-robust" => Some("joint-line"),
+            _ => None,
+        }
+    }
+
+    /// The `[patient]` fields this controller's session reads (of those the patient kind
+    /// has).
+    #[must_use]
+    pub const fn patient_fields_read(kind: &str, patient: PatientKind) -> &'static [&'static str] {
+        match (kind.as_bytes(), patient) {
+            (b"kovacs-stepan", _) => &["force_n", "until_s", "profile"],
+            (b"teach-replay", _) => &["force_n", "until_s", "profile", "push_n", "push_at_s"],
+            (b"moughamir", _) => &["disturbance_n", "disturbance_hz"],
+            // the articulated arm on the circle has no force scale, ramp or noise of its own
+            (b"thesis-hybrid", PatientKind::Articulated) => &[],
+            (b"thesis-hybrid", _) => &["force_n", "ramp_s", "noise_n", "profile"],
+            _ => &[],
+        }
+    }
+}
+
+/// Deserialize `[controller]` with `kind` defaulting to [`DEFAULT_CONTROLLER`].
+fn controller_with_default_kind<'de, D>(d: D) -> Result<ControllerCfg, D::Error>
+where
+    D: serde::Deserializer<'de>,
+{
+    use serde::de::Error as _;
+    let mut t = toml::Table::deserialize(d)?;
+    t.entry("kind")
+        .or_insert_with(|| toml::Value::String(DEFAULT_CONTROLLER.to_string()));
+    toml::Value::Table(t).try_into().map_err(D::Error::custom)
 }
 
 /// `[log]`.
@@ -359,102 +584,29 @@ impl Default for LogCfg {
     }
 }
 
-fn d_circle() -> String {
-    "circle".to_string()
-}
-fn d_center() -> [f64; 3] {
-    ThesisHybridConfig::ur5_circle(0.002).path.center_m.into()
-}
-fn d_radius() -> f64 {
-    ThesisHybridConfig::ur5_circle(0.002).path.radius_m
-}
-
-impl Default for PathCfg {
-    fn default() -> Self {
-        Self {
-            kind: d_circle(),
-            center_m: d_center(),
-            radius_m: d_radius(),
-            direction: d_dir(),
-            radius_end_m: d_r_end(),
-            start_deg: d_start_deg(),
-            end_deg: d_end_deg(),
-            points: d_points(),
-            q_start_rad: None,
-            q_end_rad: None,
-        }
-    }
-}
-
 /// The fields of `[controller]`, `[patient]` and `[path]` that reach the session of a
-/// controller kind (and `[patient]`'s by patient kind). Any other field set in a scenario is
-/// refused for that kind ([`ScenarioError::NotForKind`]): nothing is silently ignored.
+/// controller kind with a patient kind, `kind` included: the fields of the kinds' own types
+/// (rehab-core's settings, the patient's and the path's), less the patient fields that
+/// controller's session does not read. Any other field set in a scenario is refused for
+/// that kind ([`ScenarioError::NotForKind`]): nothing is silently ignored.
 #[must_use]
-pub fn fields_for(controller_kind: &str, patient: PatientKind) -> [&'static [&'static str]; 3] {
-    let controller: &[&str] = match controller_kind {
-        "kovacs-stepan" => &["kind", "kp_s_per_kg"],
-        "teach-replay" => &[
-            "kind",
-            "kp_s_per_kg",
-            "replay_speed_m_per_s",
-            "replay_repeats",
-            "servo_omega_rad_per_s",
-            "threshold_margin",
-        ],
-        "moughamir" => &["kind", "max_error_m", "max_force_n", "mass_kg"],
-        "singularity-robust" => &[
-            "kind",
-            "omega_task_rad_per_s",
-            "omega_joint_rad_per_s",
-            "robust",
-        ],
-        _ => &[
-            "kind",
-            "force_law",
-            "reference_n",
-            "trigger_n",
-            "trigger_window",
-            "trigger_dwell_s",
-            "trigger_hysteresis_n",
-            "deadband_m",
-            "radial_kp_n_per_m",
-            "radial_kd_n_s_per_m",
-            "tangential_damping_n_s_per_m",
-            "arm_mass_kg",
-        ],
+pub fn fields_for(controller_kind: &str, patient: PatientKind) -> [Vec<&'static str>; 3] {
+    let with_kind = |f: &[&'static str]| {
+        let mut v = vec!["kind"];
+        v.extend_from_slice(f);
+        v
     };
-    let articulated = patient == PatientKind::Articulated;
-    let patient: &[&str] = match controller_kind {
-        "kovacs-stepan" => &["kind", "force_n", "until_s", "profile"],
-        "teach-replay" => &[
-            "kind",
-            "force_n",
-            "until_s",
-            "profile",
-            "push_n",
-            "push_at_s",
-        ],
-        "moughamir" => &["kind", "disturbance_n", "disturbance_hz"],
-        "singularity-robust" => &["kind"],
-        // the articulated arm on the circle has no force scale, ramp or noise of its own
-        _ if articulated => &["kind"],
-        _ => &["kind", "force_n", "ramp_s", "noise_n", "profile"],
-    };
-    let path: &[&str] = match controller_kind {
-        "kovacs-stepan" => &[],
-        "teach-replay" => &["kind"],
-        "moughamir" => &[
-            "kind",
-            "center_m",
-            "radius_m",
-            "radius_end_m",
-            "start_deg",
-            "end_deg",
-            "points",
-        ],
-        "singularity-robust" => &["kind", "q_start_rad", "q_end_rad"],
-        _ => &["kind", "center_m", "radius_m", "direction"],
-    };
+    let controller = with_kind(ControllerCfg::fields(controller_kind).unwrap_or(&[]));
+    let read = ControllerCfg::patient_fields_read(controller_kind, patient);
+    let patient_fields: Vec<&str> = PatientCfg::fields(patient.name())
+        .unwrap_or(&[])
+        .iter()
+        .copied()
+        .filter(|f| read.contains(f))
+        .collect();
+    let patient = with_kind(&patient_fields);
+    let path = ControllerCfg::path_kind(controller_kind)
+        .map_or_else(Vec::new, |p| with_kind(PathCfg::fields(p).unwrap_or(&[])));
     [controller, patient, path]
 }
 
@@ -462,33 +614,65 @@ pub fn fields_for(controller_kind: &str, patient: PatientKind) -> [&'static [&'s
 /// path (`lead_rad`), teaching-in's reaches forward (`reach_m`, `reach_s`).
 #[must_use]
 pub fn arm_fields_unused_by(controller_kind: &str) -> &'static [&'static str] {
-    if controller_kind == "thesis-hybrid" {
+    if controller_kind == DEFAULT_CONTROLLER {
         &["reach_m", "reach_s"]
     } else {
         &["lead_rad"]
     }
 }
 
-/// Refuse every field set in `raw` (the scenario's own TOML) that its kinds do not use.
-fn refuse_unused(raw: &toml::Table, sc: &Scenario, file: &str) -> Result<(), ScenarioError> {
-    let kind = sc.controller.kind.as_str();
-    let allowed = fields_for(kind, sc.patient.kind);
-    for (table, ok) in ["controller", "patient", "path"].iter().zip(allowed) {
+/// The `kind` a raw table gives (`default` when it has none; `None` when it is not a
+/// string: serde then says so).
+fn raw_kind<'a>(raw: &'a toml::Table, table: &str, default: &'a str) -> Option<&'a str> {
+    match raw
+        .get(table)
+        .and_then(|t| t.as_table())
+        .and_then(|t| t.get("kind"))
+    {
+        None => Some(default),
+        Some(v) => v.as_str(),
+    }
+}
+
+/// Refuse every field set in `raw` (the scenario's own TOML) that its kinds do not use,
+/// before serde reads it (serde would refuse it too, but without saying which kind does
+/// not take it).
+fn refuse_unused(raw: &toml::Table, file: &str) -> Result<(), ScenarioError> {
+    let Some(kind) = raw_kind(raw, "controller", DEFAULT_CONTROLLER) else {
+        return Ok(());
+    };
+    let Some(pk) = raw_kind(raw, "patient", "").and_then(PatientKind::from_name) else {
+        return Ok(());
+    };
+    if ControllerCfg::fields(kind).is_none() {
+        return Ok(());
+    }
+    let allowed = fields_for(kind, pk);
+    let not_for = |field: String, kinds: String, accepted: String| ScenarioError::NotForKind {
+        file: file.to_string(),
+        field,
+        kind: kinds,
+        accepted,
+    };
+    for (table, ok) in ["controller", "patient", "path"].iter().zip(&allowed) {
         if let Some(toml::Value::Table(t)) = raw.get(*table) {
+            // a path of another kind than the controller's is refused by its `kind` below
+            if *table == "path"
+                && !ok.is_empty()
+                && raw_kind(raw, "path", "") != ControllerCfg::path_kind(kind)
+            {
+                continue;
+            }
             if let Some(key) = t.keys().find(|k| !ok.contains(&k.as_str())) {
-                return Err(ScenarioError::NotForKind {
-                    file: file.to_string(),
-                    field: format!("{table}.{key}"),
-                    kind: format!(
-                        "controller.kind = {kind:?}, patient.kind = {:?}",
-                        sc.patient.kind.name()
-                    ),
-                    accepted: if ok.is_empty() {
+                return Err(not_for(
+                    format!("{table}.{key}"),
+                    format!("controller.kind = {kind:?}, patient.kind = {:?}", pk.name()),
+                    if ok.is_empty() {
                         format!("none: leave [{table}] out")
                     } else {
                         ok.join(", ")
                     },
-                });
+                ));
             }
         }
     }
@@ -496,99 +680,38 @@ fn refuse_unused(raw: &toml::Table, sc: &Scenario, file: &str) -> Result<(), Sce
     let not_for_arm = arm_fields_unused_by(kind);
     if let Some(toml::Value::Table(t)) = raw.get("arm") {
         if let Some(key) = t.keys().find(|k| not_for_arm.contains(&k.as_str())) {
-            return Err(ScenarioError::NotForKind {
-                file: file.to_string(),
-                field: format!("arm.{key}"),
-                kind: format!("controller.kind = {kind:?}"),
-                accepted: "every [arm] field but ".to_string() + &not_for_arm.join(", "),
-            });
+            return Err(not_for(
+                format!("arm.{key}"),
+                format!("controller.kind = {kind:?}"),
+                "every [arm] field but ".to_string() + &not_for_arm.join(", "),
+            ));
         }
     }
     // [guard] schedules the Kovács–Stépán gain and nothing else (`guard.enabled = false` is
     // its off switch: the settings stay, to switch it on again with one override)
     if let Some(toml::Value::Table(g)) = raw.get("guard") {
         if kind != "kovacs-stepan" {
-            return Err(ScenarioError::NotForKind {
-                file: file.to_string(),
-                field: g
-                    .keys()
+            return Err(not_for(
+                g.keys()
                     .next()
                     .map_or_else(|| "guard".to_string(), |k| format!("guard.{k}")),
-                kind: format!("controller.kind = {kind:?}"),
-                accepted: "[guard] only with controller.kind = \"kovacs-stepan\"".to_string(),
-            });
+                format!("controller.kind = {kind:?}"),
+                "[guard] only with controller.kind = \"kovacs-stepan\"".to_string(),
+            ));
         }
     }
-    if raw.contains_key("arm") && sc.patient.kind != PatientKind::Articulated {
-        return Err(ScenarioError::NotForKind {
-            file: file.to_string(),
-            field: "arm".to_string(),
-            kind: format!("patient.kind = {:?}", sc.patient.kind.name()),
-            accepted: "[arm] only with patient.kind = \"articulated\"".to_string(),
-        });
+    if raw.contains_key("arm") && pk != PatientKind::Articulated {
+        return Err(not_for(
+            "arm".to_string(),
+            format!("patient.kind = {:?}", pk.name()),
+            "[arm] only with patient.kind = \"articulated\"".to_string(),
+        ));
     }
     Ok(())
 }
-const fn d_r_end() -> f64 {
-    0.6
-}
-const fn d_start_deg() -> f64 {
-    -90.0
-}
-const fn d_end_deg() -> f64 {
-    45.0
-}
-const fn d_points() -> usize {
-    1000
-}
-const fn d_w_task() -> f64 {
-    10.0
-}
-const fn d_w_joint() -> f64 {
-    20.0
-}
-const fn d_true() -> bool {
-    true
-}
-const fn d_replay_speed() -> f64 {
-    0.05
-}
-const fn d_two() -> usize {
-    2
-}
-const fn d_servo() -> f64 {
-    30.0
-}
-const fn d_margin() -> f64 {
-    0.5
-}
+
 const fn d_push_at() -> f64 {
     1.0
-}
-const fn d_max_err() -> f64 {
-    0.1
-}
-const fn d_fmax() -> f64 {
-    100.0
-}
-const fn d_md() -> f64 {
-    1.0
-}
-const fn d_dist() -> f64 {
-    20.0
-}
-const fn d_dist_hz() -> f64 {
-    3.0
-}
-
-fn d_kind() -> String {
-    "thesis-hybrid".to_string()
-}
-fn d_law() -> String {
-    "pid".to_string()
-}
-const fn d_kp_ks() -> f64 {
-    0.01
 }
 const fn d_dt() -> f64 {
     0.001
@@ -602,49 +725,119 @@ const fn d_one() -> usize {
 const fn d_seed() -> u64 {
     1
 }
-const fn d_ramp() -> f64 {
-    1.0
-}
-const fn d_dir() -> f64 {
-    1.0
-}
-fn d_ref() -> f64 {
-    TriggerConfig::thesis(0.002).reference_n
-}
-fn d_trig() -> f64 {
-    TriggerConfig::thesis(0.002).threshold_n
-}
-fn d_db() -> f64 {
-    ThesisHybridConfig::ur5_circle(0.002).deadband_m
-}
-fn d_kp() -> f64 {
-    ThesisHybridConfig::ur5_circle(0.002).radial_kp_n_per_m
-}
-fn d_kd() -> f64 {
-    ThesisHybridConfig::ur5_circle(0.002).radial_kd_n_s_per_m
-}
-fn d_bt() -> f64 {
-    ThesisHybridConfig::ur5_circle(0.002).tangential_damping_n_s_per_m
-}
 
 pub use crate::error::ScenarioError;
 
+/// The error of table `name`'s own kind type read alone (`None`: it reads), its field
+/// named under the table, e.g. "in `controller.force_law`".
+fn variant_error(raw: &toml::Table, name: &str) -> Option<String> {
+    fn read<T: serde::de::DeserializeOwned>(t: &toml::Table) -> Option<String> {
+        toml::Value::Table(t.clone())
+            .try_into::<T>()
+            .err()
+            .map(|e| e.to_string())
+    }
+    let mut t = raw.get(name)?.as_table()?.clone();
+    let kind = t.remove("kind")?;
+    let msg = match (name, kind.as_str()?) {
+        ("controller", "thesis-hybrid") => read::<ThesisHybridSettings>(&t),
+        ("controller", "kovacs-stepan") => read::<KovacsStepanSettings>(&t),
+        ("controller", "moughamir") => read::<MoughamirSettings>(&t),
+        ("controller", "teach-replay") => read::<TeachReplaySettings>(&t),
+        ("controller", "singularity-robust") => read::<SingularityPassSettings>(&t),
+        ("patient", "weak" | "strong" | "spastic" | "too-weak" | "constant") => {
+            read::<ForcePatient>(&t)
+        }
+        ("patient", "profile") => read::<ProfilePatient>(&t),
+        ("patient", "articulated") => read::<ArticulatedPatient>(&t),
+        ("patient", "moughamir") => read::<MoughamirPatient>(&t),
+        ("path", "circle") => read::<CirclePath>(&t),
+        ("path", "flexion") => read::<FlexionPath>(&t),
+        ("path", "recorded") => read::<RecordedPath>(&t),
+        ("path", "joint-line") => read::<JointLine>(&t),
+        _ => None,
+    }?;
+    Some(if msg.contains("in `") {
+        msg.replace("in `", &format!("in `{name}."))
+    } else {
+        format!("{}in `{name}`\n", msg.trim_end().to_string() + "\n")
+    })
+}
+
+/// Give table `name` of a spanned document its `kind` when it has none (spanned as the
+/// table, so an error about it points there).
+fn fill_kind(doc: &mut toml::de::DeTable<'_>, name: &str, kind: Option<&'static str>) {
+    use std::borrow::Cow;
+    use toml::de::DeValue;
+    let (Some(v), Some(kind)) = (doc.get_mut(name), kind) else {
+        return;
+    };
+    let span = v.span();
+    if let DeValue::Table(t) = v.get_mut() {
+        if !t.contains_key("kind") {
+            t.insert(
+                toml::Spanned::new(span.clone(), Cow::Borrowed("kind")),
+                toml::Spanned::new(span, DeValue::String(Cow::Borrowed(kind))),
+            );
+        }
+    }
+}
+
+fn parse_error(file: &str, e: &dyn std::fmt::Display) -> ScenarioError {
+    ScenarioError::Parse {
+        file: file.to_string(),
+        message: e.to_string(),
+    }
+}
+
 impl Scenario {
-    /// Parse and validate TOML text; `file` names it in errors.
+    /// Parse and validate TOML text; `file` names it in errors. A `[path]` left out is the
+    /// controller's default ([`CirclePath::default`], [`FlexionPath::default`], the recorded
+    /// path).
     ///
     /// # Errors
     /// [`ScenarioError`].
     pub fn from_toml(text: &str, file: &str) -> Result<Self, ScenarioError> {
-        let s: Self = toml::from_str(text).map_err(|e| ScenarioError::Parse {
-            file: file.to_string(),
-            message: e.to_string(),
-        })?;
+        let mut raw: toml::Table = toml::from_str(text).map_err(|e| parse_error(file, &e))?;
+        // the kinds left out: the default controller, and the path its controller runs on
+        if let Some(toml::Value::Table(t)) = raw.get_mut("controller") {
+            t.entry("kind")
+                .or_insert_with(|| toml::Value::String(DEFAULT_CONTROLLER.to_string()));
+        }
+        let path_kind =
+            raw_kind(&raw, "controller", DEFAULT_CONTROLLER).and_then(ControllerCfg::path_kind);
+        if let (Some(toml::Value::Table(t)), Some(k)) = (raw.get_mut("path"), path_kind) {
+            t.entry("kind")
+                .or_insert_with(|| toml::Value::String(k.to_string()));
+        }
+        refuse_unused(&raw, file)?;
+        // serde reads the spanned document (errors keep their line), the kinds filled in
+        let mut doc = toml::de::DeTable::parse(text).map_err(|e| parse_error(file, &e))?;
+        fill_kind(doc.get_mut(), "controller", Some(DEFAULT_CONTROLLER));
+        fill_kind(doc.get_mut(), "path", path_kind);
+        let mut s = Self::deserialize(toml::de::Deserializer::from(doc)).map_err(
+            |mut e: toml::de::Error| {
+                e.set_input(Some(text));
+                // within a tagged table serde's error names no field: read the kind's own
+                // type alone for one that does
+                let field = ["controller", "patient", "path"]
+                    .iter()
+                    .find_map(|t| variant_error(&raw, t));
+                match field {
+                    Some(f) => parse_error(file, &format!("{e}{f}")),
+                    None => parse_error(file, &e),
+                }
+            },
+        )?;
+        if s.path.is_none() {
+            s.path = match s.controller {
+                ControllerCfg::ThesisHybrid(_) => Some(PathCfg::Circle(CirclePath::default())),
+                ControllerCfg::Moughamir(_) => Some(PathCfg::Flexion(FlexionPath::default())),
+                ControllerCfg::TeachReplay(_) => Some(PathCfg::Recorded(RecordedPath {})),
+                ControllerCfg::KovacsStepan(_) | ControllerCfg::SingularityRobust(_) => None,
+            };
+        }
         s.validate(file)?;
-        let raw: toml::Table = toml::from_str(text).map_err(|e| ScenarioError::Parse {
-            file: file.to_string(),
-            message: e.to_string(),
-        })?;
-        refuse_unused(&raw, &s, file)?;
         Ok(s)
     }
 
@@ -657,10 +850,7 @@ impl Scenario {
         sets: &[String],
         file: &str,
     ) -> Result<String, ScenarioError> {
-        let mut doc: toml::Table = toml::from_str(text).map_err(|e| ScenarioError::Parse {
-            file: file.to_string(),
-            message: e.to_string(),
-        })?;
+        let mut doc: toml::Table = toml::from_str(text).map_err(|e| parse_error(file, &e))?;
         for s in sets {
             let (key, val) = s.split_once('=').ok_or_else(|| ScenarioError::Parse {
                 file: "--set".into(),
@@ -684,10 +874,7 @@ impl Scenario {
             }
             cur.insert(parts[parts.len() - 1].to_string(), value);
         }
-        toml::to_string(&doc).map_err(|e| ScenarioError::Parse {
-            file: file.to_string(),
-            message: e.to_string(),
-        })
+        toml::to_string(&doc).map_err(|e| parse_error(file, &e))
     }
 
     /// The resolved scenario as TOML: every field its kinds use, with its value (the
@@ -697,32 +884,41 @@ impl Scenario {
         let Ok(toml::Value::Table(mut t)) = toml::Value::try_from(self) else {
             return String::new();
         };
-        let allowed = fields_for(&self.controller.kind, self.patient.kind);
-        for (table, ok) in ["controller", "patient", "path"].iter().zip(allowed) {
-            if let Some(toml::Value::Table(sub)) = t.get_mut(*table) {
-                sub.retain(|k, _| ok.contains(&k));
-            }
+        let kind = self.controller.name();
+        let [_, patient, _] = fields_for(kind, self.patient.kind());
+        if let Some(toml::Value::Table(sub)) = t.get_mut("patient") {
+            sub.retain(|k, _| patient.contains(&k));
         }
-        if self.patient.kind != PatientKind::Articulated {
+        if self.patient.kind() != PatientKind::Articulated {
             t.remove("arm");
         } else if let Some(toml::Value::Table(arm)) = t.get_mut("arm") {
-            let drop = arm_fields_unused_by(&self.controller.kind);
+            let drop = arm_fields_unused_by(kind);
             arm.retain(|k, _| !drop.contains(&k));
         }
-        if self.controller.kind != "kovacs-stepan" {
+        if kind != "kovacs-stepan" {
             t.remove("guard");
         }
         toml::to_string_pretty(&t).unwrap_or_default()
     }
 
     fn validate(&self, file: &str) -> Result<(), ScenarioError> {
-        let bad = |field: &'static str, value: String, expected: &'static str| {
+        let bad = |field: &str, value: String, expected: &'static str| {
             Err(ScenarioError::Invalid {
                 file: file.to_string(),
-                field,
+                field: field.to_string(),
                 value,
                 expected,
             })
+        };
+        // rehab-core's own checks, the field named under its table
+        let core = |table: &str, r: Result<(), RehabError>| match r {
+            Ok(()) => Ok(()),
+            Err(RehabError::OutOfRange {
+                field,
+                value,
+                expected,
+            }) => bad(&format!("{table}.{field}"), value.to_string(), expected),
+            Err(e) => Err(parse_error(file, &format!("[{table}]: {e}"))),
         };
         let s = &self.session;
         if !(s.duration_s.is_finite() && s.duration_s > 0.0) {
@@ -797,212 +993,162 @@ impl Scenario {
         if !(o.d2_n_s_per_m >= 0.0) {
             return bad("orthosis.d2_n_s_per_m", o.d2_n_s_per_m.to_string(), ">= 0");
         }
-        if !(self.sensor.range_n > 0.0) || !(self.sensor.noise_n >= 0.0) {
+        if !(self.sensor.range_n.is_finite() && self.sensor.range_n > 0.0) {
             return bad(
                 "sensor.range_n",
                 self.sensor.range_n.to_string(),
-                "range > 0 N, noise >= 0 N",
+                "a range > 0 N",
             );
         }
-        let pth = &self.path;
-        match pth.kind.as_str() {
-            "circle" => {
-                if !(pth.radius_m > 0.0 && pth.radius_m < 0.4) {
-                    return bad("path.radius_m", pth.radius_m.to_string(), "0 < r < 0.4 m");
+        if !(self.sensor.noise_n.is_finite() && self.sensor.noise_n >= 0.0) {
+            return bad(
+                "sensor.noise_n",
+                self.sensor.noise_n.to_string(),
+                "a noise σ >= 0 N",
+            );
+        }
+        if let Some(b) = self.sensor.bias_n.iter().find(|b| !b.is_finite()) {
+            return bad("sensor.bias_n", b.to_string(), "finite biases [N]");
+        }
+        // the controller, and the path it runs on
+        let kind = self.controller.name();
+        match &self.controller {
+            ControllerCfg::ThesisHybrid(c) => core("controller", c.validate())?,
+            ControllerCfg::KovacsStepan(c) => core("controller", c.validate())?,
+            ControllerCfg::Moughamir(c) => core("controller", c.validate())?,
+            ControllerCfg::TeachReplay(c) => core("controller", c.validate())?,
+            ControllerCfg::SingularityRobust(c) => core("controller", c.validate())?,
+        }
+        let want = ControllerCfg::path_kind(kind);
+        if self.path.as_ref().map(PathCfg::name) != want {
+            return match want {
+                Some(w) => Err(ScenarioError::Invalid {
+                    file: file.to_string(),
+                    field: "path.kind".to_string(),
+                    value: self.path.as_ref().map_or("missing", PathCfg::name).to_string(),
+                    expected: match w {
+                        "circle" => "\"circle\" with controller.kind = \"thesis-hybrid\"",
+                        "flexion" => "\"flexion\" with controller.kind = \"moughamir\"",
+                        "recorded" => "\"recorded\" with controller.kind = \"teach-replay\"",
+                        _ => "\"joint-line\" (with q_start_rad, q_end_rad) with controller.kind = \"singularity-robust\"",
+                    },
+                }),
+                None => bad(
+                    "path",
+                    self.path.as_ref().map_or("", PathCfg::name).to_string(),
+                    "none with controller.kind = \"kovacs-stepan\": leave [path] out",
+                ),
+            };
+        }
+        match &self.path {
+            Some(PathCfg::Circle(p)) => {
+                core("path", p.validate())?;
+                if !(p.radius_m < 0.4) {
+                    return bad("path.radius_m", p.radius_m.to_string(), "0 < r < 0.4 m");
                 }
             }
-            "recorded" | "joint-line" => {}
-            "flexion" => {
-                for (f, v) in [
-                    ("path.radius_m", pth.radius_m),
-                    ("path.radius_end_m", pth.radius_end_m),
+            Some(PathCfg::Flexion(p)) => core("path", p.validate())?,
+            Some(PathCfg::JointLine(p)) => {
+                for (f, q) in [
+                    ("path.q_start_rad", p.q_start_rad),
+                    ("path.q_end_rad", p.q_end_rad),
                 ] {
-                    if !(v > 0.0 && v < 1.0) {
-                        return bad(f, v.to_string(), "0 < r < 1 m");
+                    if q.iter().any(|x| !x.is_finite()) {
+                        return bad(f, format!("{q:?}"), "six finite joint angles [rad]");
                     }
                 }
-                if !(pth.start_deg.is_finite()
-                    && pth.end_deg.is_finite()
-                    && pth.end_deg > pth.start_deg)
-                {
+            }
+            Some(PathCfg::Recorded(_)) | None => {}
+        }
+        // the patient, and whether its controller takes it
+        if (kind == "moughamir") != (self.patient.kind() == PatientKind::Moughamir) {
+            return bad(
+                "patient.kind",
+                self.patient.kind().name().to_string(),
+                "\"moughamir\" (the subject of eq. 11) exactly when controller.kind = \"moughamir\"",
+            );
+        }
+        match &self.patient {
+            PatientCfg::Weak(p)
+            | PatientCfg::Strong(p)
+            | PatientCfg::Spastic(p)
+            | PatientCfg::TooWeak(p)
+            | PatientCfg::Constant(p) => {
+                if let Some(f) = p.force_n {
+                    if !f.is_finite() {
+                        return bad("patient.force_n", f.to_string(), "a finite force [N]");
+                    }
+                }
+                if !(p.ramp_s.is_finite() && p.ramp_s >= 0.0) {
+                    return bad("patient.ramp_s", p.ramp_s.to_string(), "a ramp >= 0 s");
+                }
+                if !(p.noise_n.is_finite() && p.noise_n >= 0.0) {
+                    return bad("patient.noise_n", p.noise_n.to_string(), "a noise σ >= 0 N");
+                }
+                if let Some(u) = p.until_s {
+                    if !(u >= 0.0) {
+                        return bad("patient.until_s", u.to_string(), "a time >= 0 s");
+                    }
+                }
+            }
+            PatientCfg::Profile(p) => {
+                if p.force_profile().is_none() {
                     return bad(
-                        "path.end_deg",
-                        pth.end_deg.to_string(),
-                        "finite angles with end_deg > start_deg",
+                        "patient.profile",
+                        format!("{:?}", p.profile),
+                        "1..=32 finite [t_s, force_n] points with non-decreasing times",
                     );
                 }
-                if pth.points < 2 || pth.points > 100_000 {
-                    return bad("path.points", pth.points.to_string(), "2..=100000");
+                if !(p.noise_n.is_finite() && p.noise_n >= 0.0) {
+                    return bad("patient.noise_n", p.noise_n.to_string(), "a noise σ >= 0 N");
                 }
             }
-            other => return bad("path.kind", other.to_string(), "\"circle\" or \"flexion\""),
-        }
-        if (self.controller.kind == "teach-replay") != (pth.kind == "recorded") {
-            return bad(
-                "path.kind",
-                pth.kind.clone(),
-                "\"recorded\" exactly when controller.kind = \"teach-replay\"",
-            );
-        }
-        if (self.controller.kind == "singularity-robust") != (pth.kind == "joint-line") {
-            return bad(
-                "path.kind",
-                pth.kind.clone(),
-                "\"joint-line\" exactly when controller.kind = \"singularity-robust\"",
-            );
-        }
-        let moughamir = self.controller.kind == "moughamir";
-        if moughamir != (pth.kind == "flexion") {
-            return bad(
-                "path.kind",
-                pth.kind.clone(),
-                "\"flexion\" exactly when controller.kind = \"moughamir\"",
-            );
-        }
-        if moughamir {
-            let c = &self.controller;
-            for (f, v) in [
-                ("controller.max_error_m", c.max_error_m),
-                ("controller.max_force_n", c.max_force_n),
-                ("controller.mass_kg", c.mass_kg),
-                ("patient.disturbance_hz", self.patient.disturbance_hz),
-            ] {
-                if !(v.is_finite() && v > 0.0) {
-                    return bad(f, v.to_string(), "a finite value > 0");
+            PatientCfg::Articulated(p) => {
+                if !p.force_n.is_finite() {
+                    return bad(
+                        "patient.force_n",
+                        p.force_n.to_string(),
+                        "a finite force [N]",
+                    );
                 }
-            }
-            if !self.patient.disturbance_n.is_finite() {
-                return bad(
-                    "patient.disturbance_n",
-                    self.patient.disturbance_n.to_string(),
-                    "a finite force [N]",
-                );
-            }
-            if self.patient.kind != PatientKind::Moughamir {
-                return bad(
-                    "patient.kind",
-                    format!("{:?}", self.patient.kind),
-                    "\"moughamir\" (the subject of eq. 11) with controller.kind = \"moughamir\"",
-                );
-            }
-        }
-        if !(self.path.direction == 1.0 || self.path.direction == -1.0) {
-            return bad(
-                "path.direction",
-                self.path.direction.to_string(),
-                "+1 or -1",
-            );
-        }
-        let c = &self.controller;
-        if !matches!(
-            c.kind.as_str(),
-            "thesis-hybrid" | "kovacs-stepan" | "moughamir" | "teach-replay" | "singularity-robust"
-        ) {
-            return bad(
-                "controller.kind",
-                c.kind.clone(),
-                "\"thesis-hybrid\", \"kovacs-stepan\", \"moughamir\", \"teach-replay\" or \"singularity-robust\"",
-            );
-        }
-        if c.kind == "singularity-robust" {
-            for (f, v) in [
-                ("controller.omega_task_rad_per_s", c.omega_task_rad_per_s),
-                ("controller.omega_joint_rad_per_s", c.omega_joint_rad_per_s),
-            ] {
-                if !(v.is_finite() && v > 0.0) {
-                    return bad(f, v.to_string(), "a finite value > 0");
-                }
-            }
-            for (f, v) in [
-                ("path.q_start_rad", self.path.q_start_rad),
-                ("path.q_end_rad", self.path.q_end_rad),
-            ] {
-                match v {
-                    None => return bad(f, "missing".to_string(), "six joint angles [rad]"),
-                    Some(q) if q.iter().any(|x| !x.is_finite()) => {
-                        return bad(f, format!("{q:?}"), "six finite joint angles [rad]")
+                if let Some(u) = p.until_s {
+                    if !(u >= 0.0) {
+                        return bad("patient.until_s", u.to_string(), "a time >= 0 s");
                     }
-                    _ => {}
+                }
+                if let Some((field, v, expected)) = self.arm.invalid() {
+                    return bad(field, v.to_string(), expected);
+                }
+            }
+            PatientCfg::Moughamir(p) => {
+                if !p.disturbance_n.is_finite() {
+                    return bad(
+                        "patient.disturbance_n",
+                        p.disturbance_n.to_string(),
+                        "a finite force [N]",
+                    );
+                }
+                if !(p.disturbance_hz.is_finite() && p.disturbance_hz > 0.0) {
+                    return bad(
+                        "patient.disturbance_hz",
+                        p.disturbance_hz.to_string(),
+                        "a finite frequency > 0 Hz",
+                    );
                 }
             }
         }
-        if c.kind == "teach-replay" {
-            for (f, v) in [
-                ("controller.replay_speed_m_per_s", c.replay_speed_m_per_s),
-                ("controller.servo_omega_rad_per_s", c.servo_omega_rad_per_s),
-            ] {
-                if !(v.is_finite() && v > 0.0) {
-                    return bad(f, v.to_string(), "a finite value > 0");
-                }
-            }
-            if c.replay_repeats == 0 || c.replay_repeats > 100 {
-                return bad(
-                    "controller.replay_repeats",
-                    c.replay_repeats.to_string(),
-                    "1..=100 legs",
-                );
-            }
-            if !(c.threshold_margin >= 0.0 && c.threshold_margin.is_finite()) {
-                return bad(
-                    "controller.threshold_margin",
-                    c.threshold_margin.to_string(),
-                    "a finite margin >= 0",
-                );
-            }
-            if !(self.patient.push_n.is_finite() && self.patient.push_at_s >= 0.0) {
-                return bad(
-                    "patient.push_n",
-                    self.patient.push_n.to_string(),
-                    "a finite force, push_at_s >= 0",
-                );
-            }
+        let (push_n, push_at_s) = self.patient.force().push;
+        if !push_n.is_finite() {
+            return bad("patient.push_n", push_n.to_string(), "a finite force [N]");
         }
-        if !c.kp_s_per_kg.is_finite() {
-            return bad(
-                "controller.kp_s_per_kg",
-                c.kp_s_per_kg.to_string(),
-                "a finite gain [s/kg]",
-            );
-        }
-        if c.force_law != "pid" && c.force_law != "lowpass" {
-            return bad(
-                "controller.force_law",
-                c.force_law.clone(),
-                "\"pid\" or \"lowpass\"",
-            );
-        }
-        if !(c.trigger_n >= 0.0) {
-            return bad("controller.trigger_n", c.trigger_n.to_string(), ">= 0 N");
-        }
-        if c.trigger_window == 0 || c.trigger_window > 256 {
-            return bad(
-                "controller.trigger_window",
-                c.trigger_window.to_string(),
-                "1..=256 samples",
-            );
-        }
-        if !(c.arm_mass_kg >= 0.0) {
-            return bad(
-                "controller.arm_mass_kg",
-                c.arm_mass_kg.to_string(),
-                ">= 0 kg",
-            );
+        if !(push_at_s.is_finite() && push_at_s >= 0.0) {
+            return bad("patient.push_at_s", push_at_s.to_string(), "a time >= 0 s");
         }
         if !(self.log.tf_rate_hz > 0.0) {
             return bad("log.tf_rate_hz", self.log.tf_rate_hz.to_string(), "> 0 Hz");
         }
-        if let Some(f) = self.patient.force_n {
-            if !f.is_finite() {
-                return bad("patient.force_n", f.to_string(), "a finite force");
-            }
-        }
-        if self.patient.kind == PatientKind::Articulated {
-            if let Some((field, v, expected)) = self.arm.invalid() {
-                return bad(field, v.to_string(), expected);
-            }
-        }
         if self.guard.enabled {
-            if self.controller.kind != "kovacs-stepan" {
+            if kind != "kovacs-stepan" {
                 return bad(
                     "guard.enabled",
                     "true".to_string(),
@@ -1030,31 +1176,6 @@ impl Scenario {
                     "> 0 s/kg/s",
                 );
             }
-        }
-        let is_profile = self.patient.kind == PatientKind::Profile;
-        match (&self.patient.profile, is_profile) {
-            (None, true) => {
-                return bad(
-                    "patient.profile",
-                    "missing".to_string(),
-                    "breakpoints [[t_s, force_n], ...] for kind = \"profile\"",
-                )
-            }
-            (Some(p), true) if self.patient.force_profile().is_none() => {
-                return bad(
-                    "patient.profile",
-                    format!("{p:?}"),
-                    "1..=32 finite [t_s, force_n] points with non-decreasing times",
-                )
-            }
-            (Some(_), false) => {
-                return bad(
-                    "patient.profile",
-                    format!("kind = {:?}", self.patient.kind),
-                    "only with kind = \"profile\"",
-                )
-            }
-            _ => {}
         }
         Ok(())
     }

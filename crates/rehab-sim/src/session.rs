@@ -14,7 +14,7 @@ use crate::kinds;
 use crate::log::{LogOptions, Logger};
 use crate::observe::{LogObserver, Progress, SafetyStats, StopFlag};
 use crate::patient::PatientKind;
-use crate::scenario::Scenario;
+use crate::scenario::{ControllerCfg, PathCfg, PatientCfg, Scenario};
 
 pub use crate::summary::{GuardSummary, Summary};
 pub use crate::world::UR5_URDF;
@@ -24,12 +24,30 @@ pub use crate::world::UR5_URDF;
 /// # Errors
 /// An unreachable start, or a configuration refused (the error names the field).
 pub fn build(sc: &Scenario) -> Result<Session, SimError> {
-    match sc.controller.kind.as_str() {
-        "kovacs-stepan" => kinds::teaching::build(sc),
-        "moughamir" => kinds::flexion::build(sc),
-        "teach-replay" => kinds::replay::build(sc),
-        "singularity-robust" => kinds::singular_pass::build(sc),
-        _ => kinds::circle::build(sc),
+    match (&sc.controller, &sc.path, &sc.patient) {
+        (ControllerCfg::KovacsStepan(_), None, _) => kinds::teaching::build(sc),
+        (ControllerCfg::ThesisHybrid(c), Some(PathCfg::Circle(p)), _) => {
+            kinds::circle::build(sc, c, p)
+        }
+        (ControllerCfg::Moughamir(c), Some(PathCfg::Flexion(p)), PatientCfg::Moughamir(s)) => {
+            kinds::flexion::build(sc, c, p, s)
+        }
+        (ControllerCfg::TeachReplay(c), Some(PathCfg::Recorded(_)), _) => {
+            kinds::replay::build(sc, c)
+        }
+        (ControllerCfg::SingularityRobust(c), Some(PathCfg::JointLine(p)), _) => {
+            kinds::singular_pass::build(sc, c, p)
+        }
+        // refused when the scenario loads; a scenario built in code may still pair them so
+        _ => Err(SimError::Scenario(
+            crate::scenario::ScenarioError::Invalid {
+                file: "<built in code>".to_string(),
+                field: "path.kind".to_string(),
+                value: sc.path.as_ref().map_or("none", PathCfg::name).to_string(),
+                expected:
+                    "the path (and patient) of controller.kind, as Scenario::from_toml checks",
+            },
+        )),
     }
 }
 
@@ -63,10 +81,10 @@ fn static_frames() -> Result<Vec<crate::log::StaticFrame>, SimError> {
 }
 
 fn path_points(sc: &Scenario) -> Vec<[f64; 3]> {
-    match sc.controller.kind.as_str() {
-        "moughamir" => kinds::flexion::path_points(sc),
-        "kovacs-stepan" | "teach-replay" | "singularity-robust" => Vec::new(),
-        _ => kinds::circle::path_points(sc),
+    match &sc.path {
+        Some(PathCfg::Flexion(p)) => kinds::flexion::path_points(p),
+        Some(PathCfg::Circle(p)) => kinds::circle::path_points(p),
+        Some(PathCfg::Recorded(_) | PathCfg::JointLine(_)) | None => Vec::new(),
     }
 }
 
@@ -97,7 +115,7 @@ pub fn run(
                     seed: sc.session.seed,
                     path_points: path_points(sc),
                     static_frames: static_frames()?,
-                    arm: sc.patient.kind == PatientKind::Articulated,
+                    arm: sc.patient.kind() == PatientKind::Articulated,
                 },
                 session.world.model().clone(),
             )?,
@@ -125,7 +143,7 @@ pub fn run(
     };
     let wall = started.elapsed().as_secs_f64();
     let mut summary = Summary::timed(outcome.simulated_s, wall, out.as_deref(), flag.interrupted);
-    summary.kind = sc.controller.kind.clone();
+    summary.kind = sc.controller.name().to_string();
     for law in session.laws() {
         law.summarize(&mut summary);
     }

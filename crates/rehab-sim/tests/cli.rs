@@ -298,3 +298,52 @@ fn a_full_disk_names_the_os_error() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("No space left on device"), "{err}");
 }
+
+/// `rehab-sim certify --json` on the case study (issue #16): kp = 0.0150 s/kg is certified
+/// over s2 ∈ [800, 1600] N/m, and 0.0150 is the largest certifiable gain (to 0.1 %), below
+/// the frozen limit at the stiffest corner, eq. (39) at 1600 N/m (0.01739 s/kg).
+#[cfg(feature = "robust")]
+#[test]
+fn certify_the_case_study_from_the_command_line() {
+    let out = bin().args(["certify", "--json"]).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["certified"], true);
+    assert_eq!(v["request"]["kp_s_per_kg"], 0.015);
+    assert_eq!(
+        v["request"]["s2_n_per_m"],
+        serde_json::json!([800.0, 1600.0])
+    );
+    let rho = v["decay_rate"].as_f64().unwrap();
+    assert!(rho < 1.0 && rho >= v["worst_frozen_radius"].as_f64().unwrap());
+    let kp_max = v["max_certified_gain_s_per_kg"].as_f64().unwrap();
+    assert!((kp_max - 0.0150).abs() < 0.5e-4, "{kp_max}");
+    let frozen = v["frozen_limit_s_per_kg"].as_f64().unwrap();
+    assert!((frozen - 0.01739).abs() < 1e-5, "{frozen}");
+    assert!(v["limits"].as_str().unwrap().contains("Not proven"));
+    // a gain above the largest is not certified; bad intervals name their flag
+    let out = bin()
+        .args(["certify", "--kp", "0.016", "--no-max-gain", "--json"])
+        .output()
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["certified"], false);
+    assert!(v["max_certified_gain_s_per_kg"].is_null());
+    for (flag, bad) in [
+        ("--s2", "1600:800"),
+        ("--tau", "x"),
+        ("--delay", "0"),
+        ("--points", "1000"),
+    ] {
+        let out = bin().args(["certify", flag, bad]).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains(flag),
+            "{flag} {bad}: {err}"
+        );
+    }
+}

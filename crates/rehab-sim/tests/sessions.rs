@@ -524,12 +524,87 @@ fn summaries_carry_only_what_applies() {
 }
 
 /// Every documented field either reaches the session of its kind or is refused for that
-/// kind with an error that names it (issue #13): for each shipped kind, every field of
-/// `[controller]`, `[patient]` and `[path]` is set in turn; the ones the kind does not use are
-/// refused (`NotForKind`, naming the field), the ones it uses load.
+/// kind with an error that names it (issue #13): for each shipped kind, every field of every
+/// kind's `[controller]`, `[patient]` and `[path]` type is set in turn; the ones the kind
+/// does not use are refused (`NotForKind`, naming the field), the ones it uses load.
 #[test]
 fn every_field_reaches_its_kind_or_is_refused() {
-    use rehab_sim::scenario::fields_for;
+    use rehab_core::control::settings::{
+        FlexionPath, KovacsStepanSettings, MoughamirSettings, SingularityPassSettings,
+        TeachReplaySettings, ThesisHybridSettings,
+    };
+    use rehab_sim::scenario::{
+        fields_for, ArticulatedPatient, ControllerCfg, ForcePatient, JointLine, MoughamirPatient,
+        PathCfg, PatientCfg, ProfilePatient, RecordedPath,
+    };
+    let table = |v: toml::Value| match v {
+        toml::Value::Table(mut t) => {
+            t.remove("kind");
+            t
+        }
+        _ => panic!("not a table"),
+    };
+    let union = |values: Vec<toml::Value>| {
+        let mut all = toml::Table::new();
+        for v in values {
+            for (k, x) in table(v) {
+                all.entry(k).or_insert(x);
+            }
+        }
+        all
+    };
+    // every field of every kind, with a valid value
+    let every = [
+        union(vec![
+            toml::Value::try_from(ControllerCfg::ThesisHybrid(ThesisHybridSettings::default()))
+                .unwrap(),
+            toml::Value::try_from(ControllerCfg::KovacsStepan(KovacsStepanSettings::default()))
+                .unwrap(),
+            toml::Value::try_from(ControllerCfg::Moughamir(MoughamirSettings::default())).unwrap(),
+            toml::Value::try_from(ControllerCfg::TeachReplay(TeachReplaySettings::default()))
+                .unwrap(),
+            toml::Value::try_from(ControllerCfg::SingularityRobust(
+                SingularityPassSettings::default(),
+            ))
+            .unwrap(),
+        ]),
+        union(vec![
+            toml::Value::try_from(PatientCfg::Spastic(ForcePatient {
+                force_n: Some(5.0),
+                until_s: Some(1.0),
+                ..ForcePatient::default()
+            }))
+            .unwrap(),
+            toml::Value::try_from(PatientCfg::Profile(ProfilePatient {
+                profile: vec![[0.0, 1.0]],
+                noise_n: 0.0,
+                push_n: 0.0,
+                push_at_s: 1.0,
+            }))
+            .unwrap(),
+            toml::Value::try_from(PatientCfg::Articulated(ArticulatedPatient {
+                until_s: Some(1.0),
+                ..ArticulatedPatient::default()
+            }))
+            .unwrap(),
+            toml::Value::try_from(PatientCfg::Moughamir(MoughamirPatient::default())).unwrap(),
+        ]),
+        union(vec![
+            toml::Value::try_from(PathCfg::Circle(Default::default())).unwrap(),
+            toml::Value::try_from(PathCfg::Flexion(FlexionPath::default())).unwrap(),
+            toml::Value::try_from(PathCfg::Recorded(RecordedPath {})).unwrap(),
+            toml::Value::try_from(PathCfg::JointLine(JointLine {
+                q_start_rad: [0.0, -1.57, 1.57, -1.57, -1.57, 0.0],
+                q_end_rad: [0.0, -1.57, 1.57, -1.57, -1.2, 0.0],
+            }))
+            .unwrap(),
+        ]),
+    ];
+    let sizes: Vec<usize> = every.iter().map(toml::Table::len).collect();
+    assert!(
+        sizes[0] >= 20 && sizes[1] >= 9 && sizes[2] >= 9,
+        "{sizes:?}"
+    );
     let files = [
         "spastic_circle_pid.toml",
         "articulated_spastic_circle.toml",
@@ -539,35 +614,41 @@ fn every_field_reaches_its_kind_or_is_refused() {
         "moughamir_flexion_10cm.toml",
         "singularity_pass_wrist.toml",
     ];
-    let mut refused = 0;
+    let (mut refused, mut loaded) = (0, 0);
     for file in files {
         let sc = scenario(file, &[]);
         let path = format!("{}/../../scenarios/{file}", env!("CARGO_MANIFEST_DIR"));
         let text = std::fs::read_to_string(&path).unwrap();
-        let allowed = fields_for(&sc.controller.kind, sc.patient.kind);
-        // every field of each table, with a valid value: the one the scenario resolves to
-        let tables = [
-            ("controller", toml::Value::try_from(&sc.controller).unwrap()),
-            ("patient", toml::Value::try_from(&sc.patient).unwrap()),
-            ("path", toml::Value::try_from(&sc.path).unwrap()),
+        let allowed = fields_for(sc.controller.name(), sc.patient.kind());
+        // the scenario's own values where its kinds have the field
+        let own = [
+            table(toml::Value::try_from(&sc.controller).unwrap()),
+            table(toml::Value::try_from(&sc.patient).unwrap()),
+            sc.path.as_ref().map_or_else(toml::Table::new, |p| {
+                table(toml::Value::try_from(p).unwrap())
+            }),
         ];
-        for ((table, value), ok) in tables.iter().zip(allowed) {
-            let toml::Value::Table(fields) = value else {
-                panic!()
-            };
-            for (key, v) in fields {
-                let set = format!("{table}.{key}={v}");
+        for (((name, all), own), ok) in ["controller", "patient", "path"]
+            .iter()
+            .zip(&every)
+            .zip(&own)
+            .zip(&allowed)
+        {
+            for (key, v) in all {
+                let v = own.get(key).unwrap_or(v);
+                let set = format!("{name}.{key}={v}");
                 let over =
                     Scenario::apply_overrides(&text, std::slice::from_ref(&set), file).unwrap();
                 let res = Scenario::from_toml(&over, file);
                 if ok.contains(&key.as_str()) {
                     assert!(res.is_ok(), "{file}: {set} refused: {:?}", res.err());
+                    loaded += 1;
                 } else {
                     let e = res.expect_err(&format!("{file}: {set} accepted, ignored"));
                     let msg = e.to_string();
                     assert!(
                         matches!(e, ScenarioError::NotForKind { .. })
-                            && msg.contains(&format!("`{table}.{key}`")),
+                            && msg.contains(&format!("`{name}.{key}`")),
                         "{file}: {set}: {msg}"
                     );
                     refused += 1;
@@ -580,11 +661,11 @@ fn every_field_reaches_its_kind_or_is_refused() {
         let res = Scenario::from_toml(&over, file);
         assert_eq!(
             res.is_ok(),
-            sc.controller.kind == "kovacs-stepan",
+            sc.controller.name() == "kovacs-stepan",
             "{file}: {res:?}"
         );
         // [arm] only with the articulated arm
-        if sc.patient.kind != rehab_sim::patient::PatientKind::Articulated {
+        if sc.patient.kind() != rehab_sim::patient::PatientKind::Articulated {
             let over =
                 Scenario::apply_overrides(&text, &["arm.strength=0.5".to_string()], file).unwrap();
             assert!(Scenario::from_toml(&over, file)
@@ -593,8 +674,8 @@ fn every_field_reaches_its_kind_or_is_refused() {
                 .contains("`arm`"));
         }
         // within [arm]: the circle's arm aims ahead, teaching-in's reaches forward
-        if sc.patient.kind == rehab_sim::patient::PatientKind::Articulated {
-            let (used, unused) = if sc.controller.kind == "thesis-hybrid" {
+        if sc.patient.kind() == rehab_sim::patient::PatientKind::Articulated {
+            let (used, unused) = if sc.controller.name() == "thesis-hybrid" {
                 ("arm.lead_rad=0.2", "arm.reach_m=0.1")
             } else {
                 ("arm.reach_m=0.05", "arm.lead_rad=0.2")
@@ -611,5 +692,8 @@ fn every_field_reaches_its_kind_or_is_refused() {
         // the resolved scenario loads again as it is
         Scenario::from_toml(&sc.to_toml(), file).unwrap();
     }
-    assert!(refused > 60, "{refused}");
+    assert!(
+        refused > 100 && loaded > 40,
+        "{refused} refused, {loaded} loaded"
+    );
 }

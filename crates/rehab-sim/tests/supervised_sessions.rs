@@ -23,7 +23,7 @@ const TCP_OVERSHOOT: f64 = 0.02;
 fn tcp_limit(sc: &rehab_sim::scenario::Scenario) -> f64 {
     sc.safety
         .tcp_speed_limit_m_per_s
-        .unwrap_or(match sc.controller.kind.as_str() {
+        .unwrap_or(match sc.controller.name() {
             "kovacs-stepan" | "teach-replay" => 0.25,
             _ => 1.5,
         })
@@ -121,7 +121,7 @@ fn check(file: &str, sets: &[&str]) -> String {
     std::fs::remove_dir_all(&dir).ok();
     format!(
         "| {} | `{}`{} | {:.3} | {:.3} | {} | {} |",
-        sc.controller.kind,
+        sc.controller.name(),
         file,
         if sets.is_empty() {
             String::new()

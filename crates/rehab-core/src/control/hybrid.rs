@@ -185,7 +185,13 @@ impl WedelSaridis {
 
 /// The therapy circle (Blokkum eq. (5.5)): centre (h, y0, k) [m] in the base frame, radius
 /// [m], in the plane y = y0 (the xz plane), travelled in `direction` (+1: from +x toward +z).
+/// Its `Default` is the thesis circle of [`ThesisHybridConfig::ur5_circle`].
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, default)
+)]
 pub struct CirclePath {
     /// Centre [m].
     pub center_m: Vector3<f64>,
@@ -193,6 +199,12 @@ pub struct CirclePath {
     pub radius_m: f64,
     /// +1 or −1.
     pub direction: f64,
+}
+
+impl Default for CirclePath {
+    fn default() -> Self {
+        ThesisHybridConfig::ur5_circle(1.0).path
+    }
 }
 
 impl CirclePath {

@@ -19,6 +19,7 @@ pub mod impedance;
 pub mod inverse_dynamics;
 pub mod score;
 pub mod servo;
+pub mod settings;
 #[cfg(feature = "std")]
 pub mod teach;
 

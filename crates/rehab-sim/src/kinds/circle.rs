@@ -4,12 +4,10 @@
 //! (a force profile) or leads with the articulated arm in the cuff.
 
 use nalgebra::{SVector, Vector3};
-use rehab_core::control::assist::{GravityAwareReference, TriggerConfig};
-use rehab_core::control::hybrid::{
-    CirclePath, ForceLaw, HybridOutput, ThesisHybrid, ThesisHybridConfig,
-};
+use rehab_core::control::hybrid::{CirclePath, HybridOutput, ThesisHybrid, ThesisHybridConfig};
 use rehab_core::control::score::{AssistanceRatio, PathScore, Stats};
 use rehab_core::control::servo::Setpoint;
+use rehab_core::control::settings::ThesisHybridSettings;
 use rehab_core::robot::Model;
 
 use super::plant::{self, SafetyDefaults};
@@ -18,57 +16,10 @@ use crate::engine::{
 };
 use crate::error::SimError;
 use crate::human_arm::HumanArm;
-use crate::patient::{default_force, Patient, PatientKind};
+use crate::patient::{Patient, PatientKind};
 use crate::scenario::Scenario;
 use crate::summary::{CircleSummary, Summary};
 use crate::world::OrthosisParams;
-
-/// The controller of a circle scenario: the thesis's UR5 circle preset
-/// ([`ThesisHybridConfig::ur5_circle`], the one place its gains live) with the scenario's
-/// path, trigger, force law and gains.
-///
-/// # Errors
-/// A gravity-aware reference refused (`controller.arm_mass_kg`).
-pub fn controller_config(sc: &Scenario) -> Result<ThesisHybridConfig, SimError> {
-    let tau = sc.session.tau_s;
-    let c = &sc.controller;
-    let law = if c.force_law == "pid" {
-        ForceLaw::thesis_pid(tau)
-    } else {
-        ForceLaw::thesis_low_pass()
-    };
-    Ok(ThesisHybridConfig {
-        path: path(sc),
-        deadband_m: c.deadband_m,
-        radial_kp_n_per_m: c.radial_kp_n_per_m,
-        radial_kd_n_s_per_m: c.radial_kd_n_s_per_m,
-        tangential_damping_n_s_per_m: c.tangential_damping_n_s_per_m,
-        force_law: law,
-        trigger: TriggerConfig {
-            threshold_n: c.trigger_n,
-            reference_n: c.reference_n,
-            mean_window: c.trigger_window,
-            dwell_s: c.trigger_dwell_s,
-            hysteresis_n: c.trigger_hysteresis_n,
-            adapt_max_n: c.trigger_n.max(c.reference_n),
-            ..TriggerConfig::thesis(tau)
-        },
-        gravity_ref: if c.arm_mass_kg > 0.0 {
-            Some(GravityAwareReference::new(c.arm_mass_kg, 9.81)?)
-        } else {
-            None
-        },
-        ..ThesisHybridConfig::ur5_circle(tau)
-    })
-}
-
-fn path(sc: &Scenario) -> CirclePath {
-    CirclePath {
-        center_m: Vector3::from(sc.path.center_m),
-        radius_m: sc.path.radius_m,
-        direction: sc.path.direction,
-    }
-}
 
 /// The circle's law and its statistics.
 pub struct CircleLaw {
@@ -241,12 +192,18 @@ fn start(ctrl_model: &Model<6>, cfg: &ThesisHybridConfig) -> Result<SVector<f64,
     )
 }
 
-/// The circle session.
+/// The circle session: the thesis's UR5 circle preset
+/// ([`ThesisHybridConfig::ur5_circle`], the one place its gains live) with the scenario's
+/// settings `c` on its circle `path`.
 ///
 /// # Errors
 /// An unreachable start, or a configuration refused.
-pub fn build(sc: &Scenario) -> Result<Session, SimError> {
-    let cfg = controller_config(sc)?;
+pub fn build(
+    sc: &Scenario,
+    c: &ThesisHybridSettings,
+    path: &CirclePath,
+) -> Result<Session, SimError> {
+    let cfg = c.config(sc.session.tau_s, *path)?;
     let ctrl_model = plant::tcp_model()?;
     let q0 = start(&ctrl_model, &cfg)?;
     let path = cfg.path;
@@ -279,7 +236,7 @@ pub fn build(sc: &Scenario) -> Result<Session, SimError> {
         &start_tcp,
     );
     let mut session = plant::session(&plant::PlantSpec::of(sc), &q0, orth, Vec::new())?;
-    let load: Box<dyn Load> = if sc.patient.kind == PatientKind::Articulated {
+    let load: Box<dyn Load> = if sc.patient.kind() == PatientKind::Articulated {
         let (hp, _) = session.world.handle_state();
         let shoulder = sc
             .arm
@@ -292,12 +249,13 @@ pub fn build(sc: &Scenario) -> Result<Session, SimError> {
             reflex_peak_nm: 0.0,
         })
     } else {
+        let f = sc.patient.force();
         Box::new(TangentPatient {
             patient: Patient::new(
-                sc.patient.kind,
-                sc.patient.force_n.unwrap_or(default_force(sc.patient.kind)),
-                sc.patient.ramp_s,
-                sc.patient.noise_n,
+                sc.patient.kind(),
+                f.force_n,
+                f.ramp_s,
+                f.noise_n,
                 sc.session.seed,
             )
             .with_profile(sc.patient.force_profile()),
@@ -316,8 +274,7 @@ pub fn build(sc: &Scenario) -> Result<Session, SimError> {
 
 /// The circle's points for `/reference/path` [m] (101, closed).
 #[must_use]
-pub fn path_points(sc: &Scenario) -> Vec<[f64; 3]> {
-    let p = path(sc);
+pub fn path_points(p: &CirclePath) -> Vec<[f64; 3]> {
     (0..=100)
         .map(|i| {
             let x = p.point(f64::from(i) / 100.0 * 2.0 * std::f64::consts::PI);

@@ -10,10 +10,11 @@
 //! pointing down (the wrist stays at q5 = ±π/2, far from its singularity).
 
 use nalgebra::{Matrix3, SVector, Vector3};
-use rehab_core::control::impedance::{Moughamir, MoughamirConfig, MoughamirOutput};
+use rehab_core::control::impedance::{Moughamir, MoughamirOutput};
 use rehab_core::control::inverse_dynamics::task_error;
 use rehab_core::control::score::Stats;
 use rehab_core::control::servo::Setpoint;
+use rehab_core::control::settings::{FlexionPath, MoughamirSettings};
 use rehab_core::robot::{Data, Model};
 
 use super::plant::{self, PlantSpec, SafetyDefaults};
@@ -21,7 +22,7 @@ use crate::engine::{
     Law, LawReport, LawSource, Load, LoadInput, Measurement, Phase, PhaseStart, Session,
 };
 use crate::error::SimError;
-use crate::scenario::Scenario;
+use crate::scenario::{MoughamirPatient, Scenario};
 use crate::summary::{FlexionSummary, Summary};
 use crate::world::OrthosisParams;
 
@@ -30,55 +31,6 @@ use crate::world::OrthosisParams;
 /// stiff against it.
 const ROT_KP: f64 = 2500.0;
 const ROT_KD: f64 = 100.0;
-
-/// The movement: N points from `start_deg` to `end_deg` about `center_m` in the base xz
-/// plane, the radius growing linearly from `radius_start_m` to `radius_end_m`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FlexionPath {
-    /// The shoulder: centre of the movement [m], base frame.
-    pub center_m: Vector3<f64>,
-    /// Radius at the start [m] (paper 0.5).
-    pub radius_start_m: f64,
-    /// Radius at the end [m] (paper 0.6).
-    pub radius_end_m: f64,
-    /// Start angle [deg] from the horizontal, + up (paper −90).
-    pub start_deg: f64,
-    /// End angle [deg] (paper 45).
-    pub end_deg: f64,
-    /// Number of points N (paper 1000).
-    pub points: usize,
-}
-
-impl FlexionPath {
-    /// The scenario's.
-    #[must_use]
-    pub fn of(sc: &Scenario) -> Self {
-        let p = &sc.path;
-        Self {
-            center_m: Vector3::from(p.center_m),
-            radius_start_m: p.radius_m,
-            radius_end_m: p.radius_end_m,
-            start_deg: p.start_deg,
-            end_deg: p.end_deg,
-            points: p.points,
-        }
-    }
-
-    /// The points [m] (built once, before the loop).
-    #[must_use]
-    pub fn trajectory(&self) -> Vec<Vector3<f64>> {
-        let n = self.points.max(2);
-        (0..n)
-            .map(|i| {
-                #[allow(clippy::cast_precision_loss)]
-                let f = i as f64 / (n - 1) as f64;
-                let th = (self.start_deg + (self.end_deg - self.start_deg) * f).to_radians();
-                let l = self.radius_start_m + (self.radius_end_m - self.radius_start_m) * f;
-                self.center_m + Vector3::new(l * th.cos(), 0.0, l * th.sin())
-            })
-            .collect()
-    }
-}
 
 /// The hand on the end-effector through a light, stiff cuff: sensor 2e5 N/m (20 N·s/m,
 /// 0.05 kg), cuff 5000 N/m (50 N·s/m), 0.3 kg of handle.
@@ -198,13 +150,18 @@ impl Load for Subject {
     }
 }
 
-/// The flexion session.
+/// The flexion session: the law's settings `c` on the movement `path`, with the subject
+/// `subject`.
 ///
 /// # Errors
 /// An unreachable start, or a configuration refused.
-pub fn build(sc: &Scenario) -> Result<Session, SimError> {
-    let c = &sc.controller;
-    let traj = FlexionPath::of(sc).trajectory();
+pub fn build(
+    sc: &Scenario,
+    c: &MoughamirSettings,
+    path: &FlexionPath,
+    subject: &MoughamirPatient,
+) -> Result<Session, SimError> {
+    let traj = path.trajectory();
     let q0 = plant::ik(
         &plant::flange_down(),
         &traj[0],
@@ -213,10 +170,7 @@ pub fn build(sc: &Scenario) -> Result<Session, SimError> {
     )?;
     let model = plant::arm_model()?;
     let data = Data::new(&model);
-    let ctrl = Moughamir::new(MoughamirConfig {
-        gravity_m_per_s2: model.gravity_m_per_s2,
-        ..MoughamirConfig::tuned(c.mass_kg, c.max_force_n, c.max_error_m)?
-    })?;
+    let ctrl = Moughamir::new(c.config(model.gravity_m_per_s2)?)?;
     let gravity = model.gravity_m_per_s2;
     let law = FlexionLaw {
         ctrl,
@@ -250,8 +204,8 @@ pub fn build(sc: &Scenario) -> Result<Session, SimError> {
         load: Box::new(Subject {
             mass_kg: c.mass_kg,
             gravity,
-            disturbance_n: sc.patient.disturbance_n,
-            disturbance_hz: sc.patient.disturbance_hz,
+            disturbance_n: subject.disturbance_n,
+            disturbance_hz: subject.disturbance_hz,
         }),
         safety,
     });
@@ -260,8 +214,8 @@ pub fn build(sc: &Scenario) -> Result<Session, SimError> {
 
 /// The movement's points for `/reference/path` [m] (about 100).
 #[must_use]
-pub fn path_points(sc: &Scenario) -> Vec<[f64; 3]> {
-    let traj = FlexionPath::of(sc).trajectory();
+pub fn path_points(path: &FlexionPath) -> Vec<[f64; 3]> {
+    let traj = path.trajectory();
     traj.iter()
         .step_by((traj.len() / 100).max(1))
         .map(|x| [x.x, x.y, x.z])

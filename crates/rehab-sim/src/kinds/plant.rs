@@ -4,12 +4,14 @@
 use nalgebra::{Matrix3, Matrix4, SVector, Vector3};
 use rehab_core::control::clock::SampleClock;
 use rehab_core::control::servo::{InnerServo, ServoConfig};
+use rehab_core::control::settings::TeachReplaySettings;
 use rehab_core::robot::ur5::{inverse_kinematics_nearest, UR5_DH};
 use rehab_core::robot::{Data, Model};
 use rehab_core::safety::supervisor::{LimitAction, StopCategory, SupervisorConfig, Workspace};
 
 use crate::engine::{Phase, Sensor, Session};
 use crate::error::SimError;
+use crate::scenario::ControllerCfg;
 use crate::scenario::{SafetyCfg, Scenario, SensorCfg};
 use crate::sensor::FtSensor;
 use crate::world::{OrthosisParams, Ur5World, UR5_URDF};
@@ -230,7 +232,10 @@ impl PlantSpec {
             substeps: s.substeps,
             joint_damping_nm_s_per_rad: s.joint_damping_nm_s_per_rad,
             sensor: Some((sc.sensor, s.seed)),
-            servo_omega_rad_per_s: sc.controller.servo_omega_rad_per_s,
+            servo_omega_rad_per_s: match &sc.controller {
+                ControllerCfg::TeachReplay(c) => c.servo_omega_rad_per_s,
+                _ => TeachReplaySettings::default().servo_omega_rad_per_s,
+            },
         }
     }
 }

@@ -15,6 +15,7 @@
 use nalgebra::{SVector, Vector3};
 use rehab_core::control::score::Stats;
 use rehab_core::control::servo::Setpoint;
+use rehab_core::control::settings::TeachReplaySettings;
 use rehab_core::control::teach::TaughtPath;
 use rehab_core::robot::ur5::{inverse_kinematics_nearest, UR5_DH};
 use rehab_core::robot::{Data, Model};
@@ -262,10 +263,10 @@ impl Load for Push {
 /// The replay law from the taught path of the teaching-in law before it.
 fn replay_after(
     sc: &Scenario,
+    c: &TeachReplaySettings,
     teach: &dyn Law,
     q: &SVector<f64, 6>,
 ) -> Result<Box<dyn Law>, SimError> {
-    let c = &sc.controller;
     let t = teach
         .as_any()
         .downcast_ref::<TeachingLaw>()
@@ -324,21 +325,21 @@ fn replay_after(
     Ok(Box::new(law))
 }
 
-/// The two-phase session: teaching-in (recorded), then the replay.
+/// The two-phase session: teaching-in (recorded), then the replay with the settings `c`.
 ///
 /// # Errors
 /// A configuration refused.
-pub fn build(sc: &Scenario) -> Result<Session, SimError> {
+pub fn build(sc: &Scenario, c: &TeachReplaySettings) -> Result<Session, SimError> {
     let r = TeachingInRun::of(sc);
     let mut session = super::teaching::session(&r, &PlantSpec::of(sc), true)?;
     let (q0, _) = session.world.joint_state();
     let start_tcp = plant::tcp_at(&q0)?;
-    let scc = sc.clone();
+    let (scc, c) = (sc.clone(), *c);
     // the replay's duration is the law's (legs × leg time); this bounds it
     session.phases.push(Phase {
         name: "replay",
         duration_s: 3600.0,
-        law: LawSource::After(Box::new(move |prev, q| replay_after(&scc, prev, q))),
+        law: LawSource::After(Box::new(move |prev, q| replay_after(&scc, &c, prev, q))),
         load: Box::new(Push {
             release_n: r.profile.map_or(
                 if r.duration_s < r.force_until_s {
@@ -348,8 +349,8 @@ pub fn build(sc: &Scenario) -> Result<Session, SimError> {
                 },
                 |p| p.at(r.duration_s),
             ),
-            force_n: sc.patient.push_n,
-            at_s: sc.patient.push_at_s,
+            force_n: sc.patient.force().push.0,
+            at_s: sc.patient.force().push.1,
         }),
         safety: plant::safety(sc, SafetyDefaults::HAND_GUIDING, &start_tcp),
     });

@@ -12,14 +12,15 @@ use nalgebra::{Isometry3, SVector, Vector3};
 use rehab_core::control::inverse_dynamics::TaskReference;
 use rehab_core::control::score::Stats;
 use rehab_core::control::servo::Setpoint;
+use rehab_core::control::settings::SingularityPassSettings;
 use rehab_core::robot::ur5::UR5_DH;
 use rehab_core::robot::Data;
-use rehab_core::safety::singularity::{Region, RegionConfig, SingularityRobust};
+use rehab_core::safety::singularity::{Region, SingularityRobust};
 
 use super::plant::{self, PlantSpec, SafetyDefaults};
 use crate::engine::{Law, LawReport, LawSource, Load, LoadInput, Measurement, Phase, Session};
 use crate::error::SimError;
-use crate::scenario::Scenario;
+use crate::scenario::{JointLine, Scenario};
 use crate::summary::{PassSummary, Summary};
 use crate::world::OrthosisParams;
 
@@ -105,11 +106,14 @@ impl Load for NoLoad {
 ///
 /// # Errors
 /// A configuration refused.
-pub fn build(sc: &Scenario) -> Result<Session, SimError> {
+pub fn build(
+    sc: &Scenario,
+    c: &SingularityPassSettings,
+    line: &JointLine,
+) -> Result<Session, SimError> {
     let s = &sc.session;
-    let c = &sc.controller;
-    let q_start = SVector::from(sc.path.q_start_rad.unwrap_or_default());
-    let q_end = SVector::from(sc.path.q_end_rad.unwrap_or_default());
+    let q_start = SVector::from(line.q_start_rad);
+    let q_end = SVector::from(line.q_end_rad);
     // the controller's model carries the sensor and orthosis rigidly on the flange (their
     // moment about the flange is not measured, so Jᵀ of the sensed force alone would leave
     // the wrist to a soft orientation loop)
@@ -120,17 +124,7 @@ pub fn build(sc: &Scenario) -> Result<Session, SimError> {
     let ctrl = SingularityRobust::new(
         ctrl_model,
         UR5_DH,
-        if c.robust {
-            RegionConfig::ur5()
-        } else {
-            // regions so thin that the law is the plain task-space inverse dynamics
-            RegionConfig {
-                alpha: 1e-12,
-                beta: 2e-12,
-                delta: 0.0,
-                ..RegionConfig::ur5()
-            }
-        },
+        c.regions(),
         SVector::repeat(c.omega_task_rad_per_s),
         SVector::repeat(c.omega_joint_rad_per_s),
         s.tau_s,

@@ -15,6 +15,7 @@ use rehab_core::control::force::KovacsStepan1;
 use rehab_core::control::guard::{GuardConfig, GuardOutput, StabilityGuard};
 use rehab_core::control::score::Stats;
 use rehab_core::control::servo::Setpoint;
+use rehab_core::control::settings::KovacsStepanSettings;
 use rehab_core::control::teach::{TaughtPath, TeachingInRecorder};
 use rehab_core::robot::{Data, Model};
 use rehab_core::safety::supervisor::SafetyState;
@@ -26,7 +27,7 @@ use crate::engine::{
 };
 use crate::error::SimError;
 use crate::human_arm::{ArmCfg, HumanArm};
-use crate::patient::{default_force, PatientKind, Profile};
+use crate::patient::{PatientKind, Profile};
 use crate::scenario::{SafetyCfg, Scenario, SensorCfg};
 use crate::summary::{GuardSummary, Summary, TeachingSummary};
 use crate::world::OrthosisParams;
@@ -126,17 +127,17 @@ impl TeachingInRun {
     #[must_use]
     pub fn of(sc: &Scenario) -> Self {
         let s = &sc.session;
-        let f0 = if sc.patient.kind == PatientKind::Articulated {
-            sc.patient.force_n.unwrap_or(0.0)
-        } else {
-            sc.patient.force_n.unwrap_or(default_force(sc.patient.kind))
-        };
+        let f = sc.patient.force();
+        let kp = sc
+            .controller
+            .teaching_kp()
+            .unwrap_or(KovacsStepanSettings::default().kp_s_per_kg);
         Self {
-            kp_s_per_kg: sc.controller.kp_s_per_kg,
+            kp_s_per_kg: kp,
             tau_s: s.tau_s,
             delay_samples: s.delay_samples,
-            force_n: f0,
-            force_until_s: sc.patient.until_s.unwrap_or(f64::INFINITY),
+            force_n: f.force_n,
+            force_until_s: f.until_s,
             profile: sc.patient.force_profile(),
             duration_s: s.duration_s,
             dt_s: s.dt_s,
@@ -148,12 +149,12 @@ impl TeachingInRun {
                     ..OrthosisParams::default()
                 },
             ),
-            arm: (sc.patient.kind == PatientKind::Articulated)
+            arm: (sc.patient.kind() == PatientKind::Articulated)
                 .then(|| ArmLoad::behind_handle(sc.arm)),
             guard: sc.guard.enabled.then_some(GuardConfig {
                 m2_kg: sc.orthosis.m2_kg,
                 tau_s: s.tau_s,
-                kp_nominal_s_per_kg: sc.controller.kp_s_per_kg,
+                kp_nominal_s_per_kg: kp,
                 margin: sc.guard.margin,
                 forgetting: sc.guard.forgetting,
                 s_initial_n_per_m: sc.guard.s_initial_n_per_m,
