@@ -27,8 +27,11 @@ stage fmt;      cargo fmt --all -- --check
 stage clippy;   cargo clippy --workspace --exclude rehab-py --all-targets --all-features -- -D warnings
 cargo clippy -p rehab-py -- -D warnings
 stage no_std;   cargo build -p rehab-core --no-default-features
-stage no-blas   # everything but the robust certificate builds without BLAS
+stage no-blas   # everything but the robust certificate builds without BLAS, and links none
 cargo build --no-default-features
+if ldd target/debug/rehab-sim | grep -E "openblas|gfortran"; then
+  echo "rehab-sim --no-default-features links BLAS" >&2; exit 1
+fi
 stage deps      # no TLS stack in the tree (openblas-src's build dependencies brought one)
 if cargo tree --workspace -e normal,build --prefix none | grep -E '^(ureq|rustls|aws-lc|openssl)'; then
   echo "a TLS crate is in the dependency tree" >&2; exit 1
