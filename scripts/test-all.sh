@@ -24,18 +24,22 @@ trap report EXIT
 
 stage setup;    bash scripts/setup.sh
 stage fmt;      cargo fmt --all -- --check
-stage clippy;   cargo clippy --workspace --exclude rehab-py --all-targets --all-features -- -D warnings
-cargo clippy -p rehab-py -- -D warnings
+stage clippy;   cargo clippy --workspace --all-targets --all-features -- -D warnings
 stage no_std;   cargo build -p rehab-core --no-default-features
 stage no-blas   # everything but the robust certificate builds without BLAS, and links none
-cargo build --no-default-features
+cargo build --no-default-features -p rehab-sim --bin rehab-sim
 if ldd target/debug/rehab-sim | grep -E "openblas|gfortran"; then
   echo "rehab-sim --no-default-features links BLAS" >&2; exit 1
+fi
+if cargo tree --no-default-features -e normal,build --prefix none | grep -E '^(clarabel|blas|lapack)'; then
+  echo "a BLAS crate is in the --no-default-features tree" >&2; exit 1
 fi
 stage deps      # no TLS stack in the tree (openblas-src's build dependencies brought one)
 if cargo tree --workspace -e normal,build --prefix none | grep -E '^(ureq|rustls|aws-lc|openssl)'; then
   echo "a TLS crate is in the dependency tree" >&2; exit 1
 fi
+stage docs;     RUSTDOCFLAGS="-D warnings" cargo doc --no-deps -p rehab-core -p rehab-sim
+stage tests;    cargo test   # the default members: rehab-py has no Rust tests (pytest below)
 stage blas-trap # the library hidden: the build stops naming the packages; in place: it links
 trap_dir=$(mktemp -d)
 if REHAB_OPENBLAS_LIB_DIR="$trap_dir" cargo test -q -p rehab-core --features robust \
@@ -48,17 +52,17 @@ lib=$(ls /usr/lib/*/openblas-pthread/libopenblas.so /usr/lib/*/libopenblas.so 2>
 ln -s "$lib" "$trap_dir/libopenblas.so"   # "installed": the same build, no cleaning
 REHAB_OPENBLAS_LIB_DIR="$trap_dir" cargo test -q -p rehab-core --features robust --test links_openblas
 rm -rf "$trap_dir"
-stage docs;     RUSTDOCFLAGS="-D warnings" cargo doc --no-deps -p rehab-core -p rehab-sim
-stage tests;    cargo test --workspace
 stage python
-cargo build --release -p rehab-sim
+# the Python tests drive the rehab-sim binary the tests stage built (debug, dependencies
+# optimised): the release build would add minutes and test nothing more
+export REHAB_SIM_BIN="$PWD/target/debug/rehab-sim"
 # test dependencies: MCAP readers (log checks), matplotlib (plots, examples), Dask (the
 # sweep on a LocalCluster), mypy (stubtest of the .pyi), pandas (read_mcap's DataFrames)
 test_deps=(numpy mcap mcap-ros2-support pytest matplotlib "dask[distributed]" mypy pandas)
 python3 -m pip install -q --disable-pip-version-check "${test_deps[@]}"
 # `pip install .` from the source tree
 python3 -m pip install -q --disable-pip-version-check .
-(cd /tmp && python3 -c "import rehab; assert rehab.analysis.TeachingIn(m2=3.0, s2=1200.0, tau=0.03).critical_gain() > 0")
+(cd /tmp && python3 -c "import rehab; assert rehab.analysis.TeachingIn(m2=3.0, s2=1200.0, tau=0.03).critical_gain > 0")
 stage sdist     # builds, and the unpacked sdist compiles on its own (shared target dir)
 rm -rf target/sdist && python3 -m maturin sdist -o target/sdist 2>/dev/null
 tar xzf target/sdist/rehab-*.tar.gz -C target/sdist

@@ -323,3 +323,49 @@ fn pid_and_pi_on_mass_spring_damper() {
     let lp = SampledLoop::new(plant1, &law, 0.01, 2).unwrap();
     assert!(!lp.map().unwrap().is_stable());
 }
+
+/// A free mode is left out of the stability verdict only where the loop has one (issue #15):
+/// the teaching-in plant has one multiplier at +1; claiming more, or claiming one on a plant
+/// without, is refused naming `free_modes` rather than reported "stable".
+#[test]
+fn free_modes_must_be_multipliers_at_one() {
+    let law = ControlLaw::KovacsStepan { kp_s_per_kg: 0.01 };
+    let ok = plants::teaching_in(3.0, 1200.0).unwrap();
+    let map = SampledLoop::new(ok.clone(), &law, 0.03, 1)
+        .unwrap()
+        .map()
+        .unwrap();
+    assert!(map.is_stable() && map.verify_free_modes().is_ok());
+    for claimed in [2, 5] {
+        let mut p = ok.clone();
+        p.free_modes = claimed;
+        let e = SampledLoop::new(p, &law, 0.03, 1)
+            .unwrap()
+            .map()
+            .and_then(|m| m.verify_free_modes())
+            .unwrap_err();
+        assert!(e.to_string().contains("free_modes"), "{e}");
+    }
+}
+
+/// The closed form asked for with d ≠ 1 names the delay and the method to use, not a
+/// `method = NaN` (issue #15).
+#[test]
+fn closed_form_with_a_delay_names_the_delay() {
+    let spec = TeachingInChart {
+        base: TeachingIn::case_study(false),
+        kp_s_per_kg: 0.01,
+        delay_samples: 2,
+        ms_kg: 0.0,
+    };
+    let x = Axis::new(Param::Gamma, 0.1, 2.0, 4).unwrap();
+    let y = Axis::new(Param::P, -1.0, 1.0, 4).unwrap();
+    let e = spec
+        .compute(x, y, Method::ClosedForm)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("`delay` = 2") && e.contains("general") && !e.contains("NaN"),
+        "{e}"
+    );
+}

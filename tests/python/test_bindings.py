@@ -36,10 +36,10 @@ def test_chart_arrays():
     assert 0 < c["stable"].mean() < 1
 
 
-def test_robot_against_its_rust_twin():
+def test_robot_against_its_rust_twin(sim_bin):
     r = rehab.Robot.from_urdf(URDF, tip="orthosis")
     q = np.array([1.0, -1.5, 1.5, 0.0, 1.5, 0.0])
-    out = subprocess.run([str(ROOT / "target" / "release" / "rehab-sim"), "robot", "gravity", "--q", ",".join(str(float(x)) for x in q)], capture_output=True, text=True, check=True)
+    out = subprocess.run([str(sim_bin), "robot", "gravity", "--q", ",".join(str(float(x)) for x in q)], capture_output=True, text=True, check=True)
     np.testing.assert_allclose(r.gravity(q), json.loads(out.stdout)["gravity_nm"], atol=1e-12)
     m = r.mass_matrix(q)
     assert np.allclose(m, m.T) and np.all(np.linalg.eigvalsh(m) > 0)

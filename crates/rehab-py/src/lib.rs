@@ -521,29 +521,158 @@ impl Robot {
     }
 }
 
-/// Run a session from TOML text with `--set`-style overrides; writes MCAP to `out` when given.
-/// Returns the summary as JSON text.
+/// A Python value as a TOML value, `at` (its dotted path) named in errors: dicts → tables,
+/// `bool` (numpy's too), ints (anything with `__index__`), floats (anything with
+/// `__float__`: numpy scalars too), `str`, and lists, tuples and arrays → arrays.
+fn to_toml(ob: &Bound<'_, PyAny>, at: &str) -> PyResult<toml::Value> {
+    use pyo3::types::{PyBool, PyList, PyString, PyTuple};
+    let py = ob.py();
+    if let Ok(d) = ob.cast::<PyDict>() {
+        let mut t = toml::Table::new();
+        for (k, v) in d.iter() {
+            let k: String = k.extract().map_err(|_| {
+                pyo3::exceptions::PyTypeError::new_err(format!("`{at}`: keys must be strings"))
+            })?;
+            let path = if at.is_empty() {
+                k.clone()
+            } else {
+                format!("{at}.{k}")
+            };
+            let v = to_toml(&v, &path)?;
+            t.insert(k, v);
+        }
+        return Ok(toml::Value::Table(t));
+    }
+    let is_numpy_bool = ob
+        .getattr("dtype")
+        .and_then(|d| d.getattr("kind"))
+        .and_then(|k| k.extract::<String>())
+        .is_ok_and(|k| k == "b")
+        && ob.hasattr("item")?;
+    if ob.is_instance_of::<PyBool>() || is_numpy_bool {
+        return Ok(toml::Value::Boolean(ob.is_truthy()?));
+    }
+    if let Ok(s) = ob.cast::<PyString>() {
+        return Ok(toml::Value::String(s.to_str()?.to_string()));
+    }
+    if ob.is_instance_of::<PyList>() || ob.is_instance_of::<PyTuple>() || ob.hasattr("tolist")? {
+        let items = if ob.hasattr("tolist")? {
+            ob.call_method0("tolist")?
+        } else {
+            ob.clone()
+        };
+        if let Ok(list) = items.cast::<PyList>() {
+            let v = list
+                .iter()
+                .enumerate()
+                .map(|(i, x)| to_toml(&x, &format!("{at}[{i}]")))
+                .collect::<PyResult<Vec<_>>>()?;
+            return Ok(toml::Value::Array(v));
+        }
+        if let Ok(tuple) = items.cast::<PyTuple>() {
+            let v = tuple
+                .iter()
+                .enumerate()
+                .map(|(i, x)| to_toml(&x, &format!("{at}[{i}]")))
+                .collect::<PyResult<Vec<_>>>()?;
+            return Ok(toml::Value::Array(v));
+        }
+        // a numpy scalar's tolist() is its Python value
+        return to_toml(&items, at);
+    }
+    if ob.hasattr("__index__")? {
+        let i: i64 = ob
+            .call_method0("__index__")?
+            .extract()
+            .map_err(|_| invalid(py, format!("`{at}`: an integer beyond ±2^63")))?;
+        return Ok(toml::Value::Integer(i));
+    }
+    if let Ok(f) = ob.extract::<f64>() {
+        return Ok(toml::Value::Float(f));
+    }
+    Err(pyo3::exceptions::PyTypeError::new_err(format!(
+        "`{at}`: a {} is not a scenario value (expected a dict, bool, int, float, str or sequence)",
+        ob.get_type().name()?
+    )))
+}
+
+/// Run `work` on its own thread with the GIL released, checking for signals every 20 ms: on
+/// Ctrl-C, `stop` is set (the session finishes its log cleanly) and `KeyboardInterrupt`
+/// raised once the thread has ended.
+pub(crate) fn interruptible<T: Send + 'static>(
+    py: Python<'_>,
+    stop: &std::sync::Arc<std::sync::atomic::AtomicBool>,
+    work: impl FnOnce() -> T + Send + 'static,
+) -> PyResult<T> {
+    let handle = std::thread::spawn(work);
+    loop {
+        if handle.is_finished() {
+            break;
+        }
+        py.detach(|| std::thread::sleep(std::time::Duration::from_millis(20)));
+        if let Err(e) = py.check_signals() {
+            stop.store(true, std::sync::atomic::Ordering::Relaxed);
+            py.detach(|| handle.join()).ok();
+            return Err(e);
+        }
+    }
+    py.detach(|| handle.join()).map_err(|_| {
+        err(
+            py,
+            "SimulationError",
+            "the session thread panicked".to_string(),
+        )
+    })
+}
+
+/// Run a session from a scenario (TOML text, or a dict read by serde as the typed scenario)
+/// with overrides {dotted.path: value}; writes MCAP to `out` when given. Releases the GIL
+/// and stops cleanly on Ctrl-C (`KeyboardInterrupt`, the log finished). Returns the summary
+/// as JSON text.
 #[pyfunction]
-#[pyo3(signature = (toml_text, name, overrides, out=None))]
+#[pyo3(signature = (scenario, name, overrides=None, out=None))]
 fn run_session(
     py: Python<'_>,
-    toml_text: String,
+    scenario: &Bound<'_, PyAny>,
     name: String,
-    overrides: Vec<String>,
+    overrides: Option<&Bound<'_, PyDict>>,
     out: Option<String>,
 ) -> PyResult<String> {
     use rehab_sim::scenario::Scenario;
-    let text = Scenario::apply_overrides(&toml_text, &overrides, &name)
+    let text = if let Ok(s) = scenario.extract::<String>() {
+        s
+    } else {
+        match to_toml(scenario, "")? {
+            toml::Value::Table(t) => {
+                toml::to_string(&t).map_err(|e| invalid(py, format!("{name}: {e}")))?
+            }
+            _ => {
+                return Err(pyo3::exceptions::PyTypeError::new_err(
+                    "`scenario`: a dict, TOML text or a path",
+                ))
+            }
+        }
+    };
+    let mut sets = Vec::new();
+    if let Some(o) = overrides {
+        for (k, v) in o.iter() {
+            let k: String = k.extract().map_err(|_| {
+                pyo3::exceptions::PyTypeError::new_err("`overrides`: keys are dotted paths (str)")
+            })?;
+            sets.push(format!("{k}={}", to_toml(&v, &k)?));
+        }
+    }
+    let text = Scenario::apply_overrides(&text, &sets, &name)
         .map_err(|e| err(py, "InvalidInputError", e.to_string()))?;
     let sc = Scenario::from_toml(&text, &name)
         .map_err(|e| err(py, "InvalidInputError", e.to_string()))?;
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let summary = py
-        .detach(move || {
-            rehab_sim::session::run(&sc, out.map(Into::into), &stop, &mut |_| {})
-                .map_err(|e| e.to_string())
-        })
-        .map_err(|e| err(py, "SimulationError", e))?;
+    let flag = stop.clone();
+    let summary = interruptible(py, &stop, move || {
+        rehab_sim::session::run(&sc, out.map(Into::into), &flag, &mut |_| {})
+            .map_err(|e| e.to_string())
+    })?
+    .map_err(|e| err(py, "SimulationError", e))?;
     serde_json::to_string(&summary).map_err(|e| err(py, "NumericalError", e.to_string()))
 }
 
@@ -813,6 +942,7 @@ fn sampled_loop<'py>(
     };
     let lp = SampledLoop::new(plant, &l, tau, delay).map_err(|x| core_err(py, x))?;
     let map = lp.map().map_err(|x| core_err(py, x))?;
+    map.verify_free_modes().map_err(|x| core_err(py, x))?;
     let d = PyDict::new(py);
     let n = map.m.nrows();
     d.set_item(

@@ -237,17 +237,26 @@ impl TeachingInChart {
     /// Compute the chart over axes `x` and `y` with `method`, in parallel over rows (rayon).
     ///
     /// # Errors
-    /// [`RehabError::OutOfRange`] naming `method` when a closed-form method is asked for with
-    /// d ≠ 1 or a delay axis, or `tau_s`/`m2_kg`/`s2_n_per_m` when an axis reaches values ≤ 0.
+    /// [`RehabError::OutOfRange`] naming `delay` when a closed-form method is asked for with
+    /// d ≠ 1 ([`RehabError::BadGrid`] naming the delay axis for a delay axis), or `tau_s`/`m2_kg`/`s2_n_per_m` when an axis reaches values ≤ 0.
     pub fn compute(&self, x: Axis, y: Axis, method: Method) -> Result<Chart, RehabError> {
         let closed = matches!(method, Method::ClosedForm | Method::MapEigenvalues);
         if closed && (self.delay_samples != 1 || x.param == Param::Delay || y.param == Param::Delay)
         {
-            return Err(RehabError::out_of_range(
-                "method",
-                f64::NAN,
-                "the closed form needs d = 1; use the general method",
-            ));
+            #[allow(clippy::cast_precision_loss)]
+            return Err(if self.delay_samples == 1 {
+                RehabError::BadGrid {
+                    field: "delay axis",
+                    reason:
+                        "the closed-form and eigen methods need d = 1; use method = \"general\"",
+                }
+            } else {
+                RehabError::out_of_range(
+                    "delay",
+                    self.delay_samples as f64,
+                    "d = 1 with the closed-form and eigen methods; use method = \"general\" for any delay",
+                )
+            });
         }
         for ax in [x, y] {
             if matches!(

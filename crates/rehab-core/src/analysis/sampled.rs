@@ -444,14 +444,23 @@ impl SampledLoop {
         }
         let mut w = DMatrix::zeros(size, gamma_w.ncols());
         w.view_mut((0, 0), (n, gamma_w.ncols())).copy_from(&gamma_w);
-        Ok(DiscreteMap {
+        let map = DiscreteMap {
             m,
             w,
             phi,
             gamma,
             sizes: (n, nc, mi, line_len),
             free_modes: self.plant.free_modes,
-        })
+        };
+        if map.free_modes > n {
+            #[allow(clippy::cast_precision_loss)]
+            return Err(RehabError::out_of_range(
+                "free_modes",
+                map.free_modes as f64,
+                "at most the plant's states (and its multipliers at +1)",
+            ));
+        }
+        Ok(map)
     }
 }
 
@@ -474,6 +483,33 @@ impl DiscreteMap {
         let mut ev: Vec<Complex<f64>> = self.m.complex_eigenvalues().iter().copied().collect();
         ev.sort_by(|a, b| b.norm().total_cmp(&a.norm()));
         ev
+    }
+
+    /// Check that the loop has its [`DiscreteMap::free_modes`]: as many multipliers at +1
+    /// (|μ − 1| < 1e-6). A mode claimed free that is not would be left out of the verdict.
+    ///
+    /// # Errors
+    /// [`RehabError::OutOfRange`] naming `free_modes`.
+    pub fn verify_free_modes(&self) -> Result<(), RehabError> {
+        if self.free_modes == 0 {
+            return Ok(());
+        }
+        let one = Complex::new(1.0, 0.0);
+        let at_one = self
+            .multipliers()
+            .iter()
+            .filter(|mu| (**mu - one).norm() < 1e-6)
+            .count();
+        if at_one < self.free_modes {
+            #[allow(clippy::cast_precision_loss)]
+            return Err(RehabError::out_of_range(
+                "free_modes",
+                self.free_modes as f64,
+                "at most the loop's multipliers at +1 (|mu - 1| < 1e-6): free modes are left \
+                 out of the stability verdict",
+            ));
+        }
+        Ok(())
     }
 
     /// The multipliers that decide stability: all but the [`DiscreteMap::free_modes`] ones

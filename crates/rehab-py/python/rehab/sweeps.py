@@ -41,14 +41,14 @@ class _Session:
     """A picklable job: one session of a scenario with overrides → its summary."""
 
     def __init__(self, scenario):
-        from .sim import _scenario_text
+        from .sim import _scenario
 
-        self.text, self.name = _scenario_text(scenario)
+        self.source, self.name = _scenario(scenario)
 
     def __call__(self, **overrides):
         from .sim import summary
 
-        return summary(self.text, overrides=overrides)
+        return summary(self.source, overrides=overrides)
 
 
 def _call(fn: Callable[..., Any], p: dict[str, Any]) -> Any:
