@@ -561,19 +561,11 @@ fn to_toml(ob: &Bound<'_, PyAny>, at: &str) -> PyResult<toml::Value> {
         } else {
             ob.clone()
         };
-        if let Ok(list) = items.cast::<PyList>() {
-            let v = list
-                .iter()
+        if items.is_instance_of::<PyList>() || items.is_instance_of::<PyTuple>() {
+            let v = items
+                .try_iter()?
                 .enumerate()
-                .map(|(i, x)| to_toml(&x, &format!("{at}[{i}]")))
-                .collect::<PyResult<Vec<_>>>()?;
-            return Ok(toml::Value::Array(v));
-        }
-        if let Ok(tuple) = items.cast::<PyTuple>() {
-            let v = tuple
-                .iter()
-                .enumerate()
-                .map(|(i, x)| to_toml(&x, &format!("{at}[{i}]")))
+                .map(|(i, x)| to_toml(&x?, &format!("{at}[{i}]")))
                 .collect::<PyResult<Vec<_>>>()?;
             return Ok(toml::Value::Array(v));
         }
