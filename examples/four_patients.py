@@ -21,6 +21,7 @@ import rehab  # noqa: E402
 from rehab.io import CONTROLLER_STATE_COLUMNS as COLS  # noqa: E402
 
 out_dir = sys.argv[1] if len(sys.argv) > 1 else "."
+os.makedirs(out_dir, exist_ok=True)  # the README writes out/, which a fresh clone lacks
 scenarios = pathlib.Path(__file__).resolve().parent.parent / "scenarios"
 overrides = {"session.duration_s": 2.0} if os.environ.get("REHAB_QUICK") else {}
 patients = ["weak", "strong", "spastic", "too_weak"]

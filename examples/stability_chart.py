@@ -23,6 +23,7 @@ import rehab  # noqa: E402
 from rehab.plot import stability_chart  # noqa: E402
 
 out_dir = sys.argv[1] if len(sys.argv) > 1 else "."
+os.makedirs(out_dir, exist_ok=True)  # the README writes out/, which a fresh clone lacks
 n = 120 if os.environ.get("REHAB_QUICK") else 400
 
 fig, ax, chart = stability_chart(gamma=(0.01, 2.3, n), p=(-1.5, 2.0, n), contours=(0.2, 0.4, 0.6, 0.8))

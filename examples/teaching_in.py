@@ -22,6 +22,7 @@ import numpy as np  # noqa: E402
 import rehab  # noqa: E402
 
 out_dir = sys.argv[1] if len(sys.argv) > 1 else "."
+os.makedirs(out_dir, exist_ok=True)  # the README writes out/, which a fresh clone lacks
 quick = bool(os.environ.get("REHAB_QUICK"))
 scenarios = pathlib.Path(__file__).resolve().parent.parent / "scenarios"
 

@@ -14,9 +14,10 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 def test_example_runs(name, tmp_path):
     pytest.importorskip("matplotlib")
     env = {**os.environ, "MPLBACKEND": "Agg", "REHAB_QUICK": "1"}
-    r = subprocess.run([sys.executable, str(ROOT / "examples" / name), str(tmp_path)], env=env, capture_output=True, text=True, timeout=600)
+    out = tmp_path / "out"  # not there yet: the example creates it, as the README's out/
+    r = subprocess.run([sys.executable, str(ROOT / "examples" / name), str(out)], env=env, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
-    png = tmp_path / name.replace(".py", ".png")
+    png = out / name.replace(".py", ".png")
     assert png.exists() and png.stat().st_size > 10_000
     if name == "stability_chart.py":
         assert "kp_crit = 0.024362 s/kg" in r.stdout and "6.5754 Hz" in r.stdout
