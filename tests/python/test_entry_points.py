@@ -79,3 +79,16 @@ def test_closed_form_chart_with_a_delay_names_the_delay():
     with pytest.raises(InvalidInputError, match="delay") as e:
         rehab.analysis.chart(x=("gamma", 0.1, 2.0, 4), y=("p", -1.0, 1.0, 4), delay=2)
     assert "NaN" not in str(e.value) and "general" in str(e.value)
+
+
+def test_session_overview_takes_what_read_mcap_returns(session_log):
+    pytest.importorskip("matplotlib")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    channels = rehab.io.read_mcap(str(session_log["path"]))
+    for given in (channels, {"channels": channels}):
+        fig = rehab.plot.session_overview(given)
+        assert len(fig.axes) == 4
+    with pytest.raises(InvalidInputError, match="read_mcap"):
+        rehab.plot.session_overview({"summary": {}})

@@ -54,7 +54,8 @@ def stability_chart(
 
 
 def session_overview(result, *, fig=None):
-    """Overview of a session from :func:`rehab.sim.run` (or ``{"channels": read_mcap(path)}``):
+    """Overview of a session from :func:`rehab.sim.run`, or of what :func:`rehab.io.read_mcap`
+    returns (also wrapped as ``{"channels": read_mcap(path)}``):
     the flange path in the xz plane of the base frame (forward kinematics of the logged joint
     positions), the forces along the path, the trigger and the mode / safety state over time.
     Returns the figure."""
@@ -62,7 +63,16 @@ def session_overview(result, *, fig=None):
     from ._rehab import Robot
 
     plt = _plt()
-    ch = result["channels"]
+    ch = result["channels"] if "channels" in result else result
+    # read_mcap's DataFrames (indexed by t [s]) back to its arrays
+    ch = {
+        k: {"t_ns": np.asarray(v.index, dtype=float) * 1e9, "data": v.to_numpy()} if hasattr(v, "to_numpy") else v
+        for k, v in ch.items()
+    }
+    if "/joint_states" not in ch:
+        from .errors import InvalidInputError
+
+        raise InvalidInputError("session_overview: expected rehab.sim.run's result or read_mcap's channels (no /joint_states)")
     if fig is None:
         fig = plt.figure(figsize=(10, 7))
     axes = fig.subplots(2, 2)
