@@ -92,3 +92,16 @@ def test_session_overview_takes_what_read_mcap_returns(session_log):
         assert len(fig.axes) == 4
     with pytest.raises(InvalidInputError, match="read_mcap"):
         rehab.plot.session_overview({"summary": {}})
+
+
+@pytest.mark.parametrize(
+    "call, name",
+    [
+        (lambda: rehab.control.KovacsStepan(kp_s_per_kg=0.01, delay_samples=-1), "delay_samples"),
+        (lambda: rehab.analysis.chart(x=("gamma", 0.1, 2.0, 4), y=("p", -1.0, 1.0, 4), delay=-2, method="general"), "delay"),
+        (lambda: rehab.control.Moughamir(np.array([[0.0, 0.0, 0.0], [np.nan, 0.0, 0.0]]), max_error_m=0.05), "trajectory"),
+    ],
+)
+def test_negative_counts_and_nan_paths_name_their_keyword(call, name):
+    with pytest.raises(InvalidInputError, match=name):
+        call()

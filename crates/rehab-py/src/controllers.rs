@@ -19,7 +19,7 @@ use rehab_core::safety::singularity::{RegionConfig, SlidingImpedanceConfig};
 use rehab_core::safety::supervisor::{SafetyInput, SupervisorConfig};
 
 use crate::config::{configure, PyField};
-use crate::{arr1, core_err, invalid, vecn, Robot};
+use crate::{arr1, core_err, count, invalid, vecn, Robot};
 
 fn model_of(py: Python<'_>, robot: Option<PyRef<'_, Robot>>) -> PyResult<Model<6>> {
     match robot {
@@ -881,7 +881,7 @@ impl StabilityGuard {
         s_initial_n_per_m: f64,
         max_gain_rate: f64,
         table_s_range_n_per_m: Option<(f64, f64)>,
-        table_delay_samples: usize,
+        table_delay_samples: i64,
         table_node_mass_kg: f64,
     ) -> PyResult<Self> {
         let cfg = GuardConfig {
@@ -893,6 +893,7 @@ impl StabilityGuard {
             s_initial_n_per_m,
             max_gain_rate,
         };
+        let table_delay_samples = count(py, table_delay_samples, "table_delay_samples")?;
         let inner = if let Some((lo, hi)) = table_s_range_n_per_m {
             let t = py
                 .detach(|| {
@@ -1488,7 +1489,8 @@ pub struct KovacsStepan6 {
 impl KovacsStepan6 {
     #[new]
     #[pyo3(signature = (*, gains, delay_samples=1))]
-    fn new(py: Python<'_>, gains: &Bound<'_, PyAny>, delay_samples: usize) -> PyResult<Self> {
+    fn new(py: Python<'_>, gains: &Bound<'_, PyAny>, delay_samples: i64) -> PyResult<Self> {
+        let delay_samples = count(py, delay_samples, "delay_samples")?;
         rehab_core::control::force::KovacsStepan6::new(vecn(gains, "gains")?, delay_samples)
             .map(|inner| Self { inner })
             .map_err(|e| core_err(py, e))

@@ -61,6 +61,20 @@ pub(crate) fn vecn<const N: usize>(ob: &Bound<'_, PyAny>, name: &str) -> PyResul
     Ok(v)
 }
 
+/// A count from Python (a delay in samples, a number of modes), or an error naming the
+/// keyword: a negative int would otherwise raise a bare `OverflowError` that names nothing.
+pub(crate) fn count(py: Python<'_>, v: i64, name: &str) -> PyResult<usize> {
+    usize::try_from(v)
+        .ok()
+        .filter(|&n| n <= 1_000_000)
+        .ok_or_else(|| {
+            invalid(
+                py,
+                format!("`{name}` = {v}: expected an integer in 0..=1000000"),
+            )
+        })
+}
+
 /// A 1-D float array.
 pub(crate) fn arr1<'py>(py: Python<'py>, v: &[f64]) -> Bound<'py, PyArray1<f64>> {
     PyArray1::from_slice(py, v)
@@ -208,9 +222,10 @@ fn chart<'py>(
     s2: f64,
     tau: f64,
     kp: f64,
-    delay: usize,
+    delay: i64,
     method: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let delay = count(py, delay, "delay")?;
     let base = CoreTeachingIn::new(m2, s2, tau, None).map_err(|e| core_err(py, e))?;
     let ax = Axis::new(param(py, &x.0)?, x.1, x.2, x.3).map_err(|e| core_err(py, e))?;
     let ay = Axis::new(param(py, &y.0)?, y.1, y.2, y.3).map_err(|e| core_err(py, e))?;
@@ -758,7 +773,8 @@ struct KovacsStepan {
 impl KovacsStepan {
     #[new]
     #[pyo3(signature = (*, kp_s_per_kg, delay_samples=1))]
-    fn new(py: Python<'_>, kp_s_per_kg: f64, delay_samples: usize) -> PyResult<Self> {
+    fn new(py: Python<'_>, kp_s_per_kg: f64, delay_samples: i64) -> PyResult<Self> {
+        let delay_samples = count(py, delay_samples, "delay_samples")?;
         rehab_core::control::force::KovacsStepan1::new(kp_s_per_kg, delay_samples)
             .map(|inner| Self { inner })
             .map_err(|e| core_err(py, e))
@@ -907,9 +923,13 @@ fn sampled_loop<'py>(
     kd: f64,
     tf_s: f64,
     tau: f64,
-    delay: usize,
-    free_modes: usize,
+    delay: i64,
+    free_modes: i64,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let (delay, free_modes) = (
+        count(py, delay, "delay")?,
+        count(py, free_modes, "free_modes")?,
+    );
     use rehab_core::analysis::sampled::{ContinuousPlant, ControlLaw, SampledLoop};
     let am = dmat(py, &a, "a")?;
     let em = match &e {
@@ -1021,6 +1041,12 @@ impl Moughamir {
                     "`trajectory` must have shape (N, 3), N >= 1, got {:?}",
                     t.shape()
                 ),
+            ));
+        }
+        if t.iter().any(|x| !x.is_finite()) {
+            return Err(invalid(
+                py,
+                "`trajectory` must be finite (no NaN or inf)".to_string(),
             ));
         }
         let traj = (0..t.nrows())
