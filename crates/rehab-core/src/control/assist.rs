@@ -34,6 +34,41 @@ pub struct TriggerConfig {
 }
 
 impl TriggerConfig {
+    /// Check every field (what [`Trigger::new`] refuses).
+    ///
+    /// # Errors
+    /// As [`Trigger::new`].
+    pub fn validate(&self) -> Result<(), RehabError> {
+        crate::error::finite("reference_n", self.reference_n)?;
+        #[allow(clippy::cast_precision_loss)]
+        if self.mean_window == 0 || self.mean_window > 256 {
+            return Err(RehabError::out_of_range(
+                "mean_window",
+                self.mean_window as f64,
+                "1..=256 samples",
+            ));
+        }
+        non_negative("dwell_s", self.dwell_s)?;
+        non_negative("hysteresis_n", self.hysteresis_n)?;
+        if self.hysteresis_n > self.threshold_n {
+            return Err(RehabError::out_of_range(
+                "hysteresis_n",
+                self.hysteresis_n,
+                "0 ..= threshold_n",
+            ));
+        }
+        non_negative("adapt_fraction", self.adapt_fraction)?;
+        if !(self.adapt_max_n >= self.threshold_n) {
+            return Err(RehabError::out_of_range(
+                "adapt_max_n",
+                self.adapt_max_n,
+                ">= threshold_n",
+            ));
+        }
+        positive("dt_s", self.dt_s)?;
+        Ok(())
+    }
+
     /// The thesis's trigger: 0.5 N, 5 N, no chatter fixes.
     #[must_use]
     pub const fn thesis(dt_s: f64) -> Self {
@@ -89,34 +124,7 @@ impl Trigger {
     /// (not finite), `mean_window` (0 or > 64), `dwell_s` (< 0), `hysteresis_n` (< 0 or
     /// > threshold), `adapt_fraction` (< 0), `adapt_max_n` (< threshold), `dt_s` (≤ 0).
     pub fn new(cfg: TriggerConfig) -> Result<Self, RehabError> {
-        non_negative("threshold_n", cfg.threshold_n)?;
-        crate::error::finite("reference_n", cfg.reference_n)?;
-        #[allow(clippy::cast_precision_loss)]
-        if cfg.mean_window == 0 || cfg.mean_window > 256 {
-            return Err(RehabError::out_of_range(
-                "mean_window",
-                cfg.mean_window as f64,
-                "1..=256 samples",
-            ));
-        }
-        non_negative("dwell_s", cfg.dwell_s)?;
-        non_negative("hysteresis_n", cfg.hysteresis_n)?;
-        if cfg.hysteresis_n > cfg.threshold_n {
-            return Err(RehabError::out_of_range(
-                "hysteresis_n",
-                cfg.hysteresis_n,
-                "0 ..= threshold_n",
-            ));
-        }
-        non_negative("adapt_fraction", cfg.adapt_fraction)?;
-        if !(cfg.adapt_max_n >= cfg.threshold_n) {
-            return Err(RehabError::out_of_range(
-                "adapt_max_n",
-                cfg.adapt_max_n,
-                ">= threshold_n",
-            ));
-        }
-        positive("dt_s", cfg.dt_s)?;
+        cfg.validate()?;
         Ok(Self {
             cfg,
             window: [0.0; 256],

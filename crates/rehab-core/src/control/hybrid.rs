@@ -322,6 +322,35 @@ pub struct ThesisHybridConfig {
 }
 
 impl ThesisHybridConfig {
+    /// Check the gains, the path and the sample time (what [`ThesisHybrid::new`] refuses
+    /// before it builds the force law and the trigger).
+    ///
+    /// # Errors
+    /// As [`ThesisHybrid::new`].
+    pub fn validate(&self) -> Result<(), RehabError> {
+        positive("dt_s", self.dt_s)?;
+        self.path.validate()?;
+        non_negative("deadband_m", self.deadband_m)?;
+        finite("radial_kp_n_per_m", self.radial_kp_n_per_m)?;
+        non_negative("radial_kd_n_s_per_m", self.radial_kd_n_s_per_m)?;
+        non_negative("plane_kp_n_per_m", self.plane_kp_n_per_m)?;
+        non_negative("plane_kd_n_s_per_m", self.plane_kd_n_s_per_m)?;
+        non_negative("rot_kp_nm_per_rad", self.rot_kp_nm_per_rad)?;
+        non_negative("rot_kd_nm_s_per_rad", self.rot_kd_nm_s_per_rad)?;
+        non_negative(
+            "tangential_damping_n_s_per_m",
+            self.tangential_damping_n_s_per_m,
+        )?;
+        if !all_finite(self.rotation_ref.as_slice()) {
+            return Err(RehabError::out_of_range(
+                "rotation_ref",
+                f64::NAN,
+                "a finite rotation",
+            ));
+        }
+        Ok(())
+    }
+
     /// The thesis's set-up on the UR5 (Blokkum §5.1, §6.1): a 15 cm circle in the xz plane
     /// centred at (0, 0.45, 0.35) m in front of the robot, the tool along +y, deadband 5 mm,
     /// radial and out-of-plane PD 2000 N/m / 80 N·s/m, orientation hold 5 N·m/rad /
@@ -407,26 +436,7 @@ impl ThesisHybrid {
     /// stiffness ≥ 0 except `radial_kp_n_per_m`, which may be negative), or the errors of the
     /// path, the PID, the low-pass and the trigger.
     pub fn new(model: Model<6>, cfg: ThesisHybridConfig) -> Result<Self, RehabError> {
-        positive("dt_s", cfg.dt_s)?;
-        cfg.path.validate()?;
-        non_negative("deadband_m", cfg.deadband_m)?;
-        finite("radial_kp_n_per_m", cfg.radial_kp_n_per_m)?;
-        non_negative("radial_kd_n_s_per_m", cfg.radial_kd_n_s_per_m)?;
-        non_negative("plane_kp_n_per_m", cfg.plane_kp_n_per_m)?;
-        non_negative("plane_kd_n_s_per_m", cfg.plane_kd_n_s_per_m)?;
-        non_negative("rot_kp_nm_per_rad", cfg.rot_kp_nm_per_rad)?;
-        non_negative("rot_kd_nm_s_per_rad", cfg.rot_kd_nm_s_per_rad)?;
-        non_negative(
-            "tangential_damping_n_s_per_m",
-            cfg.tangential_damping_n_s_per_m,
-        )?;
-        if !all_finite(cfg.rotation_ref.as_slice()) {
-            return Err(RehabError::out_of_range(
-                "rotation_ref",
-                f64::NAN,
-                "a finite rotation",
-            ));
-        }
+        cfg.validate()?;
         let (pid_cfg, lp) = match cfg.force_law {
             ForceLaw::Pid(p) => (p, LowPass::new(1.0, 1.0, cfg.dt_s)?),
             ForceLaw::LowPass { gain, tau_s } => (

@@ -102,27 +102,27 @@ impl ThesisHybridSettings {
     /// # Errors
     /// [`RehabError::OutOfRange`] naming the field.
     pub fn validate(&self) -> Result<(), RehabError> {
-        finite("reference_n", self.reference_n)?;
-        non_negative("trigger_n", self.trigger_n)?;
-        if self.trigger_window == 0 || self.trigger_window > 256 {
-            #[allow(clippy::cast_precision_loss)]
-            return Err(RehabError::out_of_range(
-                "trigger_window",
-                self.trigger_window as f64,
-                "1..=256 samples",
-            ));
-        }
-        non_negative("trigger_dwell_s", self.trigger_dwell_s)?;
-        non_negative("trigger_hysteresis_n", self.trigger_hysteresis_n)?;
-        non_negative("deadband_m", self.deadband_m)?;
-        finite("radial_kp_n_per_m", self.radial_kp_n_per_m)?;
-        non_negative("radial_kd_n_s_per_m", self.radial_kd_n_s_per_m)?;
-        non_negative(
-            "tangential_damping_n_s_per_m",
-            self.tangential_damping_n_s_per_m,
-        )?;
-        non_negative("arm_mass_kg", self.arm_mass_kg)?;
-        Ok(())
+        // the owners' checks, on the config these settings make; the trigger's fields under
+        // the names a user gives them
+        let cfg = self.config(1.0, CirclePath::default())?;
+        cfg.trigger.validate().map_err(|e| match e {
+            RehabError::OutOfRange {
+                field,
+                value,
+                expected,
+            } => RehabError::OutOfRange {
+                field: match field {
+                    "threshold_n" => "trigger_n",
+                    "mean_window" => "trigger_window",
+                    "dwell_s" => "trigger_dwell_s",
+                    "hysteresis_n" => "trigger_hysteresis_n",
+                    other => other,
+                },
+                value,
+                expected,
+            },
+            other => other,
+        })
     }
 
     /// The controller's whole configuration at sample time `dt_s` on `path`: the preset
@@ -131,13 +131,12 @@ impl ThesisHybridSettings {
     /// # Errors
     /// [`RehabError::OutOfRange`] naming the field.
     pub fn config(&self, dt_s: f64, path: CirclePath) -> Result<ThesisHybridConfig, RehabError> {
-        self.validate()?;
-        path.validate()?;
+        non_negative("arm_mass_kg", self.arm_mass_kg)?;
         let force_law = match self.force_law {
             ForceLawKind::Pid => ForceLaw::thesis_pid(dt_s),
             ForceLawKind::LowPass => ForceLaw::thesis_low_pass(),
         };
-        Ok(ThesisHybridConfig {
+        let cfg = ThesisHybridConfig {
             path,
             deadband_m: self.deadband_m,
             radial_kp_n_per_m: self.radial_kp_n_per_m,
@@ -159,7 +158,9 @@ impl ThesisHybridSettings {
                 None
             },
             ..ThesisHybridConfig::ur5_circle(dt_s)
-        })
+        };
+        cfg.validate()?;
+        Ok(cfg)
     }
 }
 
@@ -475,6 +476,14 @@ mod tests {
         .validate()
         .unwrap_err();
         assert!(e.to_string().contains("trigger_window"), "{e}");
+        // a check the trigger owns reaches the settings too (it used to pass the load)
+        let e = ThesisHybridSettings {
+            trigger_hysteresis_n: 1.0,
+            ..ThesisHybridSettings::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert!(e.to_string().contains("trigger_hysteresis_n"), "{e}");
         let e = FlexionPath {
             end_deg: -100.0,
             ..FlexionPath::default()
