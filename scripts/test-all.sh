@@ -41,15 +41,16 @@ stage docs;     RUSTDOCFLAGS="-D warnings" cargo doc --no-deps -p rehab-core -p 
 stage tests;    cargo test   # the default members: rehab-py has no Rust tests (pytest below)
 stage blas-trap # the library hidden: the build stops naming the packages; in place: it links
 trap_dir=$(mktemp -d)
-if REHAB_OPENBLAS_LIB_DIR="$trap_dir" cargo test -q -p rehab-core --features robust \
-     --test links_openblas --no-run 2>"$trap_dir/err"; then
+# no -p: the features then unify as in the tests stage, so only rehab-core itself rebuilds
+if REHAB_OPENBLAS_LIB_DIR="$trap_dir" cargo test -q --test links_openblas --no-run \
+     2>"$trap_dir/err"; then
   echo "built without OpenBLAS" >&2; exit 1
 fi
 grep -q "libopenblas-dev" "$trap_dir/err" && grep -q "scripts/setup.sh" "$trap_dir/err" \
   || { cat "$trap_dir/err" >&2; echo "the error does not name the packages" >&2; exit 1; }
 lib=$(ls /usr/lib/*/openblas-pthread/libopenblas.so /usr/lib/*/libopenblas.so 2>/dev/null | head -n 1)
 ln -s "$lib" "$trap_dir/libopenblas.so"   # "installed": the same build, no cleaning
-REHAB_OPENBLAS_LIB_DIR="$trap_dir" cargo test -q -p rehab-core --features robust --test links_openblas
+REHAB_OPENBLAS_LIB_DIR="$trap_dir" cargo test -q --test links_openblas
 rm -rf "$trap_dir"
 stage python
 # the Python tests drive the rehab-sim binary the tests stage built (debug, dependencies
@@ -57,8 +58,8 @@ stage python
 export REHAB_SIM_BIN="$PWD/target/debug/rehab-sim"
 # test dependencies: MCAP readers (log checks), matplotlib (plots, examples), Dask (the
 # sweep on a LocalCluster), mypy (stubtest of the .pyi), pandas (read_mcap's DataFrames)
+# (installed once, into the wheel stage's venv)
 test_deps=(numpy mcap mcap-ros2-support pytest matplotlib "dask[distributed]" mypy pandas)
-python3 -m pip install -q --disable-pip-version-check "${test_deps[@]}"
 # `pip install .` from the source tree
 python3 -m pip install -q --disable-pip-version-check .
 (cd /tmp && python3 -c "import rehab; assert rehab.analysis.TeachingIn(m2=3.0, s2=1200.0, tau=0.03).critical_gain > 0")
