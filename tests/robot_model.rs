@@ -644,3 +644,115 @@ fn structured_fast_paths_equal_the_base_frame_forms() {
         }
     }
 }
+
+#[test]
+fn ik_refuses_what_is_not_a_rigid_transform() {
+    let m = ur5();
+    let mut d = Data::new(&m);
+    let q = SVector::<f64, 6>::from([0.4, -1.2, 1.1, -0.9, 1.3, 0.5]);
+    let t = m.tip_pose(&mut d, &q).to_homogeneous();
+    let refused = |t: &nalgebra::Matrix4<f64>| {
+        let r = ur5::inverse_kinematics_nearest(&UR5_DH, t, &q);
+        assert!(
+            matches!(r, Err(RehabError::OutOfRange { field: "pose", .. })),
+            "{r:?}"
+        );
+        let r = ur5::inverse_kinematics_of(&m, &mut Data::new(&m), t, &q);
+        assert!(
+            matches!(r, Err(RehabError::OutOfRange { field: "pose", .. })),
+            "{r:?}"
+        );
+    };
+    // the rotation block scaled by 1.5 (a user's "pose" that FK can never reach)
+    let mut scaled = t;
+    scaled.fixed_view_mut::<3, 3>(0, 0).scale_mut(1.5);
+    refused(&scaled);
+    // a reflection: orthonormal, det −1
+    let mut mirrored = t;
+    mirrored.fixed_view_mut::<3, 1>(0, 0).neg_mut();
+    refused(&mirrored);
+    // NaN and ∞ anywhere
+    for (r, c) in [(0, 3), (1, 1), (3, 3)] {
+        let mut bad = t;
+        bad[(r, c)] = f64::NAN;
+        refused(&bad);
+        bad[(r, c)] = f64::INFINITY;
+        refused(&bad);
+    }
+    // a bottom row that is not (0, 0, 0, 1)
+    let mut skew = t;
+    skew[(3, 0)] = 0.1;
+    refused(&skew);
+    // a non-finite seed names it
+    let r = ur5::inverse_kinematics_nearest(&UR5_DH, &t, &SVector::from_element(f64::NAN));
+    assert!(
+        matches!(
+            r,
+            Err(RehabError::OutOfRange {
+                field: "q_current",
+                ..
+            })
+        ),
+        "{r:?}"
+    );
+}
+
+#[test]
+fn ik_reaches_poses_on_the_shoulder_and_wrist_singularities() {
+    // q = (0, 0, 0, −1.43, 0, 0) is on the shoulder and wrist singularities at once: the
+    // analytic branches lose digits there (asin of 1), the polishing brings them back
+    let m = ur5();
+    let mut d = Data::new(&m);
+    let mut rng = Rng(43);
+    let mut cases = vec![SVector::<f64, 6>::from([0.0, 0.0, 0.0, -1.43, 0.0, 0.0])];
+    for _ in 0..200 {
+        // random points on the wrist singularity (q5 = 0) and the elbow's (q3 = 0)
+        let mut q = rng.q::<6>(std::f64::consts::PI);
+        q[4] = 0.0;
+        cases.push(q);
+        q[2] = 0.0;
+        cases.push(q);
+    }
+    for q in cases {
+        let t = m.tip_pose(&mut d, &q).to_homogeneous();
+        for seed in [SVector::from_element(1.0), SVector::zeros(), q] {
+            let sol = ur5::inverse_kinematics_nearest(&UR5_DH, &t, &seed)
+                .unwrap_or_else(|e| panic!("{q} from {seed}: {e}"));
+            let tk = m.tip_pose(&mut d, &sol).to_homogeneous();
+            assert!(
+                (tk - t).abs().max() <= ur5::IK_TOLERANCE,
+                "{q}: {tk} vs {t}"
+            );
+        }
+    }
+}
+
+#[test]
+fn ik_of_another_tip_solves_for_that_tip() {
+    // the orthosis frame is 3.7 cm past the flange: solving it as a flange pose would miss
+    let m = Model::<6>::from_urdf_str(UR5, "base_link", "orthosis").unwrap();
+    let mut d = Data::new(&m);
+    let mut rng = Rng(47);
+    for _ in 0..200 {
+        let q = rng.q::<6>(std::f64::consts::PI);
+        let t = m.tip_pose(&mut d, &q).to_homogeneous();
+        let seed = q + SVector::from_element(0.05);
+        let sol = ur5::inverse_kinematics_of(&m, &mut d, &t, &seed).unwrap();
+        let tk = m.tip_pose(&mut d, &sol).to_homogeneous();
+        assert!(
+            (tk - t).abs().max() <= ur5::IK_TOLERANCE,
+            "{q}: {}",
+            (tk - t).abs().max()
+        );
+        // nearest to the seed: the original configuration (within the seed's offset)
+        assert!((sol - q).abs().max() < 1e-6, "{q} → {sol}");
+    }
+    // out of reach: unreachable, not a wrong answer
+    let q = SVector::<f64, 6>::from([0.4, -1.2, 1.1, -0.9, 1.3, 0.5]);
+    let mut far = m.tip_pose(&mut d, &q).to_homogeneous();
+    far[(0, 3)] = 2.0;
+    assert!(matches!(
+        ur5::inverse_kinematics_of(&m, &mut d, &far, &q),
+        Err(RehabError::Unreachable { .. })
+    ));
+}

@@ -105,3 +105,128 @@ def test_session_overview_takes_what_read_mcap_returns(session_log):
 def test_negative_counts_and_nan_paths_name_their_keyword(call, name):
     with pytest.raises(InvalidInputError, match=name):
         call()
+
+
+# --- inverse kinematics: a rigid transform in, a verified solution or UnreachableError out
+
+
+def test_ik_refuses_what_is_not_a_rigid_transform():
+    arm = rehab.Robot.ur5()
+    q = np.array([0.4, -1.2, 1.1, -0.9, 1.3, 0.5])
+    pose = arm.forward_kinematics(q)
+    scaled = pose.copy()
+    scaled[:3, :3] *= 1.5
+    mirrored = pose.copy()
+    mirrored[:3, 0] *= -1.0
+    nan = pose.copy()
+    nan[0, 3] = np.nan
+    for bad in (scaled, mirrored, nan):
+        with pytest.raises(InvalidInputError, match="`pose`"):
+            arm.inverse_kinematics(bad, q)
+
+
+def test_ik_reaches_the_singular_pose_and_solves_other_tips_exactly():
+    arm = rehab.Robot.ur5()
+    q = np.array([0.0, 0.0, 0.0, -1.43, 0.0, 0.0])  # shoulder and wrist singular at once
+    pose = arm.forward_kinematics(q)
+    sol = arm.inverse_kinematics(pose, np.ones(6))
+    assert np.abs(arm.forward_kinematics(sol) - pose).max() <= 1e-9
+    urdf = pathlib.Path(__file__).resolve().parents[2] / "urdf" / "ur5.urdf"
+    orthosis = rehab.Robot.from_urdf(str(urdf), tip="orthosis")
+    q = np.array([0.3, -1.0, 1.0, -0.5, 1.0, 0.2])
+    pose = orthosis.forward_kinematics(q)
+    sol = orthosis.inverse_kinematics(pose, q + 0.05)
+    assert np.abs(orthosis.forward_kinematics(sol) - pose).max() <= 1e-9
+    far = pose.copy()
+    far[0, 3] = 2.0
+    with pytest.raises(rehab.UnreachableError):
+        orthosis.inverse_kinematics(far, q)
+
+
+# --- bounded work, signals, status
+
+
+def test_teaching_in_simulation_is_bounded_before_it_allocates():
+    ti = rehab.analysis.TeachingIn(m2=3.0, s2=1200.0, tau=0.03)
+    with pytest.raises(InvalidInputError, match="duration_s.*2 000 000"):
+        ti.simulate(0.01, 1.0, 1e12)
+    with pytest.raises(InvalidInputError, match="substeps"):
+        ti.simulate(0.01, 1.0, 1.0, substeps=-1)
+    t, fe = ti.simulate(0.01, 1.0, 1.0)
+    assert len(t) == len(fe) and np.isfinite(fe).all()
+
+
+def _interrupted(code):
+    p = subprocess.Popen([sys.executable, "-c", textwrap.dedent(code)], stdout=subprocess.PIPE,
+                         text=True)
+    assert p.stdout is not None
+    assert p.stdout.readline().strip() == "started"
+    time.sleep(0.5)
+    t0 = time.monotonic()
+    p.send_signal(signal.SIGINT)
+    stdout, _ = p.communicate(timeout=60)
+    return p.returncode, stdout, time.monotonic() - t0
+
+
+@pytest.mark.parametrize("call", [
+    # a general chart at d = 50: about a minute of work
+    "rehab.analysis.chart(('kp', 0.001, 0.02, 300), ('s2', 500.0, 2000.0, 300), delay=50,"
+    " method='general')",
+    # a controller's batch run over a long recording
+    "rehab.control.ThesisHybrid(dt_s=0.002).run(q, np.zeros_like(q), np.zeros((len(q), 3)))",
+])
+def test_long_calls_stop_on_ctrl_c(call):
+    rc, stdout, dt = _interrupted(f"""
+        import sys, numpy as np, rehab
+        q = np.tile([0.0, -1.2, 1.6, -2.0, -1.57, 0.0], (400_000, 1))
+        print("started", flush=True)
+        try:
+            {call}
+        except KeyboardInterrupt:
+            print("interrupted", flush=True)
+            sys.exit(0)
+        sys.exit(1)
+    """)
+    assert rc == 0 and "interrupted" in stdout, stdout
+    assert dt < 5.0
+
+
+def test_every_controller_reports_its_status():
+    pid = rehab.control.Pid(kp=1.0, ki=0.5, dt_s=0.01)
+    assert pid.step(1.0) == pytest.approx(pid.step(1.0), rel=1) and pid.status == "ok"
+    held = pid.step(np.nan)
+    assert np.isfinite(held) and pid.status == "non-finite-input"
+    out = pid.run(np.array([1.0, np.nan, 1.0]))
+    assert np.isfinite(out).all() and pid.status == "non-finite-input"
+    pid.run(np.ones(3))
+    assert pid.status == "ok"
+    ks = rehab.control.KovacsStepan(kp_s_per_kg=0.01)
+    ks.step(np.inf, 0.0)
+    assert ks.status == "non-finite-input"
+    lp = rehab.control.LowPass(tau_s=0.1, dt_s=0.01)
+    lp.step(np.nan)
+    assert lp.status == "non-finite-input"
+    joint = rehab.control.JointId(omega_rad_per_s=np.full(6, 10.0))
+    z = np.zeros(6)
+    joint.step(z, z, z, z, z)
+    assert joint.status == "ok"
+    with pytest.raises(InvalidInputError, match="`q`"):  # a vector step refuses NaN outright
+        joint.step(np.full(6, np.nan), z, z, z, z)
+    rows = np.zeros((3, 6))
+    rows[1, 2] = np.nan  # a batch holds the output over the bad row and flags it
+    tau = joint.run(rows, rows * 0, rows * 0, rows * 0, rows * 0)
+    assert np.isfinite(tau).all() and joint.status == "non-finite-input"
+
+
+def test_config_errors_name_the_users_keyword():
+    with pytest.raises(InvalidInputError, match="`mode_ramp_s`"):
+        rehab.control.ThesisHybrid(dt_s=0.002, mode_ramp_s=-1.0)
+    cfg = rehab.control.SlidingImpedance.default_config(0.002)
+    assert cfg["dt_s"] == 0.002 and list(cfg["kd"]) == [30.0] * 6
+    # the dict round-trips: the same controller as the default one, to the bit
+    q, qd = np.full(6, 0.1), np.zeros(6)
+    a = rehab.control.SlidingImpedance(**cfg).step(q, qd, np.zeros(6), np.zeros(6), np.zeros(6))
+    b = rehab.control.SlidingImpedance(dt_s=0.002).step(q, qd, np.zeros(6), np.zeros(6),
+                                                         np.zeros(6))
+    np.testing.assert_array_equal(a, b)
+    assert np.abs(a).max() > 0

@@ -28,7 +28,12 @@ fn model_of(py: Python<'_>, robot: Option<PyRef<'_, Robot>>) -> PyResult<Model<6
     }
 }
 
-fn status_name(s: Status) -> &'static str {
+/// The first status other than `Ok` in a run, else `Ok`.
+pub(crate) fn first_flag(mut it: impl Iterator<Item = Status>) -> Status {
+    it.find(|s| *s != Status::Ok).unwrap_or(Status::Ok)
+}
+
+pub(crate) fn status_name(s: Status) -> &'static str {
     match s {
         Status::Ok => "ok",
         Status::NonFiniteInput => "non-finite-input",
@@ -36,6 +41,35 @@ fn status_name(s: Status) -> &'static str {
         Status::Singular => "singular",
         Status::BufferFull => "buffer-full",
     }
+}
+
+/// Batch work with the GIL released, in chunks of 65 536 samples with a signal check
+/// between them: a long `run` stops on Ctrl-C with `KeyboardInterrupt` within one chunk
+/// (milliseconds). The output is reserved up front and refused, not aborted, when it does
+/// not fit in memory.
+pub(crate) fn chunked<T: Send>(
+    py: Python<'_>,
+    n: usize,
+    mut f: impl FnMut(usize) -> T + Send,
+) -> PyResult<Vec<T>> {
+    const CHUNK: usize = 1 << 16;
+    let mut out = Vec::new();
+    out.try_reserve_exact(n).map_err(|_| {
+        invalid(
+            py,
+            format!("a batch of {n} samples does not fit in memory: run it in parts"),
+        )
+    })?;
+    let mut k = 0;
+    while k < n {
+        let end = (k + CHUNK).min(n);
+        let o = &mut out;
+        let g = &mut f;
+        py.detach(move || o.extend((k..end).map(g)));
+        py.check_signals()?;
+        k = end;
+    }
+    Ok(out)
 }
 
 /// A (K, N) float array as K fixed-size rows (copied, so the GIL can be released).
@@ -210,11 +244,18 @@ fn robust_batch<'py>(
 /// τ = M(q)(q̈_r + K1 ė + K0 e) + h(q, q̇), K0 = ω², K1 = 2ω.
 #[pyclass(module = "rehab._rehab")]
 pub struct JointId {
+    status: Status,
     inner: rehab_core::control::inverse_dynamics::JointId<6>,
 }
 
 #[pymethods]
 impl JointId {
+    /// The status of the last `step`, or the first flag of the last `run`: "ok",
+    /// "non-finite-input" (output held), "saturated", "singular" or "buffer-full".
+    #[getter]
+    fn status(&self) -> &'static str {
+        status_name(self.status)
+    }
     #[new]
     #[pyo3(signature = (*, omega_rad_per_s, robot=None))]
     fn new(
@@ -224,7 +265,10 @@ impl JointId {
     ) -> PyResult<Self> {
         let w = vecn::<6>(omega_rad_per_s, "omega_rad_per_s")?;
         rehab_core::control::inverse_dynamics::JointId::new(model_of(py, robot)?, w)
-            .map(|inner| Self { inner })
+            .map(|inner| Self {
+                inner,
+                status: Status::Ok,
+            })
             .map_err(|e| core_err(py, e))
     }
     /// One period: q [rad], q̇ [rad/s] and the reference (q_r, q̇_r, q̈_r) → τ [N·m] (6,).
@@ -237,13 +281,14 @@ impl JointId {
         qd_ref: &Bound<'_, PyAny>,
         qdd_ref: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (t, _) = self.inner.step(
+        let (t, st) = self.inner.step(
             &vecn(q, "q")?,
             &vecn(qd, "qd")?,
             &vecn(q_ref, "q_ref")?,
             &vecn(qd_ref, "qd_ref")?,
             &vecn(qdd_ref, "qdd_ref")?,
         );
+        self.status = st;
         Ok(arr1(py, t.as_slice()))
     }
     /// Batch over (K, 6) arrays → τ (K, 6).
@@ -274,11 +319,11 @@ impl JointId {
             ],
         )?;
         let inner = &mut self.inner;
-        let out: Vec<SVector<f64, 6>> = py.detach(|| {
-            (0..a.len())
-                .map(|k| inner.step(&a[k], &b[k], &c[k], &d[k], &e[k]).0)
-                .collect()
-        });
+        let out: Vec<_> = chunked(py, a.len(), |k| {
+            inner.step(&a[k], &b[k], &c[k], &d[k], &e[k])
+        })?;
+        self.status = first_flag(out.iter().map(|o| o.1));
+        let out: Vec<_> = out.into_iter().map(|o| o.0).collect();
         Ok(out_rows(py, &out))
     }
 }
@@ -286,11 +331,18 @@ impl JointId {
 /// Task-space inverse dynamics with a damped least-squares inverse (Blokkum eqs. 4.45–4.47).
 #[pyclass(module = "rehab._rehab")]
 pub struct TaskId {
+    status: Status,
     inner: rehab_core::control::inverse_dynamics::TaskId,
 }
 
 #[pymethods]
 impl TaskId {
+    /// The status of the last `step`, or the first flag of the last `run`: "ok",
+    /// "non-finite-input" (output held), "saturated", "singular" or "buffer-full".
+    #[getter]
+    fn status(&self) -> &'static str {
+        status_name(self.status)
+    }
     #[new]
     #[pyo3(signature = (*, omega_rad_per_s, dls_epsilon=0.02, dls_lambda_max=0.05, robot=None))]
     fn new(
@@ -307,7 +359,10 @@ impl TaskId {
             dls_epsilon,
             dls_lambda_max,
         )
-        .map(|inner| Self { inner })
+        .map(|inner| Self {
+            inner,
+            status: Status::Ok,
+        })
         .map_err(|e| core_err(py, e))
     }
     /// One period: q, q̇ and the tool reference in the base frame (position [m], rotation
@@ -324,7 +379,8 @@ impl TaskId {
         accel: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let r = task_ref(position_m, rotation, twist, accel)?;
-        let (t, _) = self.inner.step(&vecn(q, "q")?, &vecn(qd, "qd")?, &r);
+        let (t, st) = self.inner.step(&vecn(q, "q")?, &vecn(qd, "qd")?, &r);
+        self.status = st;
         Ok(arr1(py, t.as_slice()))
     }
     /// Batch: q, q̇ (K, 6), position (K, 3), rotation (K, 3, 3), twist, accel (K, 6) → τ (K, 6).
@@ -359,19 +415,17 @@ impl TaskId {
             ],
         )?;
         let inner = &mut self.inner;
-        let out: Vec<SVector<f64, 6>> = py.detach(|| {
-            (0..a.len())
-                .map(|k| {
-                    let rf = TaskReference {
-                        position_m: p[k],
-                        rotation: r[k],
-                        twist: t[k],
-                        accel: acc[k],
-                    };
-                    inner.step(&a[k], &b[k], &rf).0
-                })
-                .collect()
-        });
+        let out: Vec<_> = chunked(py, a.len(), |k| {
+            let rf = TaskReference {
+                position_m: p[k],
+                rotation: r[k],
+                twist: t[k],
+                accel: acc[k],
+            };
+            inner.step(&a[k], &b[k], &rf)
+        })?;
+        self.status = first_flag(out.iter().map(|o| o.1));
+        let out: Vec<_> = out.into_iter().map(|o| o.0).collect();
         Ok(out_rows(py, &out))
     }
 }
@@ -380,11 +434,18 @@ impl TaskId {
 /// (Blokkum §4.5, eq. (4.49)).
 #[pyclass(module = "rehab._rehab")]
 pub struct RaibertCraig {
+    status: Status,
     inner: rehab_core::control::hybrid::RaibertCraig,
 }
 
 #[pymethods]
 impl RaibertCraig {
+    /// The status of the last `step`, or the first flag of the last `run`: "ok",
+    /// "non-finite-input" (output held), "saturated", "singular" or "buffer-full".
+    #[getter]
+    fn status(&self) -> &'static str {
+        status_name(self.status)
+    }
     #[new]
     #[pyo3(signature = (*, omega_rad_per_s, kf, select, base_from_constraint=None, robot=None))]
     fn new(
@@ -406,7 +467,10 @@ impl RaibertCraig {
             vecn(select, "select")?,
             r,
         )
-        .map(|inner| Self { inner })
+        .map(|inner| Self {
+            inner,
+            status: Status::Ok,
+        })
         .map_err(|e| core_err(py, e))
     }
     /// One period → τ [N·m] (6,). Wrenches [N, N·m] in the base frame.
@@ -424,13 +488,14 @@ impl RaibertCraig {
         wrench_measured: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let r = task_ref(position_m, rotation, twist, accel)?;
-        let (t, _) = self.inner.step(
+        let (t, st) = self.inner.step(
             &vecn(q, "q")?,
             &vecn(qd, "qd")?,
             &r,
             &vecn(wrench_desired, "wrench_desired")?,
             &vecn(wrench_measured, "wrench_measured")?,
         );
+        self.status = st;
         Ok(arr1(py, t.as_slice()))
     }
 
@@ -467,11 +532,11 @@ impl RaibertCraig {
             ],
         )?;
         let inner = &mut self.inner;
-        let out: Vec<SVector<f64, 6>> = py.detach(|| {
-            (0..a.len())
-                .map(|k| inner.step(&a[k], &b[k], &refs[k], &wd[k], &wm[k]).0)
-                .collect()
-        });
+        let out: Vec<_> = chunked(py, a.len(), |k| {
+            inner.step(&a[k], &b[k], &refs[k], &wd[k], &wm[k])
+        })?;
+        self.status = first_flag(out.iter().map(|o| o.1));
+        let out: Vec<_> = out.into_iter().map(|o| o.0).collect();
         Ok(out_rows(py, &out))
     }
 }
@@ -479,11 +544,18 @@ impl RaibertCraig {
 /// Wedel–Saridis hybrid control in joint space (Blokkum §4.5, eq. (4.50)).
 #[pyclass(module = "rehab._rehab")]
 pub struct WedelSaridis {
+    status: Status,
     inner: rehab_core::control::hybrid::WedelSaridis,
 }
 
 #[pymethods]
 impl WedelSaridis {
+    /// The status of the last `step`, or the first flag of the last `run`: "ok",
+    /// "non-finite-input" (output held), "saturated", "singular" or "buffer-full".
+    #[getter]
+    fn status(&self) -> &'static str {
+        status_name(self.status)
+    }
     #[new]
     #[pyo3(signature = (*, omega_rad_per_s, kf, robot=None))]
     fn new(
@@ -497,7 +569,10 @@ impl WedelSaridis {
             vecn(omega_rad_per_s, "omega_rad_per_s")?,
             kf,
         )
-        .map(|inner| Self { inner })
+        .map(|inner| Self {
+            inner,
+            status: Status::Ok,
+        })
         .map_err(|e| core_err(py, e))
     }
     /// One period → τ [N·m] (6,).
@@ -513,7 +588,7 @@ impl WedelSaridis {
         wrench_desired: &Bound<'_, PyAny>,
         wrench_measured: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (t, _) = self.inner.step(
+        let (t, st) = self.inner.step(
             &vecn(q, "q")?,
             &vecn(qd, "qd")?,
             &vecn(q_ref, "q_ref")?,
@@ -522,6 +597,7 @@ impl WedelSaridis {
             &vecn(wrench_desired, "wrench_desired")?,
             &vecn(wrench_measured, "wrench_measured")?,
         );
+        self.status = st;
         Ok(arr1(py, t.as_slice()))
     }
 
@@ -558,23 +634,19 @@ impl WedelSaridis {
         ];
         let (cols, k) = columns::<6>(py, &names, &obs)?;
         let inner = &mut self.inner;
-        let out: Vec<SVector<f64, 6>> = py.detach(|| {
-            (0..k)
-                .map(|i| {
-                    inner
-                        .step(
-                            &cols[0][i],
-                            &cols[1][i],
-                            &cols[2][i],
-                            &cols[3][i],
-                            &cols[4][i],
-                            &cols[5][i],
-                            &cols[6][i],
-                        )
-                        .0
-                })
-                .collect()
-        });
+        let out: Vec<_> = chunked(py, k, |i| {
+            inner.step(
+                &cols[0][i],
+                &cols[1][i],
+                &cols[2][i],
+                &cols[3][i],
+                &cols[4][i],
+                &cols[5][i],
+                &cols[6][i],
+            )
+        })?;
+        self.status = first_flag(out.iter().map(|o| o.1));
+        let out: Vec<_> = out.into_iter().map(|o| o.0).collect();
         Ok(out_rows(py, &out))
     }
 }
@@ -671,11 +743,7 @@ impl ThesisHybrid {
             ],
         )?;
         let inner = &mut self.inner;
-        let outs: Vec<_> = py.detach(|| {
-            (0..a.len())
-                .map(|k| inner.step(&a[k], &b[k], &f[k]))
-                .collect()
-        });
+        let outs: Vec<_> = chunked(py, a.len(), |k| inner.step(&a[k], &b[k], &f[k]))?;
         let tau: Vec<SVector<f64, 6>> = outs.iter().map(|o| o.tau_nm).collect();
         let d = PyDict::new(py);
         d.set_item("tau_nm", out_rows(py, &tau))?;
@@ -703,6 +771,7 @@ impl ThesisHybrid {
 /// returns the force to command [N].
 #[pyclass(module = "rehab._rehab")]
 pub struct Impedance {
+    status: Status,
     inner: rehab_core::control::impedance::Impedance,
 }
 
@@ -720,6 +789,12 @@ fn impedance_params(
 
 #[pymethods]
 impl Impedance {
+    /// The status of the last `step`, or the first flag of the last `run`: "ok",
+    /// "non-finite-input" (output held), "saturated", "singular" or "buffer-full".
+    #[getter]
+    fn status(&self) -> &'static str {
+        status_name(self.status)
+    }
     #[new]
     #[pyo3(signature = (*, mass_kg, damping_n_s_per_m, stiffness_n_per_m))]
     fn new(
@@ -730,7 +805,10 @@ impl Impedance {
     ) -> PyResult<Self> {
         let p = impedance_params(mass_kg, damping_n_s_per_m, stiffness_n_per_m)?;
         rehab_core::control::impedance::Impedance::new(p)
-            .map(|inner| Self { inner })
+            .map(|inner| Self {
+                inner,
+                status: Status::Ok,
+            })
             .map_err(|e| core_err(py, e))
     }
     /// One sample (all (3,), base frame, SI) → commanded force [N] (3,).
@@ -745,7 +823,7 @@ impl Impedance {
         xdd_ref: &Bound<'_, PyAny>,
         f_ext: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (f, _) = self.inner.step(
+        let (f, st) = self.inner.step(
             &vecn(x, "x")?,
             &vecn(xd, "xd")?,
             &vecn(x_ref, "x_ref")?,
@@ -753,6 +831,7 @@ impl Impedance {
             &vecn(xdd_ref, "xdd_ref")?,
             &vecn(f_ext, "f_ext")?,
         );
+        self.status = st;
         Ok(arr1(py, f.as_slice()))
     }
 
@@ -772,22 +851,18 @@ impl Impedance {
         let obs = [x, xd, x_ref, xd_ref, xdd_ref, f_ext];
         let (cols, k) = columns::<3>(py, &names, &obs)?;
         let inner = &mut self.inner;
-        let out: Vec<Vector3<f64>> = py.detach(|| {
-            (0..k)
-                .map(|i| {
-                    inner
-                        .step(
-                            &cols[0][i],
-                            &cols[1][i],
-                            &cols[2][i],
-                            &cols[3][i],
-                            &cols[4][i],
-                            &cols[5][i],
-                        )
-                        .0
-                })
-                .collect()
-        });
+        let out: Vec<_> = chunked(py, k, |i| {
+            inner.step(
+                &cols[0][i],
+                &cols[1][i],
+                &cols[2][i],
+                &cols[3][i],
+                &cols[4][i],
+                &cols[5][i],
+            )
+        })?;
+        self.status = first_flag(out.iter().map(|o| o.1));
+        let out: Vec<_> = out.into_iter().map(|o| o.0).collect();
         Ok(out_rows(py, &out))
     }
 }
@@ -796,11 +871,17 @@ impl Impedance {
 /// the position reference (semi-implicit Euler at `dt_s`).
 #[pyclass(module = "rehab._rehab")]
 pub struct Admittance {
+    status: Status,
     inner: rehab_core::control::impedance::Admittance,
 }
 
 #[pymethods]
 impl Admittance {
+    /// The status of the last `step`, or the first flag of the last `run`.
+    #[getter]
+    fn status(&self) -> &'static str {
+        status_name(self.status)
+    }
     #[new]
     #[pyo3(signature = (*, mass_kg, damping_n_s_per_m, stiffness_n_per_m, dt_s, x0_m))]
     fn new(
@@ -813,7 +894,10 @@ impl Admittance {
     ) -> PyResult<Self> {
         let p = impedance_params(mass_kg, damping_n_s_per_m, stiffness_n_per_m)?;
         rehab_core::control::impedance::Admittance::new(p, dt_s, vecn(x0_m, "x0_m")?)
-            .map(|inner| Self { inner })
+            .map(|inner| Self {
+                inner,
+                status: Status::Ok,
+            })
             .map_err(|e| core_err(py, e))
     }
     /// One sample: external force [N] (3,) → (x_ref [m] (3,), ẋ_ref [m/s] (3,)).
@@ -822,7 +906,8 @@ impl Admittance {
         py: Python<'py>,
         f_ext: &Bound<'_, PyAny>,
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
-        let (x, v, _) = self.inner.step(&vecn(f_ext, "f_ext")?);
+        let (x, v, st) = self.inner.step(&vecn(f_ext, "f_ext")?);
+        self.status = st;
         Ok((arr1(py, x.as_slice()), arr1(py, v.as_slice())))
     }
     /// Batch: force (K, 3) → (x_ref (K, 3), ẋ_ref (K, 3)).
@@ -833,14 +918,10 @@ impl Admittance {
     ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
         let f = rows::<3>(f_ext, "f_ext")?;
         let inner = &mut self.inner;
-        let (x, v): (Vec<Vector3<f64>>, Vec<Vector3<f64>>) = py.detach(|| {
-            f.iter()
-                .map(|fk| {
-                    let (x, v, _) = inner.step(fk);
-                    (x, v)
-                })
-                .unzip()
-        });
+        let outs = chunked(py, f.len(), |k| inner.step(&f[k]))?;
+        self.status = first_flag(outs.iter().map(|o| o.2));
+        let (x, v): (Vec<Vector3<f64>>, Vec<Vector3<f64>>) =
+            outs.into_iter().map(|(x, v, _)| (x, v)).unzip();
         Ok((out_rows(py, &x), out_rows(py, &v)))
     }
 }
@@ -944,13 +1025,9 @@ impl StabilityGuard {
             ],
         )?;
         let inner = &mut self.inner;
-        let outs: Vec<_> = py.detach(|| {
-            force_n
-                .iter()
-                .zip(&displacement_m)
-                .map(|(f, x)| inner.step(*f, *x))
-                .collect()
-        });
+        let outs: Vec<_> = chunked(py, force_n.len(), |k| {
+            inner.step(force_n[k], displacement_m[k])
+        })?;
         let d = PyDict::new(py);
         let col = |g: fn(&rehab_core::control::guard::GuardOutput) -> f64| {
             outs.iter().map(g).collect::<Vec<f64>>().into_pyarray(py)
@@ -1003,14 +1080,16 @@ impl Trigger {
         &mut self,
         py: Python<'py>,
         patient_force_n: Vec<f64>,
-    ) -> (
+    ) -> PyResult<(
         Bound<'py, PyArray1<bool>>,
         Bound<'py, PyArray1<f64>>,
         Bound<'py, PyArray1<f64>>,
-    ) {
+    )> {
         let inner = &mut self.inner;
-        let outs: Vec<_> = py.detach(|| patient_force_n.iter().map(|f| inner.step(*f)).collect());
-        (
+        let outs: Vec<_> = chunked(py, patient_force_n.len(), |k| {
+            inner.step(patient_force_n[k])
+        })?;
+        Ok((
             outs.iter()
                 .map(|o| o.active)
                 .collect::<Vec<_>>()
@@ -1023,7 +1102,7 @@ impl Trigger {
                 .map(|o| o.threshold_n)
                 .collect::<Vec<_>>()
                 .into_pyarray(py),
-        )
+        ))
     }
     /// Switches so far.
     #[getter]
@@ -1165,26 +1244,22 @@ impl Supervisor {
             ],
         )?;
         let inner = &mut self.inner;
-        let outs: Vec<_> = py.detach(|| {
-            (0..k)
-                .map(|i| {
-                    inner.step(&SafetyInput {
-                        t_s: t_s[i],
-                        q: a[i],
-                        qd: b[i],
-                        tau_cmd: c[i],
-                        wrench: w[i],
-                        sensor_seq: sensor_seq[i],
-                        path_point_m: Vector3::zeros(),
-                        overrun: false,
-                        estop: false,
-                        power_ok: true,
-                        sensor_saturated: false,
-                        singularity_measure: f64::INFINITY,
-                    })
-                })
-                .collect()
-        });
+        let outs: Vec<_> = chunked(py, k, |i| {
+            inner.step(&SafetyInput {
+                t_s: t_s[i],
+                q: a[i],
+                qd: b[i],
+                tau_cmd: c[i],
+                wrench: w[i],
+                sensor_seq: sensor_seq[i],
+                path_point_m: Vector3::zeros(),
+                overrun: false,
+                estop: false,
+                power_ok: true,
+                sensor_saturated: false,
+                singularity_measure: f64::INFINITY,
+            })
+        })?;
         let d = PyDict::new(py);
         let tau: Vec<SVector<f64, 6>> = outs.iter().map(|o| o.tau_nm).collect();
         d.set_item("tau_nm", out_rows(py, &tau))?;
@@ -1311,11 +1386,7 @@ impl SingularityRobust {
             &[("q", a.len()), ("qd", b.len()), ("position_m", refs.len())],
         )?;
         let inner = &mut self.inner;
-        let outs: Vec<_> = py.detach(|| {
-            (0..a.len())
-                .map(|k| inner.step(&a[k], &b[k], &refs[k]))
-                .collect()
-        });
+        let outs: Vec<_> = chunked(py, a.len(), |k| inner.step(&a[k], &b[k], &refs[k]))?;
         robust_batch(py, &outs)
     }
 }
@@ -1391,8 +1462,7 @@ impl SingularityRobustRate {
         let refs = task_refs(py, position_m, rotation, twist, zeros.as_any())?;
         same_len(py, &[("q", a.len()), ("position_m", refs.len())])?;
         let inner = &mut self.inner;
-        let outs: Vec<_> =
-            py.detach(|| (0..a.len()).map(|k| inner.step(&a[k], &refs[k])).collect());
+        let outs: Vec<_> = chunked(py, a.len(), |k| inner.step(&a[k], &refs[k]))?;
         robust_batch(py, &outs)
     }
 }
@@ -1401,29 +1471,35 @@ impl SingularityRobustRate {
 /// per joint (6,); see `SlidingImpedanceConfig` for the units.
 #[pyclass(module = "rehab._rehab")]
 pub struct SlidingImpedance {
+    status: Status,
     inner: rehab_core::safety::singularity::SlidingImpedance,
 }
 
 #[pymethods]
 impl SlidingImpedance {
+    /// The status of the last `step`, or the first flag of the last `run`: "ok",
+    /// "non-finite-input" (output held), "saturated", "singular" or "buffer-full".
+    #[getter]
+    fn status(&self) -> &'static str {
+        status_name(self.status)
+    }
     #[new]
     #[pyo3(signature = (*, dt_s, **config))]
     fn new(py: Python<'_>, dt_s: f64, config: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        let base = SlidingImpedanceConfig {
-            kd: SVector::repeat(30.0),
-            kp: SVector::repeat(100.0),
-            kf: SVector::repeat(1.0),
-            k1: SVector::repeat(1.0),
-            k2: SVector::repeat(1.0),
-            k3: SVector::repeat(1.0),
-            k: SVector::repeat(10.0),
-            boundary_layer: SVector::repeat(0.1),
-            dt_s,
-        };
-        let cfg = configure(base, config)?;
+        let cfg = configure(SlidingImpedanceConfig::joint_default(dt_s), config)?;
         rehab_core::safety::singularity::SlidingImpedance::new(cfg)
-            .map(|inner| Self { inner })
+            .map(|inner| Self {
+                inner,
+                status: Status::Ok,
+            })
             .map_err(|e| core_err(py, e))
+    }
+    /// The default tuning for a period `dt_s` [s] (`SlidingImpedanceConfig::joint_default`),
+    /// as a dict of every field: `SlidingImpedance(dt_s=dt, **default_config(dt))`
+    /// round-trips.
+    #[staticmethod]
+    fn default_config(py: Python<'_>, dt_s: f64) -> PyResult<Bound<'_, PyAny>> {
+        SlidingImpedanceConfig::joint_default(dt_s).to_py(py)
     }
     /// One period: q, q̇, the rest trajectory (q_d, q̇_d) and τ̂_d [N·m] → τ [N·m] (6,).
     fn step<'py>(
@@ -1435,13 +1511,14 @@ impl SlidingImpedance {
         qd_d: &Bound<'_, PyAny>,
         tau_d_hat: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (t, _) = self.inner.step(
+        let (t, st) = self.inner.step(
             &vecn(q, "q")?,
             &vecn(qd, "qd")?,
             &vecn(q_d, "q_d")?,
             &vecn(qd_d, "qd_d")?,
             &vecn(tau_d_hat, "tau_d_hat")?,
         );
+        self.status = st;
         Ok(arr1(py, t.as_slice()))
     }
 
@@ -1459,21 +1536,17 @@ impl SlidingImpedance {
         let obs = [q, qd, q_d, qd_d, tau_d_hat];
         let (cols, k) = columns::<6>(py, &names, &obs)?;
         let inner = &mut self.inner;
-        let out: Vec<SVector<f64, 6>> = py.detach(|| {
-            (0..k)
-                .map(|i| {
-                    inner
-                        .step(
-                            &cols[0][i],
-                            &cols[1][i],
-                            &cols[2][i],
-                            &cols[3][i],
-                            &cols[4][i],
-                        )
-                        .0
-                })
-                .collect()
-        });
+        let out: Vec<_> = chunked(py, k, |i| {
+            inner.step(
+                &cols[0][i],
+                &cols[1][i],
+                &cols[2][i],
+                &cols[3][i],
+                &cols[4][i],
+            )
+        })?;
+        self.status = first_flag(out.iter().map(|o| o.1));
+        let out: Vec<_> = out.into_iter().map(|o| o.0).collect();
         Ok(out_rows(py, &out))
     }
 }
@@ -1482,17 +1555,27 @@ impl SlidingImpedance {
 /// frame to the base frame, d samples of delay (eq. (3), per axis).
 #[pyclass(module = "rehab._rehab")]
 pub struct KovacsStepan6 {
+    status: Status,
     inner: rehab_core::control::force::KovacsStepan6,
 }
 
 #[pymethods]
 impl KovacsStepan6 {
+    /// The status of the last `step`, or the first flag of the last `run`: "ok",
+    /// "non-finite-input" (output held), "saturated", "singular" or "buffer-full".
+    #[getter]
+    fn status(&self) -> &'static str {
+        status_name(self.status)
+    }
     #[new]
     #[pyo3(signature = (*, gains, delay_samples=1))]
     fn new(py: Python<'_>, gains: &Bound<'_, PyAny>, delay_samples: i64) -> PyResult<Self> {
         let delay_samples = count(py, delay_samples, "delay_samples")?;
         rehab_core::control::force::KovacsStepan6::new(vecn(gains, "gains")?, delay_samples)
-            .map(|inner| Self { inner })
+            .map(|inner| Self {
+                inner,
+                status: Status::Ok,
+            })
             .map_err(|e| core_err(py, e))
     }
     /// One sample → commanded TCP twist [m/s, rad/s] in the base frame (6,).
@@ -1503,11 +1586,12 @@ impl KovacsStepan6 {
         base_from_sensor: &Bound<'_, PyAny>,
         handle_twist_in_base: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (v, _) = self.inner.step(
+        let (v, st) = self.inner.step(
             &vecn(wrench_in_sensor, "wrench_in_sensor")?,
             &rot(base_from_sensor, "base_from_sensor")?,
             &vecn(handle_twist_in_base, "handle_twist_in_base")?,
         );
+        self.status = st;
         Ok(arr1(py, v.as_slice()))
     }
 
@@ -1533,11 +1617,9 @@ impl KovacsStepan6 {
             ],
         )?;
         let inner = &mut self.inner;
-        let out: Vec<SVector<f64, 6>> = py.detach(|| {
-            (0..w.len())
-                .map(|k| inner.step(&w[k], &r[k], &v[k]).0)
-                .collect()
-        });
+        let out: Vec<_> = chunked(py, w.len(), |k| inner.step(&w[k], &r[k], &v[k]))?;
+        self.status = first_flag(out.iter().map(|o| o.1));
+        let out: Vec<_> = out.into_iter().map(|o| o.0).collect();
         Ok(out_rows(py, &out))
     }
 }
@@ -1546,6 +1628,7 @@ impl KovacsStepan6 {
 #[pyclass(module = "rehab._rehab")]
 pub struct LowPass {
     inner: rehab_core::control::blocks::LowPass,
+    status: Status,
 }
 
 #[pymethods]
@@ -1554,18 +1637,34 @@ impl LowPass {
     #[pyo3(signature = (*, gain=1.0, tau_s, dt_s))]
     fn new(py: Python<'_>, gain: f64, tau_s: f64, dt_s: f64) -> PyResult<Self> {
         rehab_core::control::blocks::LowPass::new(gain, tau_s, dt_s)
-            .map(|inner| Self { inner })
+            .map(|inner| Self {
+                inner,
+                status: Status::Ok,
+            })
             .map_err(|e| core_err(py, e))
     }
-    /// One sample.
+    /// One sample (the status of it in `status`).
     fn step(&mut self, x: f64) -> f64 {
-        self.inner.step(x).0
+        let (y, st) = self.inner.step(x);
+        self.status = st;
+        y
     }
-    /// Batch (K,) → (K,).
-    fn run<'py>(&mut self, py: Python<'py>, x: Vec<f64>) -> Bound<'py, PyArray1<f64>> {
+    /// Batch (K,) → (K,); `status` is the first status other than "ok" met, else "ok".
+    fn run<'py>(&mut self, py: Python<'py>, x: Vec<f64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let inner = &mut self.inner;
-        let y: Vec<f64> = py.detach(|| x.iter().map(|v| inner.step(*v).0).collect());
-        y.into_pyarray(py)
+        let outs = chunked(py, x.len(), |k| inner.step(x[k]))?;
+        self.status = first_flag(outs.iter().map(|o| o.1));
+        Ok(outs
+            .iter()
+            .map(|o| o.0)
+            .collect::<Vec<f64>>()
+            .into_pyarray(py))
+    }
+    /// The status of the last `step`, or the first flag of the last `run`: "ok",
+    /// "non-finite-input" (the output held), "saturated", "singular" or "buffer-full".
+    #[getter]
+    fn status(&self) -> &'static str {
+        status_name(self.status)
     }
 }
 
@@ -1577,20 +1676,15 @@ pub fn fk_batch<'py>(
 ) -> PyResult<Bound<'py, PyArray3<f64>>> {
     let qs = rows::<6>(q, "q")?;
     finite_rows(py, &qs, "q")?;
-    let model = model.clone();
-    let out: Vec<f64> = py.detach(move || {
-        let mut d = rehab_core::robot::Data::new(&model);
-        let mut out = Vec::with_capacity(qs.len() * 16);
-        for qk in &qs {
-            let t = model.tip_pose(&mut d, qk).to_homogeneous();
-            for r in 0..4 {
-                for c in 0..4 {
-                    out.push(t[(r, c)]);
-                }
-            }
-        }
-        out
-    });
+    let mut d = rehab_core::robot::Data::new(model);
+    let poses = chunked(py, qs.len(), |k| {
+        model.tip_pose(&mut d, &qs[k]).to_homogeneous()
+    })?;
+    // row-major (K, 4, 4)
+    let out: Vec<f64> = poses
+        .iter()
+        .flat_map(|t| (0..16).map(move |i| t[(i / 4, i % 4)]))
+        .collect();
     let k = out.len() / 16;
     numpy::ndarray::Array3::from_shape_vec((k, 4, 4), out)
         .map(|a| a.into_pyarray(py))
@@ -1636,24 +1730,22 @@ pub fn batch<'py, const R: usize, const C: usize>(
         .map(|((_, n), c)| (*n, c.len()))
         .collect();
     let k = same_len(py, &lens)?;
-    let model = model.clone();
-    let res: Result<Vec<f64>, rehab_core::RehabError> = py.detach(move || {
-        let mut d = rehab_core::robot::Data::new(&model);
-        let mut out = Vec::with_capacity(k * R * C);
-        let mut args = Vec::with_capacity(cols.len());
-        for i in 0..k {
-            args.clear();
-            args.extend(cols.iter().map(|c| c[i]));
-            let m = f(&model, &mut d, &args)?;
-            for r in 0..R {
-                for c in 0..C {
-                    out.push(m[(r, c)]);
-                }
+    let mut d = rehab_core::robot::Data::new(model);
+    let mut args = Vec::with_capacity(cols.len());
+    let mats = chunked(py, k, |i| {
+        args.clear();
+        args.extend(cols.iter().map(|c| c[i]));
+        f(model, &mut d, &args)
+    })?;
+    let mut out = Vec::with_capacity(k * R * C);
+    for m in mats {
+        let m = m.map_err(|e| core_err(py, e))?;
+        for r in 0..R {
+            for c in 0..C {
+                out.push(m[(r, c)]);
             }
         }
-        Ok(out)
-    });
-    let out = res.map_err(|e| core_err(py, e))?;
+    }
     if C == 1 {
         Array2::from_shape_vec((k, R), out)
             .map(|a| a.into_pyarray(py).into_any())

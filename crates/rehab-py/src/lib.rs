@@ -13,12 +13,15 @@ use pyo3::types::PyDict;
 use rehab_core::analysis::chart::{Axis, Method, Param, TeachingInChart};
 use rehab_core::analysis::sim::simulate_teaching_in;
 use rehab_core::analysis::TeachingIn as CoreTeachingIn;
-use rehab_core::robot::ur5::{inverse_kinematics_nearest, Ur5Singularity, UR5_DH};
+use rehab_core::robot::ur5::{inverse_kinematics_of, Ur5Singularity, UR5_DH};
 use rehab_core::robot::{Data, Model};
 use rehab_core::RehabError;
 
 mod config;
 mod controllers;
+
+use controllers::{chunked, first_flag, status_name};
+use rehab_core::control::Status;
 
 /// An `InvalidInputError` (also a `ValueError`) with this message.
 pub(crate) fn invalid(py: Python<'_>, msg: String) -> PyErr {
@@ -92,15 +95,22 @@ fn err(py: Python<'_>, class: &str, msg: String) -> PyErr {
 
 pub(crate) fn core_err(py: Python<'_>, e: RehabError) -> PyErr {
     let class = match e {
-        RehabError::Numerical { .. }
-        | RehabError::Singular { .. }
-        | RehabError::Unreachable { .. } => "NumericalError",
+        RehabError::Unreachable { .. } => "UnreachableError",
+        RehabError::Numerical { .. } | RehabError::Singular { .. } => "NumericalError",
         _ => "InvalidInputError",
     };
     err(py, class, e.to_string())
 }
 
-/// The teaching-in loop of Kovács & Stépán (2002), closed form.
+/// The teaching-in loop of Kovács & Stépán (2002) in closed form: the handle mass
+/// `m2` [kg] on the relaxer spring `s2` [N/m] (in series with the sensor `s1` [N/m] when
+/// given, s = s1·s2/(s1 + s2), else s = s2), a force sampled every `tau` [s] with ZOH and one
+/// sample of delay, and the velocity law v = −kp·F + ẋ2 (eq. (3)) with kp [s/kg].
+///
+/// ωn = √(s/m2) [rad/s] (eq. (5)), γ = ωn·τ and p = kp·s/ωn (eq. (22)), the multipliers
+/// (eqs. (23), (28)), the stiffness limit m2·π²/(4τ²) [N/m] (eq. (38)), the critical gain
+/// ωn/(s·tan γ) [s/kg] (eq. (39)), the force-error ratio 3τ/(2·kp·m2 + 3τ) (eq. (7)) and
+/// the Neimark–Sacker frequency [Hz] (eqs. (32)–(33), (41)).
 #[pyclass(module = "rehab._rehab", frozen)]
 struct TeachingIn {
     inner: CoreTeachingIn,
@@ -115,34 +125,42 @@ impl TeachingIn {
             .map(|inner| Self { inner })
             .map_err(|e| core_err(py, e))
     }
+    /// Natural angular frequency ωn = √(s/m2) [rad/s] (eq. (5)).
     #[getter]
     fn omega_n(&self) -> f64 {
         self.inner.omega_n()
     }
+    /// Dimensionless sampling time γ = ωn·τ (eq. (22)).
     #[getter]
     fn gamma(&self) -> f64 {
         self.inner.gamma()
     }
+    /// Stiffness limit m2·π²/(4τ²) [N/m] (eq. (38)): above it no positive gain is stable.
     #[getter]
     fn stiffness_limit(&self) -> f64 {
         self.inner.stiffness_limit_n_per_m()
     }
+    /// Critical gain ωn/(s·tan γ) [s/kg] (eq. (39)); None above the stiffness limit.
     #[getter]
     fn critical_gain(&self) -> Option<f64> {
         self.inner.critical_gain()
     }
+    /// Dimensionless Neimark–Sacker frequency ω (eqs. (32)–(33)); None where no NS boundary.
     #[getter]
     fn ns_omega(&self) -> Option<f64> {
         self.inner.ns_omega()
     }
+    /// Neimark–Sacker vibration frequency ω/(2πτ) [Hz] (eq. (41)).
     #[getter]
     fn ns_frequency_hz(&self) -> Option<f64> {
         self.inner.ns_frequency_hz()
     }
+    /// Dimensionless gain p = kp·s/ωn (eq. (22)) of `kp` [s/kg].
     fn p(&self, py: Python<'_>, kp: f64) -> PyResult<f64> {
         CoreTeachingIn::check_gain(kp).map_err(|e| core_err(py, e))?;
         Ok(self.inner.p(kp))
     }
+    /// The three multipliers [μ1 = 1, μ2, μ3] at `kp` [s/kg] (eqs. (23), (28)).
     fn multipliers<'py>(
         &self,
         py: Python<'py>,
@@ -152,19 +170,25 @@ impl TeachingIn {
         let m = self.inner.multipliers(kp);
         Ok(Array1::from_iter(m.iter().map(|z| Complex64::new(z.re, z.im))).into_pyarray(py))
     }
+    /// max(|μ2|, |μ3|) at `kp` [s/kg] (μ1 = 1 is the free translation, §5.3).
     fn spectral_radius(&self, py: Python<'_>, kp: f64) -> PyResult<f64> {
         CoreTeachingIn::check_gain(kp).map_err(|e| core_err(py, e))?;
         Ok(self.inner.spectral_radius(kp))
     }
+    /// Spectral radius < 1 at `kp` [s/kg].
     fn is_stable(&self, py: Python<'_>, kp: f64) -> PyResult<bool> {
         CoreTeachingIn::check_gain(kp).map_err(|e| core_err(py, e))?;
         Ok(self.inner.is_stable(kp))
     }
+    /// |ΔF/F0| = 3τ/(2·kp·m2 + 3τ) at `kp` [s/kg] (eq. (7)).
     fn force_error_ratio(&self, py: Python<'_>, kp: f64) -> PyResult<f64> {
         CoreTeachingIn::check_gain(kp).map_err(|e| core_err(py, e))?;
         Ok(self.inner.force_error_ratio(kp))
     }
-    /// Exact simulation under a constant force [N] for `duration` [s]: (t [s], ΔF [N]).
+    /// Exact sampled-data simulation (piecewise analytic, ZOH, one sample of delay) at
+    /// `kp` [s/kg] under a constant `force` [N] for `duration` [s], `substeps` output points
+    /// per sample: (t [s], ΔF [N]). At most 2 000 000 points (refused beyond, before any
+    /// allocation).
     #[pyo3(signature = (kp, force, duration, substeps=10))]
     fn simulate<'py>(
         &self,
@@ -172,8 +196,9 @@ impl TeachingIn {
         kp: f64,
         force: f64,
         duration: f64,
-        substeps: usize,
+        substeps: i64,
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+        let substeps = count(py, substeps, "substeps")?;
         if !force.is_finite() {
             return Err(err(
                 py,
@@ -247,8 +272,9 @@ fn chart<'py>(
         delay_samples: delay,
         ms_kg: 0.0,
     };
-    let c = py
-        .detach(move || spec.compute(ax, ay, m))
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flag = stop.clone();
+    let c = interruptible(py, &stop, move || spec.compute_until(ax, ay, m, &flag))?
         .map_err(|e| core_err(py, e))?;
     let rho = Array2::from_shape_vec((ay.n, ax.n), c.spectral_radius.clone())
         .map_err(|e| err(py, "NumericalError", e.to_string()))?;
@@ -395,9 +421,14 @@ impl Robot {
             .map_err(|e| core_err(py, e))?;
         Ok(vec_out(py, &a))
     }
-    /// UR5 analytic IK of a (4, 4) flange pose, nearest to `q_near`.
+    /// IK of a (4, 4) pose of this chain's tip in its base frame [m], nearest to `q_near`
+    /// [rad]. The UR5's analytic branches (Hawkins 2013), mapped through the tip's offset
+    /// from the flange, seed Newton steps on this model's own kinematics; the result
+    /// reproduces the pose within 1e-9, or `UnreachableError` is raised. A pose whose
+    /// rotation block is not a rotation (orthonormal within 1e-9, det +1) or that is not
+    /// finite raises `InvalidInputError`.
     fn inverse_kinematics<'py>(
-        &self,
+        &mut self,
         py: Python<'py>,
         pose: PyReadonlyArray2<'_, f64>,
         q_near: &Bound<'_, PyAny>,
@@ -412,7 +443,8 @@ impl Robot {
         }
         let t = Matrix4::from_fn(|r, c| p[[r, c]]);
         let qn = vecn::<6>(q_near, "q_near")?;
-        let q = inverse_kinematics_nearest(&UR5_DH, &t, &qn).map_err(|e| core_err(py, e))?;
+        let q = inverse_kinematics_of(&self.model, &mut self.data, &t, &qn)
+            .map_err(|e| core_err(py, e))?;
         Ok(vec_out(py, &q))
     }
     /// UR5 singularity measures: dict(shoulder_m, elbow, wrist).
@@ -627,7 +659,7 @@ pub(crate) fn interruptible<T: Send + 'static>(
         err(
             py,
             "SimulationError",
-            "the session thread panicked".to_string(),
+            "the worker thread panicked".to_string(),
         )
     })
 }
@@ -716,6 +748,7 @@ fn read_mcap<'py>(py: Python<'py>, path: &str) -> PyResult<Bound<'py, PyDict>> {
 #[pyclass(module = "rehab._rehab")]
 struct Pid {
     inner: rehab_core::control::blocks::Pid,
+    status: Status,
 }
 
 #[pymethods]
@@ -737,21 +770,40 @@ impl Pid {
         cfg.out_min = out_min;
         cfg.out_max = out_max;
         rehab_core::control::blocks::Pid::new(cfg)
-            .map(|inner| Self { inner })
+            .map(|inner| Self {
+                inner,
+                status: Status::Ok,
+            })
             .map_err(|e| core_err(py, e))
     }
-    /// One step with error e; returns the output.
+    /// One step with error e; returns the output (held, with `status` "non-finite-input",
+    /// for a NaN or infinite e).
     fn step(&mut self, e: f64) -> f64 {
-        self.inner.step(e).0
+        let (u, st) = self.inner.step(e);
+        self.status = st;
+        u
     }
-    /// A whole recorded error signal (N,) → outputs (N,), in one call.
+    /// A whole recorded error signal (N,) → outputs (N,), in one call (GIL released,
+    /// Ctrl-C honoured); `status` is the first flag met, else "ok".
     fn run<'py>(
         &mut self,
         py: Python<'py>,
         e: PyReadonlyArray1<'_, f64>,
-    ) -> Bound<'py, PyArray1<f64>> {
-        let out: Vec<f64> = e.as_array().iter().map(|x| self.inner.step(*x).0).collect();
-        out.into_pyarray(py)
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let e = e.as_array().to_vec();
+        let inner = &mut self.inner;
+        let outs = chunked(py, e.len(), |k| inner.step(e[k]))?;
+        self.status = first_flag(outs.iter().map(|o| o.1));
+        Ok(outs
+            .iter()
+            .map(|o| o.0)
+            .collect::<Vec<f64>>()
+            .into_pyarray(py))
+    }
+    /// The status of the last `step`, or the first flag of the last `run`.
+    #[getter]
+    fn status(&self) -> &'static str {
+        status_name(self.status)
     }
     /// Change gains without a bump (parallel form).
     fn set_gains(&mut self, py: Python<'_>, kp: f64, ki: f64, kd: f64) -> PyResult<()> {
@@ -767,6 +819,7 @@ impl Pid {
 #[pyclass(module = "rehab._rehab")]
 struct KovacsStepan {
     inner: rehab_core::control::force::KovacsStepan1,
+    status: Status,
 }
 
 #[pymethods]
@@ -776,12 +829,23 @@ impl KovacsStepan {
     fn new(py: Python<'_>, kp_s_per_kg: f64, delay_samples: i64) -> PyResult<Self> {
         let delay_samples = count(py, delay_samples, "delay_samples")?;
         rehab_core::control::force::KovacsStepan1::new(kp_s_per_kg, delay_samples)
-            .map(|inner| Self { inner })
+            .map(|inner| Self {
+                inner,
+                status: Status::Ok,
+            })
             .map_err(|e| core_err(py, e))
     }
-    /// One sample: force [N], handle velocity [m/s] → commanded TCP velocity [m/s].
+    /// One sample: force [N], handle velocity [m/s] → commanded TCP velocity [m/s]
+    /// (the status of it in `status`).
     fn step(&mut self, force_n: f64, handle_velocity_m_per_s: f64) -> f64 {
-        self.inner.step(force_n, handle_velocity_m_per_s).0
+        let (v, st) = self.inner.step(force_n, handle_velocity_m_per_s);
+        self.status = st;
+        v
+    }
+    /// The status of the last `step`, or the first flag of the last `run`.
+    #[getter]
+    fn status(&self) -> &'static str {
+        status_name(self.status)
     }
     /// Batch over (N,) force and velocity arrays.
     fn run<'py>(
@@ -802,12 +866,15 @@ impl KovacsStepan {
                 ),
             ));
         }
-        let out: Vec<f64> = f
+        let (f, v) = (f.to_vec(), v.to_vec());
+        let inner = &mut self.inner;
+        let outs = chunked(py, f.len(), |k| inner.step(f[k], v[k]))?;
+        self.status = first_flag(outs.iter().map(|o| o.1));
+        Ok(outs
             .iter()
-            .zip(v.iter())
-            .map(|(a, b)| self.inner.step(*a, *b).0)
-            .collect();
-        Ok(out.into_pyarray(py))
+            .map(|o| o.0)
+            .collect::<Vec<f64>>()
+            .into_pyarray(py))
     }
 }
 
@@ -815,6 +882,7 @@ impl KovacsStepan {
 #[pyclass(module = "rehab._rehab")]
 struct ForceLaw {
     inner: rehab_core::control::hybrid::TangentialForceLaw,
+    status: Status,
 }
 
 #[pymethods]
@@ -859,27 +927,38 @@ impl ForceLaw {
             dt_s,
         };
         rehab_core::control::hybrid::TangentialForceLaw::new(l, t)
-            .map(|inner| Self { inner })
+            .map(|inner| Self {
+                inner,
+                status: Status::Ok,
+            })
             .map_err(|e| core_err(py, e))
     }
-    /// One sample of the patient's force [N]: (robot force u_f [N], triggered).
+    /// One sample of the patient's force [N]: (robot force u_f [N], triggered); the
+    /// status of it in `status`.
     fn step(&mut self, patient_force_n: f64) -> (f64, bool) {
-        let (u, a, _) = self.inner.step(patient_force_n);
+        let (u, a, st) = self.inner.step(patient_force_n);
+        self.status = st;
         (u, a)
     }
-    /// A whole recorded patient force (N,) → (u_f (N,), triggered (N,)).
+    /// A whole recorded patient force (N,) → (u_f (N,), triggered (N,)) (GIL released,
+    /// Ctrl-C honoured); `status` is the first flag met, else "ok".
     fn run<'py>(
         &mut self,
         py: Python<'py>,
         f: PyReadonlyArray1<'_, f64>,
-    ) -> (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<bool>>) {
-        let (mut u, mut a) = (Vec::new(), Vec::new());
-        for x in f.as_array().iter() {
-            let (uu, aa, _) = self.inner.step(*x);
-            u.push(uu);
-            a.push(aa);
-        }
-        (u.into_pyarray(py), a.into_pyarray(py))
+    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<bool>>)> {
+        let f = f.as_array().to_vec();
+        let inner = &mut self.inner;
+        let outs = chunked(py, f.len(), |k| inner.step(f[k]))?;
+        self.status = first_flag(outs.iter().map(|o| o.2));
+        let u: Vec<f64> = outs.iter().map(|o| o.0).collect();
+        let a: Vec<bool> = outs.iter().map(|o| o.1).collect();
+        Ok((u.into_pyarray(py), a.into_pyarray(py)))
+    }
+    /// The status of the last `step`, or the first flag of the last `run`.
+    #[getter]
+    fn status(&self) -> &'static str {
+        status_name(self.status)
     }
     /// Trigger switches so far.
     #[getter]
@@ -967,7 +1046,15 @@ fn sampled_loop<'py>(
         .map(|z| Complex64::new(z.re, z.im))
         .collect();
     d.set_item("multipliers", mu.into_pyarray(py))?;
-    d.set_item("spectral_radius", map.spectral_radius())?;
+    let rho = map.spectral_radius();
+    if rho.is_nan() {
+        return Err(err(
+            py,
+            "NumericalError",
+            format!("the multipliers of the {n}×{n} map did not converge"),
+        ));
+    }
+    d.set_item("spectral_radius", rho)?;
     d.set_item("stable", map.is_stable())?;
     Ok(d)
 }

@@ -240,6 +240,25 @@ impl TeachingInChart {
     /// [`RehabError::OutOfRange`] naming `delay` when a closed-form method is asked for with
     /// d ≠ 1 ([`RehabError::BadGrid`] naming the delay axis for a delay axis), or `tau_s`/`m2_kg`/`s2_n_per_m` when an axis reaches values ≤ 0.
     pub fn compute(&self, x: Axis, y: Axis, method: Method) -> Result<Chart, RehabError> {
+        self.compute_until(x, y, method, &core::sync::atomic::AtomicBool::new(false))
+    }
+
+    /// [`TeachingInChart::compute`] that gives up between rows once `stop` is set (a
+    /// Ctrl-C from Python, a deadline): a general chart of 10⁷ cells at d = 50 would run for
+    /// hours.
+    ///
+    /// # Errors
+    /// As [`TeachingInChart::compute`]; [`RehabError::Numerical`] when `stop` was set, or
+    /// when a cell's map could not be built or its eigenvalues did not converge (no NaN
+    /// cell is ever returned).
+    pub fn compute_until(
+        &self,
+        x: Axis,
+        y: Axis,
+        method: Method,
+        stop: &core::sync::atomic::AtomicBool,
+    ) -> Result<Chart, RehabError> {
+        use core::sync::atomic::Ordering;
         let closed = matches!(method, Method::ClosedForm | Method::MapEigenvalues);
         if closed && (self.delay_samples != 1 || x.param == Param::Delay || y.param == Param::Delay)
         {
@@ -314,6 +333,9 @@ impl TeachingInChart {
                 .zip(dominant_arg.par_chunks_mut(x.n))
                 .enumerate()
                 .for_each(|(j, (rho_row, arg_row))| {
+                    if stop.load(Ordering::Relaxed) {
+                        return;
+                    }
                     let yv = y.value(j);
                     for i in 0..x.n {
                         let c = self.cell(&x, x.value(i), &y, yv);
@@ -322,6 +344,17 @@ impl TeachingInChart {
                         arg_row[i] = a;
                     }
                 });
+        }
+        if stop.load(Ordering::Relaxed) {
+            return Err(RehabError::Numerical {
+                what: "the chart: stopped before it was complete",
+            });
+        }
+        if spectral_radius.iter().any(|r| r.is_nan()) {
+            return Err(RehabError::Numerical {
+                what: "a chart cell: its map could not be built or its multipliers did not \
+                       converge",
+            });
         }
         Ok(Chart {
             x,

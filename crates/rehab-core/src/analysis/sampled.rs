@@ -478,9 +478,21 @@ impl AddAssignView for nalgebra::DMatrixViewMut<'_, f64> {
 
 impl DiscreteMap {
     /// Multipliers (eigenvalues of the closed-loop map), sorted by decreasing modulus.
+    ///
+    /// The Schur (Francis QR) iteration is bounded (100 sweeps per state, at least 10 000):
+    /// nalgebra's own `complex_eigenvalues` iterates without bound, which a map that never
+    /// converges would turn into a hang. When the bound is met every multiplier is NaN, so
+    /// that [`DiscreteMap::spectral_radius`] is NaN and [`DiscreteMap::is_stable`] false:
+    /// never a verdict read from an unconverged factorisation.
     #[must_use]
     pub fn multipliers(&self) -> Vec<Complex<f64>> {
-        let mut ev: Vec<Complex<f64>> = self.m.complex_eigenvalues().iter().copied().collect();
+        let n = self.m.nrows();
+        let bound = (100 * n).max(10_000);
+        let Some(schur) = nalgebra::linalg::Schur::try_new(self.m.clone(), f64::EPSILON, bound)
+        else {
+            return vec![Complex::new(f64::NAN, f64::NAN); n];
+        };
+        let mut ev: Vec<Complex<f64>> = schur.complex_eigenvalues().iter().copied().collect();
         ev.sort_by(|a, b| b.norm().total_cmp(&a.norm()));
         ev
     }
@@ -533,10 +545,17 @@ impl DiscreteMap {
     /// Spectral radius over [`DiscreteMap::relevant_multipliers`].
     #[must_use]
     pub fn spectral_radius(&self) -> f64 {
+        // NaN-propagating (f64::max would drop a NaN and report 0: "stable")
         self.relevant_multipliers()
             .iter()
             .map(|mu| mu.norm())
-            .fold(0.0, f64::max)
+            .fold(0.0, |a, r| {
+                if r.is_nan() || a.is_nan() {
+                    f64::NAN
+                } else {
+                    a.max(r)
+                }
+            })
     }
 
     /// Asymptotically stable (up to the free modes): spectral radius < 1.

@@ -41,6 +41,10 @@ pub struct Simulator {
     gamw_h: DMatrix<f64>,
 }
 
+/// The most points a [`Simulator::run`] trace holds (about 300 MB): longer runs are refused
+/// before anything is allocated, rather than failing an allocation (which aborts).
+pub const MAX_TRACE_POINTS: usize = 2_000_000;
+
 impl Simulator {
     /// Prepare with `substeps ≥ 1` output points per sample.
     ///
@@ -67,7 +71,8 @@ impl Simulator {
     /// disturbance `w(t)`, which is sampled at each sample instant and held (ZOH).
     ///
     /// # Errors
-    /// [`RehabError::OutOfRange`] naming `duration_s` or `x0` (wrong length or non-finite).
+    /// [`RehabError::OutOfRange`] naming `duration_s` (also beyond [`MAX_TRACE_POINTS`]) or
+    /// `x0` (wrong length or non-finite).
     pub fn run(
         &self,
         x0: &DVector<f64>,
@@ -91,6 +96,15 @@ impl Simulator {
             return Err(RehabError::out_of_range("x0", f64::NAN, "finite entries"));
         }
         let tau = self.lp.tau_s;
+        // bounded before anything is allocated (a trace point holds the time and two vectors)
+        #[allow(clippy::cast_precision_loss)]
+        if (duration_s / tau).ceil() * self.substeps as f64 > MAX_TRACE_POINTS as f64 {
+            return Err(RehabError::out_of_range(
+                "duration_s",
+                duration_s,
+                "at most 2 000 000 trace points: ceil(duration_s / tau_s) × substeps ≤ 2e6",
+            ));
+        }
         #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
         let samples = (duration_s / tau).ceil() as usize;
         let m = plant.n_inputs();

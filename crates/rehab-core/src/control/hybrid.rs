@@ -341,6 +341,7 @@ impl ThesisHybridConfig {
             "tangential_damping_n_s_per_m",
             self.tangential_damping_n_s_per_m,
         )?;
+        non_negative("mode_ramp_s", self.mode_ramp_s)?;
         if !all_finite(self.rotation_ref.as_slice()) {
             return Err(RehabError::out_of_range(
                 "rotation_ref",

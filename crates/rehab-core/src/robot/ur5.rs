@@ -26,10 +26,10 @@ use nalgebra::ComplexField as _;
 #[allow(unused_imports)]
 use nalgebra::RealField as _;
 use nalgebra::{
-    Isometry3, Matrix3, Matrix4, SMatrix, SVector, Translation3, UnitQuaternion, Vector3,
+    Isometry3, Matrix3, Matrix4, Rotation3, SMatrix, SVector, Translation3, UnitQuaternion, Vector3,
 };
 
-use super::model::{BodyInertia, JointModel, Model};
+use super::model::{BodyInertia, Data, JointModel, Model};
 use crate::error::RehabError;
 
 /// The UR5 DH parameters [m] and link twists [rad].
@@ -271,6 +271,41 @@ fn wrap(a: f64) -> f64 {
     x
 }
 
+/// At the wrist singularity: the q234 nearest to `hint` [rad] for which joint 4's origin
+/// o4 = o5 − d5·z4(q234) lies in the elbow's annulus |a2 − a3| ≤ |o4| ≤ a2 + a3 (planar
+/// coordinates (x, y) of o5 in DH frame 1). |o4|² = ρ² + d5² − 2·d5·ρ·sin(q234 − β) with
+/// (ρ, β) the polar coordinates of o5, so the annulus is an interval of sin(q234 − β).
+fn reachable_q234(hint: f64, x: f64, y: f64, d5: f64, a2: f64, a3: f64) -> f64 {
+    let rho = x.hypot(y);
+    if rho * d5.abs() < 1e-12 {
+        return hint;
+    }
+    let beta = y.atan2(x);
+    let k = 2.0 * d5 * rho;
+    let base = rho * rho + d5 * d5;
+    let (lo, hi) = (
+        (base - (a2 + a3) * (a2 + a3)) / k,
+        (base - (a2 - a3) * (a2 - a3)) / k,
+    );
+    let (lo, hi) = if lo <= hi { (lo, hi) } else { (hi, lo) };
+    let s = (hint - beta).sin();
+    if (lo..=hi).contains(&s) {
+        return hint;
+    }
+    let target = if s < lo { lo } else { hi };
+    if !(-1.0..=1.0).contains(&target) {
+        return hint;
+    }
+    let a = target.asin();
+    let c1 = beta + a;
+    let c2 = beta + core::f64::consts::PI - a;
+    if wrap(c1 - hint).abs() <= wrap(c2 - hint).abs() {
+        c1
+    } else {
+        c2
+    }
+}
+
 /// All IK solutions of `base_from_flange` (DH frame 6 in DH frame 0). At the wrist
 /// singularity (s5 = 0) q6 is not determined; `q6_hint` [rad] is used there.
 #[must_use]
@@ -289,11 +324,12 @@ pub fn inverse_kinematics(
     let z6 = Vector3::new(t[(0, 2)], t[(1, 2)], t[(2, 2)]);
     let p05 = p06 - z6 * d6;
     let r = (p05.x * p05.x + p05.y * p05.y).sqrt();
-    if r < d4.abs() {
+    // r = |d4| is the shoulder singularity itself: rounding must not push it outside
+    if r < d4.abs() - 1e-9 {
         return out;
     }
     let phi = p05.y.atan2(p05.x);
-    let asn = (d4 / r).asin();
+    let asn = (d4 / r.max(d4.abs())).clamp(-1.0, 1.0).asin();
     let q1s = [phi + asn, phi + core::f64::consts::PI - asn];
     let mut k = 0;
     for q1 in q1s {
@@ -316,15 +352,25 @@ pub fn inverse_kinematics(
         let base5 = s5_abs.atan2(c5);
         for q5 in [base5, -base5] {
             let s5 = q5.sin();
+            let z6_1 = Vector3::new(t16[(0, 2)], t16[(1, 2)], t16[(2, 2)]);
+            let o5 = p16 - z6_1 * d6;
             let (q6, q234) = if s5_abs < 1e-12 {
-                // wrist singular: q6 free (hint); R16 = Rz(q234 + q6) for c5 = 1 and
-                // Rz(q234 − q6)·Ry(π) for c5 = −1
-                let q6 = q6_hint;
+                // wrist singular: R16 = Rz(q234 + q6) for c5 = 1 and Rz(q234 − q6)·Ry(π)
+                // for c5 = −1, so only the sum is fixed. q6 follows the hint, unless the
+                // q234 it implies puts joint 4 out of the elbow's reach: then q234 moves to
+                // the nearest angle that is within it (a stretched or folded elbow).
+                let pi = core::f64::consts::PI;
                 let sum = t16[(1, 0)].atan2(t16[(0, 0)]);
-                let q234 = if c5 > 0.0 {
-                    sum - q6
+                let hint234 = if c5 > 0.0 {
+                    sum - q6_hint
                 } else {
-                    sum - core::f64::consts::PI + q6
+                    sum - pi + q6_hint
+                };
+                let q234 = reachable_q234(hint234, o5.x, o5.y, d5, a2, a3);
+                let q6 = if c5 > 0.0 {
+                    sum - q234
+                } else {
+                    q234 - sum + pi
                 };
                 (q6, q234)
             } else {
@@ -332,8 +378,6 @@ pub fn inverse_kinematics(
                 let q234 = (-t16[(1, 2)] / s5).atan2(-t16[(0, 2)] / s5);
                 (q6, q234)
             };
-            let z6_1 = Vector3::new(t16[(0, 2)], t16[(1, 2)], t16[(2, 2)]);
-            let o5 = p16 - z6_1 * d6;
             let z4 = Vector3::new(q234.sin(), -q234.cos(), 0.0);
             let o4 = o5 - z4 * d5;
             let (px, py) = (o4.x, o4.y);
@@ -363,35 +407,238 @@ pub fn inverse_kinematics(
     out
 }
 
-/// The IK solution nearest to `q_current` (each angle compared modulo 2π, and returned
-/// as the representative nearest to the current angle).
+/// How closely an IK result reproduces its pose: the largest entry of FK(q) − T
+/// (metres in the position column, dimensionless in the rotation block).
+pub const IK_TOLERANCE: f64 = 1e-9;
+
+/// How far a pose's rotation block may be from a rotation: the largest entry of RᵀR − I.
+pub const POSE_ROTATION_TOLERANCE: f64 = 1e-9;
+
+/// Checks that `t` is a rigid transform: every entry finite, the bottom row (0, 0, 0, 1),
+/// and the rotation block orthonormal within [`POSE_ROTATION_TOLERANCE`] with det +1.
 ///
 /// # Errors
-/// [`RehabError::Unreachable`] when no branch exists.
+/// [`RehabError::OutOfRange`] for `field`, with the offending entry or deviation as value.
+pub fn check_pose(t: &Matrix4<f64>, field: &'static str) -> Result<(), RehabError> {
+    if let Some(v) = t.iter().find(|v| !v.is_finite()) {
+        return Err(RehabError::out_of_range(
+            field,
+            *v,
+            "a rigid transform with finite entries",
+        ));
+    }
+    let bottom = (t[(3, 0)].abs())
+        .max(t[(3, 1)].abs())
+        .max(t[(3, 2)].abs())
+        .max((t[(3, 3)] - 1.0).abs());
+    if bottom > POSE_ROTATION_TOLERANCE {
+        return Err(RehabError::out_of_range(
+            field,
+            bottom,
+            "a rigid transform: bottom row (0, 0, 0, 1) within 1e-9",
+        ));
+    }
+    let r: Matrix3<f64> = t.fixed_view::<3, 3>(0, 0).into_owned();
+    let dev = (r.transpose() * r - Matrix3::identity()).abs().max();
+    if dev > POSE_ROTATION_TOLERANCE {
+        return Err(RehabError::out_of_range(
+            field,
+            dev,
+            "a rotation block with RᵀR = I within 1e-9 (the largest entry of RᵀR − I is given)",
+        ));
+    }
+    let det = r.determinant();
+    if det < 0.0 {
+        return Err(RehabError::out_of_range(
+            field,
+            det,
+            "a proper rotation block (det +1, not a reflection)",
+        ));
+    }
+    Ok(())
+}
+
+/// The flange pose and the geometric Jacobian (base frame, linear rows first) from the DH
+/// table: column i is (z_{i−1} × (p − o_{i−1}), z_{i−1}) (Blokkum eqs. (4.7)–(4.10)).
+#[must_use]
+pub fn fk_jacobian_dh(dh: &Ur5Dh, q: &SVector<f64, 6>) -> (Matrix4<f64>, SMatrix<f64, 6, 6>) {
+    let mut t = Matrix4::identity();
+    let mut z = [Vector3::zeros(); 6];
+    let mut o = [Vector3::zeros(); 6];
+    for i in 0..6 {
+        z[i] = Vector3::new(t[(0, 2)], t[(1, 2)], t[(2, 2)]);
+        o[i] = Vector3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)]);
+        t *= dh_transform(q[i], dh.d[i], dh.a[i], dh.alpha[i]);
+    }
+    let p = Vector3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)]);
+    let mut j = SMatrix::<f64, 6, 6>::zeros();
+    for i in 0..6 {
+        j.fixed_view_mut::<3, 1>(0, i)
+            .copy_from(&z[i].cross(&(p - o[i])));
+        j.fixed_view_mut::<3, 1>(3, i).copy_from(&z[i]);
+    }
+    (t, j)
+}
+
+/// Newton polishing of an IK branch on the forward kinematics `fkj` (pose and geometric
+/// Jacobian, base frame): damped least squares steps on the pose error (position, and the
+/// rotation vector of R_target·Rᵀ), at most 12 of them. Returns the best joint vector met
+/// and its residual (largest entry of FK(q) − T). Analytic branches near a singularity
+/// lose digits to `asin`/`acos`; this brings them back to the pose's own precision.
+fn polish(
+    t: &Matrix4<f64>,
+    q0: &SVector<f64, 6>,
+    mut fkj: impl FnMut(&SVector<f64, 6>) -> (Matrix4<f64>, SMatrix<f64, 6, 6>),
+) -> (SVector<f64, 6>, f64) {
+    let rt: Matrix3<f64> = t.fixed_view::<3, 3>(0, 0).into_owned();
+    let pt = Vector3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)]);
+    let mut q = *q0;
+    let mut best = (q, f64::INFINITY);
+    for _ in 0..12 {
+        let (tk, j) = fkj(&q);
+        let res = (tk - t).abs().max();
+        if !res.is_finite() {
+            break;
+        }
+        if res < best.1 {
+            best = (q, res);
+        }
+        if res < 1e-14 {
+            break;
+        }
+        let rk: Matrix3<f64> = tk.fixed_view::<3, 3>(0, 0).into_owned();
+        let w = Rotation3::from_matrix_unchecked(rt * rk.transpose()).scaled_axis();
+        let p = Vector3::new(tk[(0, 3)], tk[(1, 3)], tk[(2, 3)]);
+        let mut e = SVector::<f64, 6>::zeros();
+        e.fixed_view_mut::<3, 1>(0, 0).copy_from(&(pt - p));
+        e.fixed_view_mut::<3, 1>(3, 0).copy_from(&w);
+        let jt = j.transpose();
+        let Some(ch) = (jt * j + SMatrix::<f64, 6, 6>::identity() * 1e-12).cholesky() else {
+            break;
+        };
+        q += ch.solve(&(jt * e));
+    }
+    best
+}
+
+/// Each angle of `q` as the representative nearest to `q_current`, and the squared distance.
+fn nearest_representative(
+    q: &SVector<f64, 6>,
+    q_current: &SVector<f64, 6>,
+) -> (SVector<f64, 6>, f64) {
+    let mut out = *q;
+    let mut dist = 0.0;
+    for i in 0..6 {
+        let d = wrap(q[i] - q_current[i]);
+        out[i] = q_current[i] + d;
+        dist += d * d;
+    }
+    (out, dist)
+}
+
+fn check_seed(q: &SVector<f64, 6>) -> Result<(), RehabError> {
+    match q.iter().find(|v| !v.is_finite()) {
+        Some(v) => Err(RehabError::out_of_range(
+            "q_current",
+            *v,
+            "six finite joint angles [rad]",
+        )),
+        None => Ok(()),
+    }
+}
+
+/// The IK solution nearest to `q_current` (each angle compared modulo 2π, and returned
+/// as the representative nearest to the current angle). Every analytic branch is polished
+/// by Newton steps on the DH kinematics and kept only if it reproduces the pose within
+/// [`IK_TOLERANCE`], so a result is always a solution.
+///
+/// # Errors
+/// [`RehabError::OutOfRange`] for a pose that is not a rigid transform ([`check_pose`], field
+/// `pose`) or a non-finite `q_current`; [`RehabError::Unreachable`] when no branch reproduces
+/// the pose.
 pub fn inverse_kinematics_nearest(
     dh: &Ur5Dh,
     base_from_flange: &Matrix4<f64>,
     q_current: &SVector<f64, 6>,
 ) -> Result<SVector<f64, 6>, RehabError> {
+    check_pose(base_from_flange, "pose")?;
+    check_seed(q_current)?;
     let sols = inverse_kinematics(dh, base_from_flange, q_current[5]);
     let mut best: Option<(f64, SVector<f64, 6>)> = None;
     for k in 0..8 {
         if !sols.valid[k] {
             continue;
         }
-        let mut q = sols.q[k];
-        let mut dist = 0.0;
-        for i in 0..6 {
-            let d = wrap(q[i] - q_current[i]);
-            q[i] = q_current[i] + d;
-            dist += d * d;
+        let (q, res) = polish(base_from_flange, &sols.q[k], |q| fk_jacobian_dh(dh, q));
+        if res > IK_TOLERANCE {
+            continue;
         }
+        let (q, dist) = nearest_representative(&q, q_current);
         if best.as_ref().is_none_or(|(b, _)| dist < *b) {
             best = Some((dist, q));
         }
     }
     best.map(|(_, q)| q).ok_or(RehabError::Unreachable {
-        what: "flange pose outside the UR5 workspace",
+        what: "pose: no joint vector reproduces it within 1e-9 (outside the UR5 workspace)",
+    })
+}
+
+/// IK of `model`'s own tip (any fixed frame after the UR5's sixth joint, e.g. a tool or
+/// the orthosis handle) nearest to `q_current`. The tip's offset from the DH flange,
+/// O = fk_dh(q)⁻¹·FK_model(q) at `q_current`, maps the target to a flange pose T·O⁻¹
+/// whose analytic branches seed Newton steps on the model's own kinematics; a branch (or
+/// `q_current` itself) is accepted only if the model's FK reproduces `base_from_tip`
+/// within [`IK_TOLERANCE`]. A chain that is not a UR5 therefore gets a verified answer
+/// or [`RehabError::Unreachable`], never an unchecked one.
+///
+/// # Errors
+/// As [`inverse_kinematics_nearest`].
+pub fn inverse_kinematics_of(
+    model: &Model<6>,
+    data: &mut Data<6>,
+    base_from_tip: &Matrix4<f64>,
+    q_current: &SVector<f64, 6>,
+) -> Result<SVector<f64, 6>, RehabError> {
+    check_pose(base_from_tip, "pose")?;
+    check_seed(q_current)?;
+    let dh = &UR5_DH;
+    let tip_now = model.tip_pose(data, q_current).to_homogeneous();
+    let flange_now = fk_dh(dh, &(*q_current).into());
+    let Some(flange_inv) = flange_now.try_inverse() else {
+        return Err(RehabError::Numerical {
+            what: "the flange pose at q_current",
+        });
+    };
+    let offset = flange_inv * tip_now;
+    let Some(offset_inv) = offset.try_inverse() else {
+        return Err(RehabError::Numerical {
+            what: "the tip offset from the flange",
+        });
+    };
+    let sols = inverse_kinematics(dh, &(base_from_tip * offset_inv), q_current[5]);
+    let mut fkj = |q: &SVector<f64, 6>| {
+        let j = *model.jacobian(data, q);
+        (data.base_from_tip().to_homogeneous(), j)
+    };
+    let mut best: Option<(f64, SVector<f64, 6>)> = None;
+    let seeds = sols
+        .q
+        .iter()
+        .zip(sols.valid)
+        .filter_map(|(q, v)| v.then_some(*q))
+        .chain(core::iter::once(*q_current));
+    for seed in seeds {
+        let (q, res) = polish(base_from_tip, &seed, &mut fkj);
+        if res > IK_TOLERANCE {
+            continue;
+        }
+        let (q, dist) = nearest_representative(&q, q_current);
+        if best.as_ref().is_none_or(|(b, _)| dist < *b) {
+            best = Some((dist, q));
+        }
+    }
+    best.map(|(_, q)| q).ok_or(RehabError::Unreachable {
+        what: "pose: no joint vector of this chain reproduces it within 1e-9",
     })
 }
 

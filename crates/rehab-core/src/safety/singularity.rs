@@ -501,6 +501,27 @@ pub struct SlidingImpedanceConfig {
     pub dt_s: f64,
 }
 
+impl SlidingImpedanceConfig {
+    /// The default tuning at period `dt_s` [s], the same on every joint: a critically damped
+    /// desired impedance K_d = 30 1/s, K_p = 100 1/s² (K_d² ≥ 4K_p, Sharifi et al. eq. (10)),
+    /// K_f = 1, switching gains K1 = K2 = 1, K3 = 1 N·m (eq. (22)), feedback K = 10 N·m·s/rad
+    /// (eq. (23)) and a boundary layer φ = 0.1 rad/s.
+    #[must_use]
+    pub fn joint_default(dt_s: f64) -> Self {
+        Self {
+            kd: SVector::repeat(30.0),
+            kp: SVector::repeat(100.0),
+            kf: SVector::repeat(1.0),
+            k1: SVector::repeat(1.0),
+            k2: SVector::repeat(1.0),
+            k3: SVector::repeat(1.0),
+            k: SVector::repeat(10.0),
+            boundary_layer: SVector::repeat(0.1),
+            dt_s,
+        }
+    }
+}
+
 /// The model-free sliding impedance controller of Sharifi et al. eqs. (16)–(23):
 /// τ = τ_s + τ_f + τ̂_d, with Υ, E from Υ + E = K_d, EΥ = K_p (eq. (10), constant), the
 /// filter τ̂_l' + E τ̂_l = K_f τ̂_d (18), q̇_r = q̇_d − Υ e − τ̂_l (17), z̄ = q̇ − q̇_r (20),

@@ -14,7 +14,13 @@ Units are SI, angles in radians.
 """
 from . import analysis, control, io, plot, sim, sweeps
 from ._rehab import Robot
-from .errors import InvalidInputError, NumericalError, RehabError, SimulationError
+from .errors import (
+    InvalidInputError,
+    NumericalError,
+    RehabError,
+    SimulationError,
+    UnreachableError,
+)
 from .sweeps import RayExecutor, grid, sweep
 
 __all__ = [
@@ -31,5 +37,6 @@ __all__ = [
     "RehabError",
     "InvalidInputError",
     "NumericalError",
+    "UnreachableError",
     "SimulationError",
 ]

@@ -14,5 +14,9 @@ class NumericalError(RehabError, ArithmeticError):
     """A numerical failure (singular configuration, unreachable pose, failed factorisation)."""
 
 
+class UnreachableError(NumericalError):
+    """A target the mechanism cannot reach: no joint vector reproduces the pose within 1e-9."""
+
+
 class SimulationError(RehabError, RuntimeError):
     """A session that could not run or could not write its log."""
