@@ -25,9 +25,10 @@ def test_example_runs(name, tmp_path):
         assert "protective-stop" in r.stdout
 
 
-def test_stub_matches_the_compiled_module():
+def test_stubs_match_the_whole_package():
+    # the compiled module against its .pyi, and every Python module against its own types
     pytest.importorskip("mypy")
-    r = subprocess.run([sys.executable, "-m", "mypy.stubtest", "rehab._rehab"], capture_output=True, text=True, cwd="/", timeout=600)
+    r = subprocess.run([sys.executable, "-m", "mypy.stubtest", "rehab"], capture_output=True, text=True, cwd="/", timeout=600)
     assert r.returncode == 0, r.stdout + r.stderr
 
 

@@ -124,7 +124,7 @@ impl PyField for Matrix3<f64> {
         Ok(())
     }
     fn to_py<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        Ok(crate::mat(py, self).into_any())
+        Ok(crate::mat(py, self)?.into_any())
     }
 }
 

@@ -1740,6 +1740,7 @@ pub fn batch<'py, const R: usize, const C: usize>(
     let mut out = Vec::with_capacity(k * R * C);
     for m in mats {
         let m = m.map_err(|e| core_err(py, e))?;
+        crate::finite_result(py, m.as_slice())?;
         for r in 0..R {
             for c in 0..C {
                 out.push(m[(r, c)]);

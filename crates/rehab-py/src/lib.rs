@@ -158,7 +158,9 @@ impl TeachingIn {
     /// Dimensionless gain p = kp·s/ωn (eq. (22)) of `kp` [s/kg].
     fn p(&self, py: Python<'_>, kp: f64) -> PyResult<f64> {
         CoreTeachingIn::check_gain(kp).map_err(|e| core_err(py, e))?;
-        Ok(self.inner.p(kp))
+        let v = self.inner.p(kp);
+        finite_result(py, &[v])?;
+        Ok(v)
     }
     /// The three multipliers [μ1 = 1, μ2, μ3] at `kp` [s/kg] (eqs. (23), (28)).
     fn multipliers<'py>(
@@ -168,22 +170,28 @@ impl TeachingIn {
     ) -> PyResult<Bound<'py, PyArray1<Complex64>>> {
         CoreTeachingIn::check_gain(kp).map_err(|e| core_err(py, e))?;
         let m = self.inner.multipliers(kp);
+        finite_result(py, &m.iter().flat_map(|z| [z.re, z.im]).collect::<Vec<_>>())?;
         Ok(Array1::from_iter(m.iter().map(|z| Complex64::new(z.re, z.im))).into_pyarray(py))
     }
     /// max(|μ2|, |μ3|) at `kp` [s/kg] (μ1 = 1 is the free translation, §5.3).
     fn spectral_radius(&self, py: Python<'_>, kp: f64) -> PyResult<f64> {
         CoreTeachingIn::check_gain(kp).map_err(|e| core_err(py, e))?;
-        Ok(self.inner.spectral_radius(kp))
+        let v = self.inner.spectral_radius(kp);
+        finite_result(py, &[v])?;
+        Ok(v)
     }
     /// Spectral radius < 1 at `kp` [s/kg].
     fn is_stable(&self, py: Python<'_>, kp: f64) -> PyResult<bool> {
         CoreTeachingIn::check_gain(kp).map_err(|e| core_err(py, e))?;
+        finite_result(py, &[self.inner.spectral_radius(kp)])?;
         Ok(self.inner.is_stable(kp))
     }
     /// |ΔF/F0| = 3τ/(2·kp·m2 + 3τ) at `kp` [s/kg] (eq. (7)).
     fn force_error_ratio(&self, py: Python<'_>, kp: f64) -> PyResult<f64> {
         CoreTeachingIn::check_gain(kp).map_err(|e| core_err(py, e))?;
-        Ok(self.inner.force_error_ratio(kp))
+        let v = self.inner.force_error_ratio(kp);
+        finite_result(py, &[v])?;
+        Ok(v)
     }
     /// Exact sampled-data simulation (piecewise analytic, ZOH, one sample of delay) at
     /// `kp` [s/kg] under a constant `force` [N] for `duration` [s], `substeps` output points
@@ -210,6 +218,7 @@ impl TeachingIn {
         let (t, fe) = py
             .detach(move || simulate_teaching_in(&ti, kp, &|_| force, duration, substeps))
             .map_err(|e| core_err(py, e))?;
+        finite_result(py, &fe)?;
         Ok((t.into_pyarray(py), fe.into_pyarray(py)))
     }
 }
@@ -241,8 +250,8 @@ fn param(py: Python<'_>, name: &str) -> PyResult<Param> {
 #[allow(clippy::too_many_arguments)]
 fn chart<'py>(
     py: Python<'py>,
-    x: (String, f64, f64, usize),
-    y: (String, f64, f64, usize),
+    x: (String, f64, f64, i64),
+    y: (String, f64, f64, i64),
     m2: f64,
     s2: f64,
     tau: f64,
@@ -252,8 +261,9 @@ fn chart<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let delay = count(py, delay, "delay")?;
     let base = CoreTeachingIn::new(m2, s2, tau, None).map_err(|e| core_err(py, e))?;
-    let ax = Axis::new(param(py, &x.0)?, x.1, x.2, x.3).map_err(|e| core_err(py, e))?;
-    let ay = Axis::new(param(py, &y.0)?, y.1, y.2, y.3).map_err(|e| core_err(py, e))?;
+    let (xn, yn) = (count(py, x.3, "x.n")?, count(py, y.3, "y.n")?);
+    let ax = Axis::new(param(py, &x.0)?, x.1, x.2, xn).map_err(|e| core_err(py, e))?;
+    let ay = Axis::new(param(py, &y.0)?, y.1, y.2, yn).map_err(|e| core_err(py, e))?;
     let m = match method {
         "closed-form" => Method::ClosedForm,
         "eigen" => Method::MapEigenvalues,
@@ -294,15 +304,34 @@ pub(crate) struct Robot {
     data: Data<6>,
 }
 
+/// A result matrix, refused when not finite: finite inputs far outside what the dynamics
+/// can represent (a joint speed of 1e300 rad/s) overflow, and NaN must not travel on.
 pub(crate) fn mat<'py, const R: usize, const C: usize>(
     py: Python<'py>,
     m: &nalgebra::SMatrix<f64, R, C>,
-) -> Bound<'py, PyArray2<f64>> {
-    Array2::from_shape_fn((R, C), |(r, c)| m[(r, c)]).into_pyarray(py)
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    finite_result(py, m.as_slice())?;
+    Ok(Array2::from_shape_fn((R, C), |(r, c)| m[(r, c)]).into_pyarray(py))
 }
 
-fn vec_out<'py>(py: Python<'py>, v: &SVector<f64, 6>) -> Bound<'py, PyArray1<f64>> {
-    Array1::from_iter(v.iter().copied()).into_pyarray(py)
+fn vec_out<'py>(py: Python<'py>, v: &SVector<f64, 6>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    finite_result(py, v.as_slice())?;
+    Ok(Array1::from_iter(v.iter().copied()).into_pyarray(py))
+}
+
+/// `NumericalError` when a result computed from finite inputs is not finite (overflow).
+pub(crate) fn finite_result(py: Python<'_>, v: &[f64]) -> PyResult<()> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(err(
+            py,
+            "NumericalError",
+            "the result overflowed (not finite): the inputs are beyond what the model can \
+             represent"
+                .to_string(),
+        ))
+    }
 }
 
 #[pymethods]
@@ -345,10 +374,10 @@ impl Robot {
         q: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let q = vecn::<6>(q, "q")?;
-        Ok(mat(
+        mat(
             py,
             &self.model.tip_pose(&mut self.data, &q).to_homogeneous(),
-        ))
+        )
     }
     /// (6, 6) geometric Jacobian in the base frame, linear rows first.
     fn jacobian<'py>(
@@ -357,7 +386,7 @@ impl Robot {
         q: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let q = vecn::<6>(q, "q")?;
-        Ok(mat(py, self.model.jacobian(&mut self.data, &q)))
+        mat(py, self.model.jacobian(&mut self.data, &q))
     }
     /// Inverse dynamics τ [N·m].
     fn rnea<'py>(
@@ -372,7 +401,7 @@ impl Robot {
             vecn::<6>(qd, "qd")?,
             vecn::<6>(qdd, "qdd")?,
         );
-        Ok(vec_out(py, &self.model.rnea(&mut self.data, &q, &qd, &qdd)))
+        vec_out(py, &self.model.rnea(&mut self.data, &q, &qd, &qdd))
     }
     /// Mass matrix [kg·m²].
     fn mass_matrix<'py>(
@@ -381,7 +410,7 @@ impl Robot {
         q: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let q = vecn::<6>(q, "q")?;
-        Ok(mat(py, self.model.crba(&mut self.data, &q)))
+        mat(py, self.model.crba(&mut self.data, &q))
     }
     /// Gravity torques g(q) [N·m].
     fn gravity<'py>(
@@ -390,7 +419,7 @@ impl Robot {
         q: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let q = vecn::<6>(q, "q")?;
-        Ok(vec_out(py, &self.model.gravity(&mut self.data, &q)))
+        vec_out(py, &self.model.gravity(&mut self.data, &q))
     }
     /// Coriolis matrix C(q, q̇) (Christoffel form).
     fn coriolis<'py>(
@@ -400,7 +429,7 @@ impl Robot {
         qd: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let (q, qd) = (vecn::<6>(q, "q")?, vecn::<6>(qd, "qd")?);
-        Ok(mat(py, self.model.coriolis(&mut self.data, &q, &qd)))
+        mat(py, self.model.coriolis(&mut self.data, &q, &qd))
     }
     /// Forward dynamics q̈ [rad/s²].
     fn forward_dynamics<'py>(
@@ -419,7 +448,7 @@ impl Robot {
             .model
             .forward_dynamics(&mut self.data, &q, &qd, &tau)
             .map_err(|e| core_err(py, e))?;
-        Ok(vec_out(py, &a))
+        vec_out(py, &a)
     }
     /// IK of a (4, 4) pose of this chain's tip in its base frame [m], nearest to `q_near`
     /// [rad]. The UR5's analytic branches (Hawkins 2013), mapped through the tip's offset
@@ -445,7 +474,7 @@ impl Robot {
         let qn = vecn::<6>(q_near, "q_near")?;
         let q = inverse_kinematics_of(&self.model, &mut self.data, &t, &qn)
             .map_err(|e| core_err(py, e))?;
-        Ok(vec_out(py, &q))
+        vec_out(py, &q)
     }
     /// UR5 singularity measures: dict(shoulder_m, elbow, wrist).
     fn singularity<'py>(
@@ -1071,10 +1100,15 @@ fn certify<'py>(
     tau: f64,
     s2_range: (f64, f64),
     tau_range: Option<(f64, f64)>,
-    delays: Vec<usize>,
-    points: usize,
+    delays: Vec<i64>,
+    points: i64,
 ) -> PyResult<Bound<'py, PyDict>> {
     use rehab_core::analysis::robust::{certify_teaching_in, Uncertainty};
+    let delays = delays
+        .into_iter()
+        .map(|d| count(py, d, "delays"))
+        .collect::<PyResult<Vec<usize>>>()?;
+    let points = count(py, points, "points")?;
     let base =
         CoreTeachingIn::new(m2, s2_range.0.max(1e-9), tau, None).map_err(|e| core_err(py, e))?;
     let unc = Uncertainty {

@@ -209,7 +209,9 @@ impl TeachingIn {
     ///
     /// # Errors
     /// [`RehabError::OutOfRange`] naming `m2_kg`, `s2_n_per_m`, `tau_s` or `s1_n_per_m` when a
-    /// value is not finite and strictly positive.
+    /// value is not finite and strictly positive, and `s2_n_per_m` or `tau_s` when a derived
+    /// figure (ωn, γ, the stiffness limit, the critical gain, the NS frequency) would not be
+    /// finite.
     pub fn new(
         m2_kg: f64,
         s2_n_per_m: f64,
@@ -222,12 +224,38 @@ impl TeachingIn {
         if let Some(s1) = s1_n_per_m {
             positive("s1_n_per_m", s1)?;
         }
-        Ok(Self {
+        let ti = Self {
             m2_kg,
             s2_n_per_m,
             tau_s,
             s1_n_per_m,
-        })
+        };
+        // the derived figures must be representable too: ωn, γ and the stiffness limit
+        let wn = ti.omega_n();
+        if !(wn.is_finite() && wn > 0.0) {
+            return Err(RehabError::out_of_range(
+                "s2_n_per_m",
+                s2_n_per_m,
+                "a stiffness with ωn = √(s/m2) finite and > 0 (s and m2 far from 1e±300)",
+            ));
+        }
+        let g = ti.gamma();
+        if !(g.is_finite() && g > 0.0 && ti.stiffness_limit_n_per_m().is_finite()) {
+            return Err(RehabError::out_of_range(
+                "tau_s",
+                tau_s,
+                "a period with γ = ωn·τ finite and > 0 and m2·π²/(4τ²) finite",
+            ));
+        }
+        let fin = |v: Option<f64>| v.is_none_or(f64::is_finite);
+        if !(fin(ti.critical_gain()) && fin(ti.ns_frequency_hz())) {
+            return Err(RehabError::out_of_range(
+                "s2_n_per_m",
+                s2_n_per_m,
+                "a stiffness whose critical gain ωn/(s·tan γ) and NS frequency are finite",
+            ));
+        }
+        Ok(ti)
     }
 
     /// The case study of Kovács & Stépán eq. (37): s1 = 3.7e6 N/m, s2 = 1200 N/m, m2 = 3 kg,

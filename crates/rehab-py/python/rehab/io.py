@@ -38,7 +38,7 @@ def read_mcap(path, *, frames=None):
     logs = {topic: {"t_ns": t, "data": d} for topic, (t, d) in raw.items()}
     if frames is None:
         try:
-            import pandas  # noqa: F401
+            import pandas  # type: ignore[import-untyped]  # noqa: F401
         except ImportError:
             frames = False
         else:

@@ -60,7 +60,9 @@ def sweep(fn_or_scenario, params, *, executor: cf.Executor | None = None) -> lis
     jobs = _expand(params)
     fn = fn_or_scenario if callable(fn_or_scenario) else _Session(fn_or_scenario)
     own = executor is None
-    ex = cf.ProcessPoolExecutor(max_workers=os.cpu_count() or 1) if own else executor
+    ex: cf.Executor = (
+        executor if executor is not None else cf.ProcessPoolExecutor(max_workers=os.cpu_count() or 1)
+    )
     try:
         futures = [ex.submit(_call, fn, p) for p in jobs]
         results = [f.result() for f in futures]
@@ -82,12 +84,12 @@ class RayExecutor(cf.Executor):
     """
 
     def __init__(self, **remote_options: Any) -> None:
-        import ray  # noqa: F401  (fails early with a clear ImportError)
+        import ray  # type: ignore[import-not-found]  # noqa: F401  (fails early, clearly)
 
         self._opts = remote_options
 
     def submit(self, fn, /, *args, **kwargs):  # type: ignore[override]
-        import ray
+        import ray  # type: ignore[import-not-found]
 
         task = ray.remote(**self._opts)(fn) if self._opts else ray.remote(fn)
         return task.remote(*args, **kwargs).future()
