@@ -7,6 +7,7 @@
 
 use proptest::prelude::*;
 use rehab_core::robot::{Data, Model};
+#[cfg(feature = "robust")]
 use rehab_sim::certify::parse_interval;
 use rehab_sim::scenario::Scenario;
 use rehab_sim::sweep::Axis;
@@ -139,6 +140,7 @@ proptest! {
             (-1e4..1e4f64, -1e4..1e4f64).prop_map(|(a, b)| format!("{a}:{b}")),
         ],
     ) {
+        #[cfg(feature = "robust")] // the certify subcommand's intervals
         match parse_interval(&text, "--s2") {
             Ok((lo, hi)) => prop_assert!(lo.is_finite() && hi.is_finite() && lo <= hi),
             Err(e) => prop_assert!(e.to_string().contains("--s2"), "{e}"),
