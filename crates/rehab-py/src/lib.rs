@@ -6,7 +6,7 @@
 use nalgebra::{Matrix4, SVector};
 use numpy::ndarray::{Array1, Array2};
 use numpy::{
-    Complex64, IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2,
+    Complex64, IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray2,
 };
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -17,11 +17,11 @@ use rehab_core::robot::ur5::{inverse_kinematics_of, Ur5Singularity, UR5_DH};
 use rehab_core::robot::{Data, Model};
 use rehab_core::RehabError;
 
+mod batch;
 mod config;
 mod controllers;
 
-use controllers::{chunked, first_flag, status_name};
-use rehab_core::control::Status;
+use batch::{chunked, rows, same_len};
 
 /// An `InvalidInputError` (also a `ValueError`) with this message.
 pub(crate) fn invalid(py: Python<'_>, msg: String) -> PyErr {
@@ -83,7 +83,7 @@ pub(crate) fn arr1<'py>(py: Python<'py>, v: &[f64]) -> Bound<'py, PyArray1<f64>>
     PyArray1::from_slice(py, v)
 }
 
-fn err(py: Python<'_>, class: &str, msg: String) -> PyErr {
+pub(crate) fn err(py: Python<'_>, class: &str, msg: String) -> PyErr {
     match py.import("rehab.errors").and_then(|m| m.getattr(class)) {
         Ok(cls) => match cls.cast_into::<pyo3::types::PyType>() {
             Ok(t) => PyErr::from_type(t, msg),
@@ -94,12 +94,18 @@ fn err(py: Python<'_>, class: &str, msg: String) -> PyErr {
 }
 
 pub(crate) fn core_err(py: Python<'_>, e: RehabError) -> PyErr {
+    let msg = e.to_string();
+    core_err_msg(py, &e, msg)
+}
+
+/// The Python class of a core error, with `msg` (a field renamed to the user's path).
+pub(crate) fn core_err_msg(py: Python<'_>, e: &RehabError, msg: String) -> PyErr {
     let class = match e {
         RehabError::Unreachable { .. } => "UnreachableError",
         RehabError::Numerical { .. } | RehabError::Singular { .. } => "NumericalError",
         _ => "InvalidInputError",
     };
-    err(py, class, e.to_string())
+    err(py, class, msg)
 }
 
 /// The teaching-in loop of Kovács & Stépán (2002) in closed form: the handle mass
@@ -496,7 +502,7 @@ impl Robot {
         py: Python<'py>,
         q: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, numpy::PyArray3<f64>>> {
-        controllers::fk_batch(py, &self.model, q)
+        fk_batch(py, &self.model, q)
     }
     /// Geometric Jacobians of a batch: q (K, 6) → (K, 6, 6).
     fn jacobian_batch<'py>(
@@ -504,7 +510,7 @@ impl Robot {
         py: Python<'py>,
         q: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        controllers::batch::<6, 6>(py, &self.model, &[(q, "q")], |m, d, a| {
+        batch::<6, 6>(py, &self.model, &[(q, "q")], |m, d, a| {
             Ok(*m.jacobian(d, &a[0]))
         })
     }
@@ -516,7 +522,7 @@ impl Robot {
         qd: &Bound<'_, PyAny>,
         qdd: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        controllers::batch::<6, 1>(
+        batch::<6, 1>(
             py,
             &self.model,
             &[(q, "q"), (qd, "qd"), (qdd, "qdd")],
@@ -529,7 +535,7 @@ impl Robot {
         py: Python<'py>,
         q: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        controllers::batch::<6, 6>(
+        batch::<6, 6>(
             py,
             &self.model,
             &[(q, "q")],
@@ -543,7 +549,7 @@ impl Robot {
         q: &Bound<'_, PyAny>,
         qd: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        controllers::batch::<6, 6>(py, &self.model, &[(q, "q"), (qd, "qd")], |m, d, a| {
+        batch::<6, 6>(py, &self.model, &[(q, "q"), (qd, "qd")], |m, d, a| {
             Ok(*m.coriolis(d, &a[0], &a[1]))
         })
     }
@@ -555,7 +561,7 @@ impl Robot {
         qd: &Bound<'_, PyAny>,
         tau: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        controllers::batch::<6, 1>(
+        batch::<6, 1>(
             py,
             &self.model,
             &[(q, "q"), (qd, "qd"), (tau, "tau")],
@@ -773,229 +779,6 @@ fn read_mcap<'py>(py: Python<'py>, path: &str) -> PyResult<Bound<'py, PyDict>> {
     Ok(d)
 }
 
-/// Discrete PID with filtered derivative (Blokkum eqs. 5.1–5.4), parallel gains.
-#[pyclass(module = "rehab._rehab")]
-struct Pid {
-    inner: rehab_core::control::blocks::Pid,
-    status: Status,
-}
-
-#[pymethods]
-impl Pid {
-    #[new]
-    #[pyo3(signature = (*, kp, ki=0.0, kd=0.0, tf_s=0.05, dt_s, out_min=f64::NEG_INFINITY, out_max=f64::INFINITY))]
-    #[allow(clippy::too_many_arguments)]
-    fn new(
-        py: Python<'_>,
-        kp: f64,
-        ki: f64,
-        kd: f64,
-        tf_s: f64,
-        dt_s: f64,
-        out_min: f64,
-        out_max: f64,
-    ) -> PyResult<Self> {
-        let mut cfg = rehab_core::control::blocks::PidConfig::parallel(kp, ki, kd, tf_s, dt_s);
-        cfg.out_min = out_min;
-        cfg.out_max = out_max;
-        rehab_core::control::blocks::Pid::new(cfg)
-            .map(|inner| Self {
-                inner,
-                status: Status::Ok,
-            })
-            .map_err(|e| core_err(py, e))
-    }
-    /// One step with error e; returns the output (held, with `status` "non-finite-input",
-    /// for a NaN or infinite e).
-    fn step(&mut self, e: f64) -> f64 {
-        let (u, st) = self.inner.step(e);
-        self.status = st;
-        u
-    }
-    /// A whole recorded error signal (N,) → outputs (N,), in one call (GIL released,
-    /// Ctrl-C honoured); `status` is the first flag met, else "ok".
-    fn run<'py>(
-        &mut self,
-        py: Python<'py>,
-        e: PyReadonlyArray1<'_, f64>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let e = e.as_array().to_vec();
-        let inner = &mut self.inner;
-        let outs = chunked(py, e.len(), |k| inner.step(e[k]))?;
-        self.status = first_flag(outs.iter().map(|o| o.1));
-        Ok(outs
-            .iter()
-            .map(|o| o.0)
-            .collect::<Vec<f64>>()
-            .into_pyarray(py))
-    }
-    /// The status of the last `step`, or the first flag of the last `run`.
-    #[getter]
-    fn status(&self) -> &'static str {
-        status_name(self.status)
-    }
-    /// Change gains without a bump (parallel form).
-    fn set_gains(&mut self, py: Python<'_>, kp: f64, ki: f64, kd: f64) -> PyResult<()> {
-        let ti = if ki == 0.0 { f64::INFINITY } else { kp / ki };
-        let td = if kp == 0.0 { 0.0 } else { kd / kp };
-        self.inner
-            .set_gains(kp, ti, td)
-            .map_err(|e| core_err(py, e))
-    }
-}
-
-/// The Kovács–Stépán velocity law (eq. 3), one axis: v = −kp F + ẋ2, delayed d samples.
-#[pyclass(module = "rehab._rehab")]
-struct KovacsStepan {
-    inner: rehab_core::control::force::KovacsStepan1,
-    status: Status,
-}
-
-#[pymethods]
-impl KovacsStepan {
-    #[new]
-    #[pyo3(signature = (*, kp_s_per_kg, delay_samples=1))]
-    fn new(py: Python<'_>, kp_s_per_kg: f64, delay_samples: i64) -> PyResult<Self> {
-        let delay_samples = count(py, delay_samples, "delay_samples")?;
-        rehab_core::control::force::KovacsStepan1::new(kp_s_per_kg, delay_samples)
-            .map(|inner| Self {
-                inner,
-                status: Status::Ok,
-            })
-            .map_err(|e| core_err(py, e))
-    }
-    /// One sample: force [N], handle velocity [m/s] → commanded TCP velocity [m/s]
-    /// (the status of it in `status`).
-    fn step(&mut self, force_n: f64, handle_velocity_m_per_s: f64) -> f64 {
-        let (v, st) = self.inner.step(force_n, handle_velocity_m_per_s);
-        self.status = st;
-        v
-    }
-    /// The status of the last `step`, or the first flag of the last `run`.
-    #[getter]
-    fn status(&self) -> &'static str {
-        status_name(self.status)
-    }
-    /// Batch over (N,) force and velocity arrays.
-    fn run<'py>(
-        &mut self,
-        py: Python<'py>,
-        force_n: PyReadonlyArray1<'_, f64>,
-        handle_velocity_m_per_s: PyReadonlyArray1<'_, f64>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (f, v) = (force_n.as_array(), handle_velocity_m_per_s.as_array());
-        if f.len() != v.len() {
-            return Err(err(
-                py,
-                "InvalidInputError",
-                format!(
-                    "`force_n` and `handle_velocity_m_per_s` differ in length: {} vs {}",
-                    f.len(),
-                    v.len()
-                ),
-            ));
-        }
-        let (f, v) = (f.to_vec(), v.to_vec());
-        let inner = &mut self.inner;
-        let outs = chunked(py, f.len(), |k| inner.step(f[k], v[k]))?;
-        self.status = first_flag(outs.iter().map(|o| o.1));
-        Ok(outs
-            .iter()
-            .map(|o| o.0)
-            .collect::<Vec<f64>>()
-            .into_pyarray(py))
-    }
-}
-
-/// Triggered assistance with the thesis's force law along the path (PID or low-pass).
-#[pyclass(module = "rehab._rehab")]
-struct ForceLaw {
-    inner: rehab_core::control::hybrid::TangentialForceLaw,
-    status: Status,
-}
-
-#[pymethods]
-impl ForceLaw {
-    #[new]
-    #[pyo3(signature = (*, law="pid", dt_s, reference_n=5.0, threshold_n=0.5, enabled=true, mean_window=1, dwell_s=0.0, hysteresis_n=0.0, adapt_fraction=0.0))]
-    #[allow(clippy::too_many_arguments)]
-    fn new(
-        py: Python<'_>,
-        law: &str,
-        dt_s: f64,
-        reference_n: f64,
-        threshold_n: f64,
-        enabled: bool,
-        mean_window: usize,
-        dwell_s: f64,
-        hysteresis_n: f64,
-        adapt_fraction: f64,
-    ) -> PyResult<Self> {
-        use rehab_core::control::assist::TriggerConfig;
-        use rehab_core::control::hybrid::ForceLaw as L;
-        let l = match law {
-            "pid" => L::thesis_pid(dt_s),
-            "lowpass" => L::thesis_low_pass(),
-            other => {
-                return Err(err(
-                    py,
-                    "InvalidInputError",
-                    format!("`law` = {other}: expected \"pid\" or \"lowpass\""),
-                ))
-            }
-        };
-        let t = TriggerConfig {
-            threshold_n,
-            reference_n,
-            enabled,
-            mean_window,
-            dwell_s,
-            hysteresis_n,
-            adapt_fraction,
-            adapt_max_n: threshold_n.max(reference_n),
-            dt_s,
-        };
-        rehab_core::control::hybrid::TangentialForceLaw::new(l, t)
-            .map(|inner| Self {
-                inner,
-                status: Status::Ok,
-            })
-            .map_err(|e| core_err(py, e))
-    }
-    /// One sample of the patient's force [N]: (robot force u_f [N], triggered); the
-    /// status of it in `status`.
-    fn step(&mut self, patient_force_n: f64) -> (f64, bool) {
-        let (u, a, st) = self.inner.step(patient_force_n);
-        self.status = st;
-        (u, a)
-    }
-    /// A whole recorded patient force (N,) → (u_f (N,), triggered (N,)) (GIL released,
-    /// Ctrl-C honoured); `status` is the first flag met, else "ok".
-    fn run<'py>(
-        &mut self,
-        py: Python<'py>,
-        f: PyReadonlyArray1<'_, f64>,
-    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<bool>>)> {
-        let f = f.as_array().to_vec();
-        let inner = &mut self.inner;
-        let outs = chunked(py, f.len(), |k| inner.step(f[k]))?;
-        self.status = first_flag(outs.iter().map(|o| o.2));
-        let u: Vec<f64> = outs.iter().map(|o| o.0).collect();
-        let a: Vec<bool> = outs.iter().map(|o| o.1).collect();
-        Ok((u.into_pyarray(py), a.into_pyarray(py)))
-    }
-    /// The status of the last `step`, or the first flag of the last `run`.
-    #[getter]
-    fn status(&self) -> &'static str {
-        status_name(self.status)
-    }
-    /// Trigger switches so far.
-    #[getter]
-    fn switches(&self) -> u32 {
-        self.inner.switches()
-    }
-}
-
 fn dmat(
     py: Python<'_>,
     a: &PyReadonlyArray2<'_, f64>,
@@ -1135,125 +918,11 @@ fn certify<'py>(
     Ok(d)
 }
 
-/// Moughamir et al.'s hybrid force/impedance law (eq. 7) with the tuning rules.
-#[pyclass(module = "rehab._rehab")]
-struct Moughamir {
-    inner: rehab_core::control::impedance::Moughamir,
-    traj: Vec<nalgebra::Vector3<f64>>,
-}
-
-#[pymethods]
-impl Moughamir {
-    #[new]
-    #[pyo3(signature = (trajectory, *, mass_kg=1.0, max_force_n=100.0, max_error_m))]
-    fn new(
-        py: Python<'_>,
-        trajectory: PyReadonlyArray2<'_, f64>,
-        mass_kg: f64,
-        max_force_n: f64,
-        max_error_m: f64,
-    ) -> PyResult<Self> {
-        let t = trajectory.as_array();
-        if t.ncols() != 3 || t.nrows() == 0 {
-            return Err(err(
-                py,
-                "InvalidInputError",
-                format!(
-                    "`trajectory` must have shape (N, 3), N >= 1, got {:?}",
-                    t.shape()
-                ),
-            ));
-        }
-        if t.iter().any(|x| !x.is_finite()) {
-            return Err(invalid(
-                py,
-                "`trajectory` must be finite (no NaN or inf)".to_string(),
-            ));
-        }
-        let traj = (0..t.nrows())
-            .map(|i| nalgebra::Vector3::new(t[[i, 0]], t[[i, 1]], t[[i, 2]]))
-            .collect();
-        let cfg = rehab_core::control::impedance::MoughamirConfig::tuned(
-            mass_kg,
-            max_force_n,
-            max_error_m,
-        )
-        .map_err(|e| core_err(py, e))?;
-        let inner =
-            rehab_core::control::impedance::Moughamir::new(cfg).map_err(|e| core_err(py, e))?;
-        Ok(Self { inner, traj })
-    }
-    /// One sample: x [m], ẋ [m/s], F [N] (3,) → dict(accel, alpha, alpha_index, index).
-    fn step<'py>(
-        &mut self,
-        py: Python<'py>,
-        x: &Bound<'_, PyAny>,
-        xd: &Bound<'_, PyAny>,
-        f: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyDict>> {
-        let o = self.inner.step(
-            &self.traj,
-            &vecn::<3>(x, "x")?,
-            &vecn::<3>(xd, "xd")?,
-            &vecn::<3>(f, "f")?,
-        );
-        let d = PyDict::new(py);
-        d.set_item(
-            "accel",
-            o.accel_m_per_s2.as_slice().to_vec().into_pyarray(py),
-        )?;
-        d.set_item("alpha", o.alpha.as_slice().to_vec().into_pyarray(py))?;
-        d.set_item("alpha_index", o.alpha_index)?;
-        d.set_item("index", o.index)?;
-        Ok(d)
-    }
-    /// Batch: x, ẋ, F (K, 3) → dict(accel (K, 3), alpha_index (K,), index (K,)).
-    fn run<'py>(
-        &mut self,
-        py: Python<'py>,
-        x: &Bound<'_, PyAny>,
-        xd: &Bound<'_, PyAny>,
-        f: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyDict>> {
-        use controllers::{out_rows, rows, same_len};
-        let (a, b, c) = (rows::<3>(x, "x")?, rows::<3>(xd, "xd")?, rows::<3>(f, "f")?);
-        let k = same_len(py, &[("x", a.len()), ("xd", b.len()), ("f", c.len())])?;
-        let (inner, traj) = (&mut self.inner, &self.traj);
-        let outs: Vec<_> = py.detach(|| {
-            (0..k)
-                .map(|i| inner.step(traj, &a[i], &b[i], &c[i]))
-                .collect()
-        });
-        let d = PyDict::new(py);
-        let acc: Vec<nalgebra::Vector3<f64>> = outs.iter().map(|o| o.accel_m_per_s2).collect();
-        d.set_item("accel", out_rows(py, &acc))?;
-        d.set_item(
-            "alpha_index",
-            outs.iter()
-                .map(|o| o.alpha_index)
-                .collect::<Vec<_>>()
-                .into_pyarray(py),
-        )?;
-        d.set_item(
-            "index",
-            outs.iter()
-                .map(|o| o.index as u64)
-                .collect::<Vec<_>>()
-                .into_pyarray(py),
-        )?;
-        Ok(d)
-    }
-}
-
 #[pymodule]
 fn _rehab(m: &Bound<'_, PyModule>) -> PyResult<()> {
     controllers::register(m)?;
-    m.add_class::<Moughamir>()?;
     m.add_function(wrap_pyfunction!(sampled_loop, m)?)?;
     m.add_function(wrap_pyfunction!(certify, m)?)?;
-    m.add_class::<Pid>()?;
-    m.add_class::<KovacsStepan>()?;
-    m.add_class::<ForceLaw>()?;
     m.add_class::<TeachingIn>()?;
     m.add_class::<Robot>()?;
     m.add_function(wrap_pyfunction!(chart, m)?)?;
@@ -1261,4 +930,93 @@ fn _rehab(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(default_scenario, m)?)?;
     m.add_function(wrap_pyfunction!(read_mcap, m)?)?;
     Ok(())
+}
+
+pub(crate) fn fk_batch<'py>(
+    py: Python<'py>,
+    model: &Model<6>,
+    q: &Bound<'_, PyAny>,
+) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    let qs = rows::<6>(q, "q")?;
+    finite_rows(py, &qs, "q")?;
+    let mut d = rehab_core::robot::Data::new(model);
+    let poses = chunked(py, qs.len(), |k| {
+        model.tip_pose(&mut d, &qs[k]).to_homogeneous()
+    })?;
+    // row-major (K, 4, 4)
+    let out: Vec<f64> = poses
+        .iter()
+        .flat_map(|t| (0..16).map(move |i| t[(i / 4, i % 4)]))
+        .collect();
+    let k = out.len() / 16;
+    numpy::ndarray::Array3::from_shape_vec((k, 4, 4), out)
+        .map(|a| a.into_pyarray(py))
+        .map_err(|e| invalid(py, e.to_string()))
+}
+
+/// Every row finite, or an error naming the field and the row.
+pub(crate) fn finite_rows<const N: usize>(
+    py: Python<'_>,
+    v: &[SVector<f64, N>],
+    name: &str,
+) -> PyResult<()> {
+    if let Some(i) = v.iter().position(|r| r.iter().any(|x| !x.is_finite())) {
+        return Err(invalid(
+            py,
+            format!("`{name}` row {i} is not finite (NaN or inf)"),
+        ));
+    }
+    Ok(())
+}
+
+/// A batch of a per-configuration dynamics call with R×C outputs: (K, 6) inputs → (K, R, C)
+/// (or (K, R) when C = 1).
+pub(crate) fn batch<'py, const R: usize, const C: usize>(
+    py: Python<'py>,
+    model: &Model<6>,
+    inputs: &[(&Bound<'_, PyAny>, &str)],
+    f: fn(
+        &Model<6>,
+        &mut rehab_core::robot::Data<6>,
+        &[SVector<f64, 6>],
+    ) -> Result<nalgebra::SMatrix<f64, R, C>, rehab_core::RehabError>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let mut cols = Vec::with_capacity(inputs.len());
+    for (ob, name) in inputs {
+        let r = rows::<6>(ob, name)?;
+        finite_rows(py, &r, name)?;
+        cols.push(r);
+    }
+    let lens: Vec<(&str, usize)> = inputs
+        .iter()
+        .zip(&cols)
+        .map(|((_, n), c)| (*n, c.len()))
+        .collect();
+    let k = same_len(py, &lens)?;
+    let mut d = rehab_core::robot::Data::new(model);
+    let mut args = Vec::with_capacity(cols.len());
+    let mats = chunked(py, k, |i| {
+        args.clear();
+        args.extend(cols.iter().map(|c| c[i]));
+        f(model, &mut d, &args)
+    })?;
+    let mut out = Vec::with_capacity(k * R * C);
+    for m in mats {
+        let m = m.map_err(|e| core_err(py, e))?;
+        crate::finite_result(py, m.as_slice())?;
+        for r in 0..R {
+            for c in 0..C {
+                out.push(m[(r, c)]);
+            }
+        }
+    }
+    if C == 1 {
+        Array2::from_shape_vec((k, R), out)
+            .map(|a| a.into_pyarray(py).into_any())
+            .map_err(|e| invalid(py, e.to_string()))
+    } else {
+        numpy::ndarray::Array3::from_shape_vec((k, R, C), out)
+            .map(|a| a.into_pyarray(py).into_any())
+            .map_err(|e| invalid(py, e.to_string()))
+    }
 }
