@@ -32,12 +32,6 @@ nasty = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),
 )
 positive = st.one_of(st.floats(1e-4, 1e4), nasty)
-# controllers: the same garbage (NaN, ±inf, 0, −0, 1e-300) but magnitudes up to 1e6 only: a
-# gain of 1e300 times a force of 1e8 overflows a LowPass today (see the README's fuzz note)
-bounded = st.one_of(
-    st.floats(-1e6, 1e6, allow_nan=False),
-    st.sampled_from([0.0, -0.0, 1e-300, -1.0, math.nan, math.inf, -math.inf]),
-)
 counts = st.one_of(st.integers(-3, 6), st.sampled_from([2**40, -(2**40)]))
 
 
@@ -248,9 +242,15 @@ Z6 = np.zeros(6)
 
 def controllers(draw):
     """(name, build, step) of every controller, its arguments drawn."""
-    f = lambda: draw(bounded)  # noqa: E731
-    v = lambda n=6: draw(vec(n, bounded))  # noqa: E731
-    pos = lambda: draw(st.one_of(st.floats(1e-4, 1e4), bounded))  # noqa: E731
+    # valid shapes two times in three, so that most cases reach `step`, and garbage otherwise
+    f = lambda: draw(nasty)  # noqa: E731
+    v = lambda n=6: draw(st.one_of(  # noqa: E731
+        st.lists(tame, min_size=n, max_size=n).map(np.array),
+        st.lists(tame, min_size=n, max_size=n).map(np.array), vec(n)))
+    g = lambda n=6: draw(st.one_of(  # noqa: E731 (gains, masses: positive)
+        st.lists(st.floats(0.1, 100.0), min_size=n, max_size=n).map(np.array),
+        st.lists(st.floats(0.1, 100.0), min_size=n, max_size=n).map(np.array), vec(n)))
+    pos = lambda: draw(positive)  # noqa: E731
     return [
         ("Pid", lambda: rehab.control.Pid(kp=f(), ki=f(), kd=f(), tf_s=pos(), dt_s=pos()),
          lambda c: c.step(f())),
@@ -262,15 +262,15 @@ def controllers(draw):
         ("ForceLaw", lambda: rehab.control.ForceLaw(dt_s=pos(), reference_n=f(),
                                                     threshold_n=f(), dwell_s=f()),
          lambda c: c.step(f())),
-        ("JointId", lambda: rehab.control.JointId(omega_rad_per_s=v()),
+        ("JointId", lambda: rehab.control.JointId(omega_rad_per_s=g()),
          lambda c: c.step(v(), v(), v(), v(), v())),
-        ("TaskId", lambda: rehab.control.TaskId(omega_rad_per_s=v(), dls_epsilon=f()),
+        ("TaskId", lambda: rehab.control.TaskId(omega_rad_per_s=g(), dls_epsilon=f()),
          lambda c: c.step(v(), v(), v(3), np.eye(3), v(), v())),
-        ("Impedance", lambda: rehab.control.Impedance(mass_kg=v(3), damping_n_s_per_m=v(3),
-                                                      stiffness_n_per_m=v(3)),
+        ("Impedance", lambda: rehab.control.Impedance(mass_kg=g(3), damping_n_s_per_m=g(3),
+                                                      stiffness_n_per_m=g(3)),
          lambda c: c.step(v(3), v(3), v(3), v(3), v(3), v(3))),
         ("Admittance", lambda: rehab.control.Admittance(
-            mass_kg=v(3), damping_n_s_per_m=v(3), stiffness_n_per_m=v(3), dt_s=pos(),
+            mass_kg=g(3), damping_n_s_per_m=g(3), stiffness_n_per_m=g(3), dt_s=pos(),
             x0_m=v(3)),
          lambda c: c.step(v(3))),
         ("StabilityGuard", lambda: rehab.control.StabilityGuard(
@@ -283,15 +283,15 @@ def controllers(draw):
             dt_s=pos(), **{draw(st.sampled_from(["deadband_m", "radial_kp_n_per_m",
                                                   "mode_ramp_s", "plane_kd_n_s_per_m"])): f()}),
          lambda c: c.step(v(), v(), v(3))),
-        ("SlidingImpedance", lambda: rehab.control.SlidingImpedance(dt_s=pos(), kd=v(), k=v()),
+        ("SlidingImpedance", lambda: rehab.control.SlidingImpedance(dt_s=pos(), kd=g(), k=g()),
          lambda c: c.step(v(), v(), v(), v(), v())),
-        ("KovacsStepan6", lambda: rehab.control.KovacsStepan6(gains=v(),
+        ("KovacsStepan6", lambda: rehab.control.KovacsStepan6(gains=g(),
                                                              delay_samples=draw(counts)),
-         lambda c: c.step(v(), np.eye(4), v())),
+         lambda c: c.step(v(), np.eye(3), v())),
         ("Supervisor", lambda: rehab.control.Supervisor(dt_s=pos()),
          lambda c: c.step(f(), v(), v(), v(), v(), draw(st.integers(0, 5)))),
         ("Moughamir", lambda: rehab.control.Moughamir(
-            np.array(draw(st.lists(st.lists(bounded, min_size=3, max_size=3), min_size=0,
+            np.array(draw(st.lists(st.lists(nasty, min_size=3, max_size=3), min_size=0,
                                    max_size=4)), dtype=float).reshape(-1, 3),
             mass_kg=f(), max_force_n=f(), max_error_m=f()),
          lambda c: c.step(v(3), v(3), v(3))),
