@@ -39,15 +39,26 @@ for i, patient in enumerate(patients):
         st = res["channels"]["/controller/state"]
         t, d = st["t_ns"] * 1e-9, st["data"]
         ax = axes[i, j]
-        for name in ("force_reference", "patient_force", "control_force", "total_force"):
-            ax.plot(t, d[:, COLS.index(name)], lw=0.7, label=name)
-        ax.fill_between(t, 0, d[:, COLS.index("triggered")] * 6, color="0.85", step="post", label="triggered")
-        ax.set_title(f"patient {i + 1} ({patient}), {law}", fontsize=9)
-        ax.set_ylabel("N along path")
-axes[0, 0].legend(fontsize=6)
+        # the band: the samples in which the trigger has engaged the robot's assistance,
+        # over the axis's whole height (axes coordinates), behind the forces
+        ax.fill_between(t, 0, d[:, COLS.index("triggered")], color="0.88", step="post",
+                        transform=ax.get_xaxis_transform(), label="assistance triggered (band)")
+        for name, label in (("force_reference", "reference $F_{ref}$"),
+                            ("patient_force", "patient $F_p$"),
+                            ("control_force", "robot $u_f$"),
+                            ("total_force", "total $F_p + u_f$")):
+            ax.plot(t, d[:, COLS.index(name)], lw=0.7, label=label)
+        ax.set_title(f"patient {i + 1} ({patient.replace('_', ' ')}), {law} law", fontsize=9)
+        ax.set_ylabel("force along path [N]", fontsize=8)
 axes[-1, 0].set_xlabel("t [s]")
 axes[-1, 1].set_xlabel("t [s]")
-fig.tight_layout()
+fig.suptitle("The thesis's four patients on the UR5 circle: forces along the path "
+             "(Blokkum §6.1)", fontsize=11)
+handles, labels = axes[0, 0].get_legend_handles_labels()
+# one legend for all panels, in its own strip under the title: it covers no data
+fig.legend(handles, labels, loc="upper center", ncol=5, fontsize=8, frameon=False,
+           bbox_to_anchor=(0.5, 0.965))
+fig.tight_layout(rect=(0, 0, 1, 0.94))
 path = os.path.join(out_dir, "four_patients.png")
 fig.savefig(path, dpi=110)
 print(f"wrote {path}")

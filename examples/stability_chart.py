@@ -43,7 +43,10 @@ ax.plot([ti.gamma], [p_op], "ro", label=f"k_p = 0.01 s/kg (ratio {ti.force_error
 ax.plot([ti.gamma], [p_crit], "r^", label=f"k_p,crit = {ti.critical_gain:.4f} s/kg, f_NS = {ti.ns_frequency_hz:.3f} Hz")
 ax.plot([np.pi / 3], [-1 / np.sqrt(3)], "k*", ms=10, label="deadbeat (π/3, −1/√3)")
 ax.set_ylim(-1.5, 2.0)
-ax.legend(fontsize=6, loc="upper right")
+# the legend below the axes: over the chart it would hide the NS boundary
+fig.set_size_inches(7.5, 7.0)
+ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, frameon=False)
+fig.tight_layout()
 path = os.path.join(out_dir, "stability_chart.png")
 fig.savefig(path, dpi=130)
 plt.close(fig)

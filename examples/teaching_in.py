@@ -51,12 +51,20 @@ therapy = rehab.sim.run(None, overrides={"session.duration_s": 1.0 if quick else
 print(f"therapy (embedded default, spastic patient): score {therapy['summary']['score']:.1f}, "
       f"safety events {therapy['summary']['safety_events']}")
 
-fig, ax = plt.subplots(figsize=(7, 3.5))
-ax.plot(t, f[:, 0], label="sensed force x [N]")
+fig, ax = plt.subplots(figsize=(7.5, 4))
+# the exact sampled-data analysis of the same loop (ZOH, one sample of delay): ΔF is the
+# spring's force error, negative when the robot resists, so −ΔF is what the sensor reads
+ta, dfa = ti.simulate(0.01, 1.0, float(t[-1]) if len(t) else 1.6, substeps=10)
+ax.plot(ta, -dfa, color="0.5", lw=1.0, label="analysis: exact sampled loop, $-\\Delta F$")
+ax.plot(t, f[:, 0], "o-", ms=2.5, lw=0.8, label="UR5 simulation: sensed force along x")
+ax.axhline(ti.force_error_ratio(0.01) * 1.0, color="k", ls="--", lw=0.8,
+           label=f"eq. (7): $|\\Delta F/F_0|$ = {ti.force_error_ratio(0.01):.2f} of $F_0$ = 1 N")
 ax.set_xlabel("t [s]")
-ax.set_ylabel("N")
-ax.set_title("teaching-in on the simulated UR5 (kp = 0.01 s/kg, τ = 30 ms)")
-ax.legend()
+ax.set_ylabel("sensed force [N]")
+ax.set_title("Teaching-in: a 1 N push, kp = 0.01 s/kg, τ = 30 ms (Kovács & Stépán §5)",
+             fontsize=10)
+ax.legend(fontsize=8, loc="lower right")
+fig.tight_layout()
 path = os.path.join(out_dir, "teaching_in.png")
 fig.savefig(path, dpi=120)
 print(f"wrote {path}")

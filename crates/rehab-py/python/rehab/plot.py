@@ -42,8 +42,15 @@ def stability_chart(
     else:
         fig = ax.figure
     shade = np.where(c["stable"], rho, np.nan)
+    # the unstable region (radius >= 1, left blank by the mesh) gets its own tint, so it is
+    # not mistaken for the stable cells whose radius is close to 1
+    ax.set_facecolor("#f3d3d3")
     mesh = ax.pcolormesh(x, y, shade, shading="auto", cmap="Greys_r", vmin=0, vmax=1)
     fig.colorbar(mesh, ax=ax, label="spectral radius (stable region)")
+    from matplotlib.patches import Patch
+
+    ax.add_artist(ax.legend(handles=[Patch(color="#f3d3d3", label="unstable (radius ≥ 1)")],
+                            loc="lower left", fontsize=7))
     if contours:
         ax.contour(x, y, rho, levels=list(contours), colors="0.4", linewidths=0.6)
     ax.contour(x, y, rho, levels=[1.0], colors="k", linewidths=2.0)
@@ -91,19 +98,34 @@ def session_overview(result, *, fig=None):
         t = st["t_ns"] * 1e-9
         d = st["data"]
         ax = axes[0, 1]
-        for name in ("force_reference", "patient_force", "control_force", "total_force"):
-            ax.plot(t, d[:, cols.index(name)], lw=0.8, label=name)
-        ax.legend(fontsize=7)
+        for name, label in (("force_reference", "reference"), ("patient_force", "patient"),
+                            ("control_force", "robot"), ("total_force", "total")):
+            ax.plot(t, d[:, cols.index(name)], lw=0.8, label=label)
+        # below the axes: inside, the legend would cover the forces
+        ax.legend(fontsize=7, ncol=4, loc="upper center", bbox_to_anchor=(0.5, -0.16),
+                  frameon=False)
         ax = axes[1, 0]
         ax.step(t, d[:, cols.index("triggered")], where="post", lw=0.8)
+        ax.set_yticks([0, 1])
+        ax.set_yticklabels(["off", "assisting"], fontsize=7)
         ax = axes[1, 1]
-        ax.step(t, d[:, cols.index("mode")], where="post", lw=0.8, label="mode")
-        ax.step(t, d[:, cols.index("safety_state")], where="post", lw=0.8, label="safety state")
+        ax.step(t, d[:, cols.index("mode")], where="post", lw=0.8, color="C0")
         ax.set_yticks(range(len(io.MODE_NAMES)))
-        ax.set_yticklabels([f"{m} / {s}" for m, s in zip(io.MODE_NAMES, io.SAFETY_NAMES)], fontsize=6)
-        ax.legend(fontsize=7)
+        ax.set_yticklabels(io.MODE_NAMES, fontsize=6, color="C0")
+        ax.set_ylabel("mode", color="C0", fontsize=8)
+        right = ax.twinx()
+        right.step(t, d[:, cols.index("safety_state")], where="post", lw=0.8, color="C3")
+        right.set_yticks(range(len(io.SAFETY_NAMES)))
+        right.set_yticklabels(io.SAFETY_NAMES, fontsize=6, color="C3")
+        right.set_ylabel("safety state", color="C3", fontsize=8)
+        # a margin, so that a state at 0 ("normal") is not hidden by the axis' edge
+        ax.set_ylim(-0.3, max(len(io.MODE_NAMES), len(io.SAFETY_NAMES)) - 0.7)
+        right.set_ylim(ax.get_ylim())
     axes[0, 1].set(xlabel="t [s]", ylabel="force along the path [N]", title="forces")
-    axes[1, 0].set(xlabel="t [s]", title="trigger (1 = assisting)")
-    axes[1, 1].set(xlabel="t [s]", title="mode / safety state")
+    axes[1, 0].set(xlabel="t [s]", ylabel="trigger", title="triggered assistance")
+    axes[1, 1].set(xlabel="t [s]", title="mode (left) and safety state (right)")
+    summary = result.get("summary") if isinstance(result, dict) else None
+    kind = f" ({summary['kind']})" if isinstance(summary, dict) and "kind" in summary else ""
+    fig.suptitle(f"Session overview{kind}", fontsize=11)
     fig.tight_layout()
     return fig
