@@ -369,3 +369,15 @@ fn closed_form_with_a_delay_names_the_delay() {
         "{e}"
     );
 }
+
+#[test]
+fn eigenvalues_of_a_non_finite_map_are_none_and_its_radius_nan() {
+    use rehab::core::analysis::sampled::eigenvalues;
+    let mut m = nalgebra::DMatrix::<f64>::identity(4, 4) * 0.5;
+    assert_eq!(eigenvalues(&m).map(|e| e.len()), Some(4));
+    m[(1, 2)] = f64::INFINITY;
+    assert!(eigenvalues(&m).is_none());
+    // and the 3×3 teaching-in map: NaN multipliers, so "not stable", never a verdict
+    let bad = nalgebra::Matrix3::from_element(f64::NAN);
+    assert!(teaching_in::map_eigenvalues(&bad).is_none());
+}

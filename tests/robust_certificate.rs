@@ -3,7 +3,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use rehab::core::analysis::robust::{
-    certify_teaching_in, max_certified_gain, verified_decay, Uncertainty,
+    certify_maps, certify_teaching_in, max_certified_gain, verified_decay, Uncertainty,
 };
 use rehab::core::analysis::TeachingIn;
 use rehab::core::RehabError;
@@ -104,5 +104,22 @@ fn bad_intervals_are_typed_errors() {
             field: "delays",
             ..
         })
+    ));
+}
+
+#[test]
+fn a_family_beyond_f64_is_refused_not_hung() {
+    // found by the fuzz suite: kp = −1e300 over s2 up to 5.7e16 made maps of inf and NaN, on
+    // which nalgebra's SVD and Schur iterate without bound
+    let base = TeachingIn::new(3.0, 551.86, 0.03, None).unwrap();
+    let mut u = unc((551.86, 5.68e16));
+    u.delays = vec![0, 3];
+    u.points = 3;
+    let r = certify_teaching_in(&base, -1e300, &u, 1e-3);
+    assert!(matches!(r, Err(RehabError::Numerical { .. })), "{r:?}");
+    let nan = nalgebra::DMatrix::from_element(3, 3, f64::NAN);
+    assert!(matches!(
+        certify_maps(&[nan], 1e-3),
+        Err(RehabError::Numerical { .. })
     ));
 }

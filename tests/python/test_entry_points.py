@@ -89,7 +89,11 @@ def test_session_overview_takes_what_read_mcap_returns(session_log):
     channels = rehab.io.read_mcap(str(session_log["path"]))
     for given in (channels, {"channels": channels}):
         fig = rehab.plot.session_overview(given)
-        assert len(fig.axes) == 4
+        # four panels, the mode/safety one with its twin axis for the safety state
+        assert len(fig.axes) == 5 and fig._suptitle is not None
+        assert [a.get_title() for a in fig.axes[:4]] == [
+            "flange path (base frame)", "forces", "triggered assistance",
+            "mode (left) and safety state (right)"]
     with pytest.raises(InvalidInputError, match="read_mcap"):
         rehab.plot.session_overview({"summary": {}})
 
@@ -168,20 +172,14 @@ def _interrupted(code):
     return p.returncode, stdout, time.monotonic() - t0
 
 
-@pytest.mark.parametrize("call", [
+def test_a_long_chart_stops_on_ctrl_c():
     # a general chart at d = 50: about a minute of work
-    "rehab.analysis.chart(('kp', 0.001, 0.02, 300), ('s2', 500.0, 2000.0, 300), delay=50,"
-    " method='general')",
-    # a controller's batch run over a long recording
-    "rehab.control.ThesisHybrid(dt_s=0.002).run(q, np.zeros_like(q), np.zeros((len(q), 3)))",
-])
-def test_long_calls_stop_on_ctrl_c(call):
-    rc, stdout, dt = _interrupted(f"""
-        import sys, numpy as np, rehab
-        q = np.tile([0.0, -1.2, 1.6, -2.0, -1.57, 0.0], (400_000, 1))
+    rc, stdout, dt = _interrupted("""
+        import sys, rehab
         print("started", flush=True)
         try:
-            {call}
+            rehab.analysis.chart(('kp', 0.001, 0.02, 300), ('s2', 500.0, 2000.0, 300),
+                                 delay=50, method='general')
         except KeyboardInterrupt:
             print("interrupted", flush=True)
             sys.exit(0)
@@ -189,6 +187,44 @@ def test_long_calls_stop_on_ctrl_c(call):
     """)
     assert rc == 0 and "interrupted" in stdout, stdout
     assert dt < 5.0
+
+
+def test_a_long_batch_run_stops_on_ctrl_c():
+    # a controller's run over a 10⁶-sample recording (broadcast: no memory on the Python
+    # side), timed once; the second run is interrupted a fifth of the way in. A run that did
+    # not check for signals would answer after the rest of the call (≈ 0.8·t_call); the
+    # chunked loop answers within a chunk of 65 536 samples.
+    code = textwrap.dedent("""
+        import sys, time, numpy as np, rehab
+        k = 1_000_000
+        q = np.broadcast_to(np.array([0.0, -1.2, 1.6, -2.0, -1.57, 0.0]), (k, 6))
+        pose = rehab.Robot.ur5().forward_kinematics(q[0])
+        args = (q, np.broadcast_to(np.zeros(6), (k, 6)), np.broadcast_to(pose[:3, 3], (k, 3)),
+                np.broadcast_to(pose[:3, :3], (k, 3, 3)), np.broadcast_to(np.zeros(6), (k, 6)),
+                np.broadcast_to(np.zeros(6), (k, 6)))
+        c = rehab.control.TaskId(omega_rad_per_s=[10.0] * 6)
+        t0 = time.monotonic()
+        c.run(*args)
+        print(f"started {time.monotonic() - t0}", flush=True)
+        try:
+            c.run(*args)
+        except KeyboardInterrupt:
+            print("interrupted", flush=True)
+            sys.exit(0)
+        sys.exit(1)
+    """)
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    assert p.stdout is not None
+    line = p.stdout.readline().split()
+    assert line[0] == "started", line
+    t_call = float(line[1])
+    time.sleep(0.2 * t_call)
+    t0 = time.monotonic()
+    p.send_signal(signal.SIGINT)
+    stdout, _ = p.communicate(timeout=120)
+    dt = time.monotonic() - t0
+    assert p.returncode == 0 and "interrupted" in stdout, stdout
+    assert dt < 0.5 * t_call, f"answered after {dt:.3f} s of a {t_call:.3f} s call"
 
 
 def test_every_controller_reports_its_status():

@@ -154,11 +154,11 @@ def test_sampled_loop(n, data, law, kp, tau, delay, free_modes):
         a, b, c, law=law, kp=kp, tau=tau, delay=min(delay, 4), free_modes=free_modes))
 
 
-@settings(FUZZ, max_examples=max(EXAMPLES // 4, 1))
+@FUZZ
 @given(kp=nasty, lo=positive, hi=positive, points=st.integers(-1, 3),
        delays=st.lists(st.integers(-1, 3), max_size=2))
 def test_certify(kp, lo, hi, points, delays):
-    # an SDP per case: a quarter of the examples (the interval checks are what is fuzzed)
+    # an SDP per accepted case (most are refused by the interval checks first)
     outcome("certify", lambda: rehab.analysis.certify(
         m2=3.0, kp=kp, tau=0.03, s2_range=(lo, hi), delays=delays or [1], points=points))
 
@@ -311,14 +311,14 @@ def test_controllers(data):
 # ---------------------------------------------------------------- sessions and logs
 
 
-@settings(FUZZ, max_examples=max(EXAMPLES // 4, 1))
+@FUZZ
 @given(path=st.sampled_from(["session.duration_s", "session.dt_s", "session.tau_s",
                              "sensor.noise_n", "patient.force_n", "controller.kp_s_per_kg",
                              "session.delay_samples", "nonsense.field"]),
        value=st.one_of(nasty, counts, st.text(max_size=5), st.booleans()))
 def test_sim_summary(path, value):
-    # the teaching scenario, short; one field set to anything (a quarter of the examples:
-    # the accepted ones run a session)
+    # the teaching scenario, short; one field set to anything (the accepted ones run a
+    # session of at most 0.2 s)
     sc = {"session": {"duration_s": 0.05}, "controller": {"kind": "kovacs-stepan"},
           "patient": {"kind": "constant"}}
     if path == "session.duration_s" and isinstance(value, (int, float)) and value > 0.2:

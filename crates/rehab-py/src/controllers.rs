@@ -230,19 +230,20 @@ binding!(
 #[pymethods]
 impl ForceLaw {
     #[new]
-    #[pyo3(signature = (*, law="pid", dt_s, reference_n=5.0, threshold_n=0.5, enabled=true, mean_window=1, dwell_s=0.0, hysteresis_n=0.0, adapt_fraction=0.0))]
+    /// The trigger's settings left out (None) are those of `TriggerConfig::thesis(dt_s)`.
+    #[pyo3(signature = (*, law="pid", dt_s, reference_n=None, threshold_n=None, enabled=None, mean_window=None, dwell_s=None, hysteresis_n=None, adapt_fraction=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         law: &str,
         dt_s: f64,
-        reference_n: f64,
-        threshold_n: f64,
-        enabled: bool,
-        mean_window: i64,
-        dwell_s: f64,
-        hysteresis_n: f64,
-        adapt_fraction: f64,
+        reference_n: Option<f64>,
+        threshold_n: Option<f64>,
+        enabled: Option<bool>,
+        mean_window: Option<i64>,
+        dwell_s: Option<f64>,
+        hysteresis_n: Option<f64>,
+        adapt_fraction: Option<f64>,
     ) -> PyResult<Self> {
         use rehab_core::control::hybrid::ForceLaw as L;
         let l = match law {
@@ -255,14 +256,22 @@ impl ForceLaw {
                 ))
             }
         };
+        let p = TriggerConfig::thesis(dt_s);
+        let (threshold_n, reference_n) = (
+            threshold_n.unwrap_or(p.threshold_n),
+            reference_n.unwrap_or(p.reference_n),
+        );
         let t = TriggerConfig {
             threshold_n,
             reference_n,
-            enabled,
-            mean_window: count(py, mean_window, "mean_window")?,
-            dwell_s,
-            hysteresis_n,
-            adapt_fraction,
+            enabled: enabled.unwrap_or(p.enabled),
+            mean_window: match mean_window {
+                Some(n) => count(py, n, "mean_window")?,
+                None => p.mean_window,
+            },
+            dwell_s: dwell_s.unwrap_or(p.dwell_s),
+            hysteresis_n: hysteresis_n.unwrap_or(p.hysteresis_n),
+            adapt_fraction: adapt_fraction.unwrap_or(p.adapt_fraction),
             adapt_max_n: threshold_n.max(reference_n),
             dt_s,
         };

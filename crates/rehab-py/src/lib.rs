@@ -221,9 +221,11 @@ impl TeachingIn {
             ));
         }
         let ti = self.inner;
-        let (t, fe) = py
-            .detach(move || simulate_teaching_in(&ti, kp, &|_| force, duration, substeps))
-            .map_err(|e| core_err(py, e))?;
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let (t, fe) = interruptible(py, &stop, move || {
+            simulate_teaching_in(&ti, kp, &|_| force, duration, substeps)
+        })?
+        .map_err(|e| core_err(py, e))?;
         finite_result(py, &fe)?;
         Ok((t.into_pyarray(py), fe.into_pyarray(py)))
     }
@@ -900,9 +902,11 @@ fn certify<'py>(
         delays,
         points,
     };
-    let rep = py
-        .detach(move || certify_teaching_in(&base, kp, &unc, 1e-3))
-        .map_err(|e| core_err(py, e))?;
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let rep = interruptible(py, &stop, move || {
+        certify_teaching_in(&base, kp, &unc, 1e-3)
+    })?
+    .map_err(|e| core_err(py, e))?;
     let d = PyDict::new(py);
     d.set_item("certified", rep.certified)?;
     d.set_item("decay_rate", rep.decay_rate)?;

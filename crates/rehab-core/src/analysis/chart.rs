@@ -372,7 +372,9 @@ impl TeachingInChart {
                 dominant(&mu)
             }
             Method::MapEigenvalues => {
-                let ev = c.ti.map(c.kp).complex_eigenvalues();
+                let Some(ev) = teaching_in::map_eigenvalues(&c.ti.map(c.kp)) else {
+                    return (f64::NAN, f64::NAN);
+                };
                 // leave out the multiplier nearest to +1 (free translation, μ1 = 1)
                 let one = Complex::new(1.0, 0.0);
                 let mut v = [ev[0], ev[1], ev[2]];

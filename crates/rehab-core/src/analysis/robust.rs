@@ -333,16 +333,23 @@ pub fn certify_maps(maps: &[DMatrix<f64>], tol: f64) -> Result<RobustReport, Reh
     if !(tol > 0.0 && tol <= 0.1) {
         return Err(RehabError::out_of_range("tol", tol, "0 < tol <= 0.1"));
     }
+    // nalgebra's SVD and Schur iterate without bound on a non-finite matrix (a hang, found by
+    // the fuzz suite with kp = −1e300 over s2 up to 1e16): such a family is refused first
+    if maps.iter().any(|m| m.iter().any(|x| !x.is_finite())) {
+        return Err(RehabError::Numerical {
+            what: "a map of the family is not finite (gains or stiffnesses beyond f64)",
+        });
+    }
     let reduced = quotient_free_mode(maps);
-    let worst = reduced
-        .iter()
-        .map(|m| {
-            m.complex_eigenvalues()
-                .iter()
-                .map(|z| z.norm())
-                .fold(0.0, f64::max)
-        })
-        .fold(0.0, f64::max);
+    let mut worst: f64 = 0.0;
+    for m in &reduced {
+        let Some(ev) = super::sampled::eigenvalues(m) else {
+            return Err(RehabError::Numerical {
+                what: "the multipliers of a map of the family (no convergence)",
+            });
+        };
+        worst = ev.iter().map(|z| z.norm()).fold(worst, f64::max);
+    }
     let mut report = RobustReport {
         certified: false,
         decay_rate: None,

@@ -464,6 +464,19 @@ impl SampledLoop {
     }
 }
 
+/// The eigenvalues of a square matrix by a bounded Schur (Francis QR) iteration: 100 sweeps
+/// per row, at least 10 000. `None` for a matrix with a non-finite entry or when the bound is
+/// met: nalgebra's own `complex_eigenvalues` iterates without bound, a hang on such input.
+#[must_use]
+pub fn eigenvalues(m: &DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
+    if m.iter().any(|x| !x.is_finite()) {
+        return None;
+    }
+    let bound = (100 * m.nrows()).max(10_000);
+    let schur = nalgebra::linalg::Schur::try_new(m.clone(), f64::EPSILON, bound)?;
+    Some(schur.complex_eigenvalues().iter().copied().collect())
+}
+
 trait AddAssignView {
     fn add_assign(&mut self, other: &DMatrix<f64>);
 }
@@ -486,13 +499,9 @@ impl DiscreteMap {
     /// never a verdict read from an unconverged factorisation.
     #[must_use]
     pub fn multipliers(&self) -> Vec<Complex<f64>> {
-        let n = self.m.nrows();
-        let bound = (100 * n).max(10_000);
-        let Some(schur) = nalgebra::linalg::Schur::try_new(self.m.clone(), f64::EPSILON, bound)
-        else {
-            return vec![Complex::new(f64::NAN, f64::NAN); n];
+        let Some(mut ev) = eigenvalues(&self.m) else {
+            return vec![Complex::new(f64::NAN, f64::NAN); self.m.nrows()];
         };
-        let mut ev: Vec<Complex<f64>> = schur.complex_eigenvalues().iter().copied().collect();
         ev.sort_by(|a, b| b.norm().total_cmp(&a.norm()));
         ev
     }

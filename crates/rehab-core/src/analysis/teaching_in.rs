@@ -135,6 +135,18 @@ pub fn ns_condition(gamma: f64, p: f64) -> bool {
     p > (4.0 * c * c - 3.0) / (4.0 * s)
 }
 
+/// The eigenvalues of a 3×3 map by a bounded Schur iteration (10 000 sweeps at most);
+/// `None` for a non-finite map or without convergence (nalgebra's own `complex_eigenvalues`
+/// iterates without bound).
+#[must_use]
+pub fn map_eigenvalues(m: &Matrix3<f64>) -> Option<[Complex<f64>; 3]> {
+    if m.iter().any(|x| !x.is_finite()) {
+        return None;
+    }
+    let ev = nalgebra::linalg::Schur::try_new(*m, f64::EPSILON, 10_000)?.complex_eigenvalues();
+    Some([ev[0], ev[1], ev[2]])
+}
+
 /// The dimensionless Neimark–Sacker frequency ω at γ (Kovács & Stépán eqs. (32)–(33)):
 /// β = √((1 + 2cos γ)/(3 − 2cos γ)), ω = π − 2 atan β. `None` where 1 + 2cos γ < 0, i.e.
 /// where no NS boundary exists.
@@ -334,8 +346,7 @@ impl TeachingIn {
     /// checking the closed form.
     #[must_use]
     pub fn map_eigenvalues(&self, kp_s_per_kg: f64) -> [Complex<f64>; 3] {
-        let ev = self.map(kp_s_per_kg).complex_eigenvalues();
-        [ev[0], ev[1], ev[2]]
+        map_eigenvalues(&self.map(kp_s_per_kg)).unwrap_or([Complex::new(f64::NAN, f64::NAN); 3])
     }
 
     /// Spectral radius max |μ2,3| (§5.3); the free-translation multiplier μ1 = 1 is left out.
