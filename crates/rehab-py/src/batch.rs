@@ -10,7 +10,7 @@
 //! `NumericalError`, never a NaN that travels on; a NaN *input* is the core's business: it
 //! holds its output and flags `non-finite-input` in `status`.
 
-use nalgebra::{Matrix3, SVector};
+use nalgebra::{Matrix3, SMatrix, SVector};
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1};
 use pyo3::prelude::*;
@@ -262,15 +262,31 @@ impl Out for &'static str {
     }
 }
 
-impl<const N: usize> Out for SVector<f64, N> {
+impl<const R: usize, const C: usize> Out for SMatrix<f64, R, C> {
     fn finite(&self) -> bool {
         self.iter().all(|x| x.is_finite())
     }
+    /// (R,) for a vector, (R, C) for a matrix.
     fn one<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        Ok(PyArray1::from_slice(py, self.as_slice()).into_any())
+        Ok(if C == 1 {
+            PyArray1::from_slice(py, self.as_slice()).into_any()
+        } else {
+            Array2::from_shape_fn((R, C), |(r, c)| self[(r, c)])
+                .into_pyarray(py)
+                .into_any()
+        })
     }
+    /// (K, R) for vectors, (K, R, C) for matrices.
     fn many<'py>(v: &[Self], py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        Ok(out_rows(py, v).into_any())
+        Ok(if C == 1 {
+            Array2::from_shape_fn((v.len(), R), |(k, r)| v[k][r])
+                .into_pyarray(py)
+                .into_any()
+        } else {
+            numpy::ndarray::Array3::from_shape_fn((v.len(), R, C), |(k, r, c)| v[k][(r, c)])
+                .into_pyarray(py)
+                .into_any()
+        })
     }
 }
 

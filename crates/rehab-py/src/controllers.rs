@@ -483,8 +483,9 @@ sampled!(
 );
 
 binding!(
-    /// Raibert–Craig hybrid position/force control: a selection vector (1 = position, 0 =
-    /// force) in the constraint frame, task-space inverse dynamics and a force gain kf.
+    /// Raibert–Craig hybrid position/force control (Blokkum eqs. (3.4)–(3.5)): a selection
+    /// vector (1 = position, 0 = force) in the constraint frame, task-space inverse dynamics
+    /// with ω [rad/s] per axis, and a force gain kf (dimensionless) on F_d − F [N, N·m].
     RaibertCraig(rehab_core::control::hybrid::RaibertCraig)
 );
 
@@ -536,7 +537,9 @@ sampled!(
 );
 
 binding!(
-    /// Wedel–Saridis impedance-based hybrid control in joint space with a force gain kf.
+    /// The Wedel–Saridis simplification of hybrid control, τ = τ_F + τ_P + G (Blokkum eqs.
+    /// (3.6)–(3.8)): joint-space position control with ω [rad/s] per joint and a force
+    /// gain kf (dimensionless) on the wrench error [N, N·m].
     WedelSaridis(rehab_core::control::hybrid::WedelSaridis)
 );
 
@@ -640,8 +643,8 @@ fn impedance_params(
 }
 
 binding!(
-    /// Impedance control (Blokkum §2.3.2 / Moughamir eq. (3)) in 3-D: mass [kg], damping
-    /// [N·s/m] and stiffness [N/m] per axis; returns the force to command [N].
+    /// Impedance control (Blokkum eqs. (3.1)–(3.3) / Moughamir eq. (3)) in 3-D: mass [kg],
+    /// damping [N·s/m] and stiffness [N/m] per axis; returns the force to command [N].
     Impedance(rehab_core::control::impedance::Impedance)
 );
 
@@ -668,9 +671,10 @@ sampled!(
 );
 
 binding!(
-    /// Admittance control: the measured force drives a virtual mass–spring–damper (per axis:
-    /// mass [kg], damping [N·s/m], stiffness [N/m]) whose motion, from `x0_m` [m], is the
-    /// position reference (semi-implicit Euler at `dt_s` [s]).
+    /// Admittance control, the dual of impedance control (Blokkum eqs. (3.1)–(3.3)): the
+    /// measured force drives M v̇_r = F_ext − B v_r − K (x_r − x0) (per axis: mass [kg],
+    /// damping [N·s/m], stiffness [N/m]) whose motion, from `x0_m` [m], is the position
+    /// reference (semi-implicit Euler at `dt_s` [s]).
     Admittance(rehab_core::control::impedance::Admittance)
 );
 

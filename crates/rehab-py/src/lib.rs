@@ -5,9 +5,7 @@
 
 use nalgebra::{Matrix4, SVector};
 use numpy::ndarray::{Array1, Array2};
-use numpy::{
-    Complex64, IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray2,
-};
+use numpy::{Complex64, IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use rehab_core::analysis::chart::{Axis, Method, Param, TeachingInChart};
@@ -375,89 +373,6 @@ impl Robot {
     fn joint_names(&self) -> Vec<String> {
         self.model.joint_names.clone()
     }
-    /// (4, 4) pose of the tip in the base frame.
-    fn forward_kinematics<'py>(
-        &mut self,
-        py: Python<'py>,
-        q: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let q = vecn::<6>(q, "q")?;
-        mat(
-            py,
-            &self.model.tip_pose(&mut self.data, &q).to_homogeneous(),
-        )
-    }
-    /// (6, 6) geometric Jacobian in the base frame, linear rows first.
-    fn jacobian<'py>(
-        &mut self,
-        py: Python<'py>,
-        q: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let q = vecn::<6>(q, "q")?;
-        mat(py, self.model.jacobian(&mut self.data, &q))
-    }
-    /// Inverse dynamics τ [N·m].
-    fn rnea<'py>(
-        &mut self,
-        py: Python<'py>,
-        q: &Bound<'_, PyAny>,
-        qd: &Bound<'_, PyAny>,
-        qdd: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (q, qd, qdd) = (
-            vecn::<6>(q, "q")?,
-            vecn::<6>(qd, "qd")?,
-            vecn::<6>(qdd, "qdd")?,
-        );
-        vec_out(py, &self.model.rnea(&mut self.data, &q, &qd, &qdd))
-    }
-    /// Mass matrix [kg·m²].
-    fn mass_matrix<'py>(
-        &mut self,
-        py: Python<'py>,
-        q: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let q = vecn::<6>(q, "q")?;
-        mat(py, self.model.crba(&mut self.data, &q))
-    }
-    /// Gravity torques g(q) [N·m].
-    fn gravity<'py>(
-        &mut self,
-        py: Python<'py>,
-        q: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let q = vecn::<6>(q, "q")?;
-        vec_out(py, &self.model.gravity(&mut self.data, &q))
-    }
-    /// Coriolis matrix C(q, q̇) (Christoffel form).
-    fn coriolis<'py>(
-        &mut self,
-        py: Python<'py>,
-        q: &Bound<'_, PyAny>,
-        qd: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let (q, qd) = (vecn::<6>(q, "q")?, vecn::<6>(qd, "qd")?);
-        mat(py, self.model.coriolis(&mut self.data, &q, &qd))
-    }
-    /// Forward dynamics q̈ [rad/s²].
-    fn forward_dynamics<'py>(
-        &mut self,
-        py: Python<'py>,
-        q: &Bound<'_, PyAny>,
-        qd: &Bound<'_, PyAny>,
-        tau: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (q, qd, tau) = (
-            vecn::<6>(q, "q")?,
-            vecn::<6>(qd, "qd")?,
-            vecn::<6>(tau, "tau")?,
-        );
-        let a = self
-            .model
-            .forward_dynamics(&mut self.data, &q, &qd, &tau)
-            .map_err(|e| core_err(py, e))?;
-        vec_out(py, &a)
-    }
     /// IK of a (4, 4) pose of this chain's tip in its base frame [m], nearest to `q_near`
     /// [rad]. The UR5's analytic branches (Hawkins 2013), mapped through the tip's offset
     /// from the flange, seed Newton steps on this model's own kinematics; the result
@@ -498,111 +413,68 @@ impl Robot {
         d.set_item("wrist", s.wrist)?;
         Ok(d)
     }
-    /// Tip poses of a batch: q (K, 6) → (K, 4, 4), without the GIL.
-    fn forward_kinematics_batch<'py>(
-        &self,
-        py: Python<'py>,
-        q: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, numpy::PyArray3<f64>>> {
-        fk_batch(py, &self.model, q)
-    }
-    /// Geometric Jacobians of a batch: q (K, 6) → (K, 6, 6).
-    fn jacobian_batch<'py>(
-        &self,
-        py: Python<'py>,
-        q: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyAny>> {
-        batch::<6, 6>(py, &self.model, &[(q, "q")], |m, d, a| {
-            Ok(*m.jacobian(d, &a[0]))
-        })
-    }
-    /// Inverse dynamics of a batch: (K, 6) each → τ (K, 6).
-    fn rnea_batch<'py>(
-        &self,
-        py: Python<'py>,
-        q: &Bound<'_, PyAny>,
-        qd: &Bound<'_, PyAny>,
-        qdd: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyAny>> {
-        batch::<6, 1>(
-            py,
-            &self.model,
-            &[(q, "q"), (qd, "qd"), (qdd, "qdd")],
-            |m, d, a| Ok(m.rnea(d, &a[0], &a[1], &a[2])),
-        )
-    }
-    /// Mass matrices of a batch: q (K, 6) → (K, 6, 6).
-    fn mass_matrix_batch<'py>(
-        &self,
-        py: Python<'py>,
-        q: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyAny>> {
-        batch::<6, 6>(
-            py,
-            &self.model,
-            &[(q, "q")],
-            |m, d, a| Ok(*m.crba(d, &a[0])),
-        )
-    }
-    /// Coriolis matrices of a batch: q, q̇ (K, 6) → (K, 6, 6).
-    fn coriolis_batch<'py>(
-        &self,
-        py: Python<'py>,
-        q: &Bound<'_, PyAny>,
-        qd: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyAny>> {
-        batch::<6, 6>(py, &self.model, &[(q, "q"), (qd, "qd")], |m, d, a| {
-            Ok(*m.coriolis(d, &a[0], &a[1]))
-        })
-    }
-    /// Forward dynamics of a batch: q, q̇, τ (K, 6) → q̈ (K, 6).
-    fn forward_dynamics_batch<'py>(
-        &self,
-        py: Python<'py>,
-        q: &Bound<'_, PyAny>,
-        qd: &Bound<'_, PyAny>,
-        tau: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyAny>> {
-        batch::<6, 1>(
-            py,
-            &self.model,
-            &[(q, "q"), (qd, "qd"), (tau, "tau")],
-            |m, d, a| m.forward_dynamics(d, &a[0], &a[1], &a[2]),
-        )
-    }
-    /// Gravity torques for a batch of configurations (K, 6) → (K, 6), without the GIL.
-    fn gravity_batch<'py>(
-        &self,
-        py: Python<'py>,
-        q: PyReadonlyArray2<'_, f64>,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let a = q.as_array();
-        if a.ncols() != 6 {
-            return Err(err(
-                py,
-                "InvalidInputError",
-                format!("`q` must have shape (K, 6), got {:?}", a.shape()),
-            ));
-        }
-        if a.iter().any(|x| !x.is_finite()) {
-            return Err(err(py, "InvalidInputError", "`q` must be finite".into()));
-        }
-        let rows: Vec<f64> = a.iter().copied().collect();
-        let k = a.nrows();
-        let model = self.model.clone();
-        let out = py.detach(move || {
-            let mut d = Data::new(&model);
-            let mut out = Vec::with_capacity(k * 6);
-            for r in 0..k {
-                let qv = SVector::<f64, 6>::from_column_slice(&rows[r * 6..r * 6 + 6]);
-                out.extend(model.gravity(&mut d, &qv).iter());
+}
+
+/// The dynamics of a [`Robot`], each as a per-configuration method and its `_batch` twin
+/// ((K, 6) arguments → results stacked, without the GIL, Ctrl-C honoured) from one body.
+/// Arguments are finite (6,) vectors; a result that is not finite is a `NumericalError`.
+macro_rules! dynamics {
+    ($($doc:literal $one:ident / $many:ident => |$m:ident, $d:ident $(, $arg:ident)+| $body:expr;)+) => {
+        #[pymethods]
+        impl Robot {
+            $(
+            #[doc = $doc]
+            fn $one<'py>(
+                &mut self,
+                py: Python<'py>,
+                $($arg: &Bound<'_, PyAny>),+
+            ) -> PyResult<Bound<'py, PyAny>> {
+                $(let $arg = vecn::<6>($arg, stringify!($arg))?;)+
+                let ($m, $d) = (&self.model, &mut self.data);
+                let out = ($body).map_err(|e| core_err(py, e))?;
+                batch::emit_one(py, &out)
             }
-            out
-        });
-        Array2::from_shape_vec((k, 6), out)
-            .map(|a| a.into_pyarray(py))
-            .map_err(|e| err(py, "NumericalError", e.to_string()))
-    }
+            #[doc = concat!("`", stringify!($one), "` of a batch: ", $(stringify!($arg), " ",)+
+                "each (K, 6) → the results stacked (K, ...), without the GIL.")]
+            fn $many<'py>(
+                &self,
+                py: Python<'py>,
+                $($arg: &Bound<'_, PyAny>),+
+            ) -> PyResult<Bound<'py, PyAny>> {
+                $(let $arg = rows::<6>($arg, stringify!($arg))?;
+                  finite_rows(py, &$arg, stringify!($arg))?;)+
+                let k = same_len(py, &[$((stringify!($arg), $arg.len())),+])?;
+                let $m = &self.model;
+                let mut data = Data::new($m);
+                let outs = chunked(py, k, |i| {
+                    let $d = &mut data;
+                    $(let $arg = $arg[i];)+
+                    $body
+                })?;
+                let outs: Vec<_> = outs.into_iter().collect::<Result<_, _>>()
+                    .map_err(|e| core_err(py, e))?;
+                batch::emit_many(py, &outs)
+            }
+            )+
+        }
+    };
+}
+
+dynamics! {
+    "(4, 4) pose of the tip in the base frame [m]."
+    forward_kinematics / forward_kinematics_batch => |m, d, q| Ok(m.tip_pose(d, &q).to_homogeneous());
+    "(6, 6) geometric Jacobian in the base frame, linear rows first (Blokkum eqs. (4.7)–(4.10))."
+    jacobian / jacobian_batch => |m, d, q| Ok(*m.jacobian(d, &q));
+    "Inverse dynamics τ [N·m] by RNEA of q [rad], q̇ [rad/s], q̈ [rad/s²]."
+    rnea / rnea_batch => |m, d, q, qd, qdd| Ok(m.rnea(d, &q, &qd, &qdd));
+    "Mass matrix D(q) [kg·m²] (CRBA)."
+    mass_matrix / mass_matrix_batch => |m, d, q| Ok(*m.crba(d, &q));
+    "Gravity torques g(q) [N·m]."
+    gravity / gravity_batch => |m, d, q| Ok(m.gravity(d, &q));
+    "Coriolis matrix C(q, q̇) (Christoffel form) [kg·m²/s]."
+    coriolis / coriolis_batch => |m, d, q, qd| Ok(*m.coriolis(d, &q, &qd));
+    "Forward dynamics q̈ [rad/s²] of q [rad], q̇ [rad/s], τ [N·m]."
+    forward_dynamics / forward_dynamics_batch => |m, d, q, qd, tau| m.forward_dynamics(d, &q, &qd, &tau);
 }
 
 /// A Python value as a TOML value, `at` (its dotted path) named in errors: dicts → tables,
@@ -936,28 +808,6 @@ fn _rehab(m: &Bound<'_, PyModule>) -> PyResult<()> {
     Ok(())
 }
 
-pub(crate) fn fk_batch<'py>(
-    py: Python<'py>,
-    model: &Model<6>,
-    q: &Bound<'_, PyAny>,
-) -> PyResult<Bound<'py, PyArray3<f64>>> {
-    let qs = rows::<6>(q, "q")?;
-    finite_rows(py, &qs, "q")?;
-    let mut d = rehab_core::robot::Data::new(model);
-    let poses = chunked(py, qs.len(), |k| {
-        model.tip_pose(&mut d, &qs[k]).to_homogeneous()
-    })?;
-    // row-major (K, 4, 4)
-    let out: Vec<f64> = poses
-        .iter()
-        .flat_map(|t| (0..16).map(move |i| t[(i / 4, i % 4)]))
-        .collect();
-    let k = out.len() / 16;
-    numpy::ndarray::Array3::from_shape_vec((k, 4, 4), out)
-        .map(|a| a.into_pyarray(py))
-        .map_err(|e| invalid(py, e.to_string()))
-}
-
 /// Every row finite, or an error naming the field and the row.
 pub(crate) fn finite_rows<const N: usize>(
     py: Python<'_>,
@@ -971,56 +821,4 @@ pub(crate) fn finite_rows<const N: usize>(
         ));
     }
     Ok(())
-}
-
-/// A batch of a per-configuration dynamics call with R×C outputs: (K, 6) inputs → (K, R, C)
-/// (or (K, R) when C = 1).
-pub(crate) fn batch<'py, const R: usize, const C: usize>(
-    py: Python<'py>,
-    model: &Model<6>,
-    inputs: &[(&Bound<'_, PyAny>, &str)],
-    f: fn(
-        &Model<6>,
-        &mut rehab_core::robot::Data<6>,
-        &[SVector<f64, 6>],
-    ) -> Result<nalgebra::SMatrix<f64, R, C>, rehab_core::RehabError>,
-) -> PyResult<Bound<'py, PyAny>> {
-    let mut cols = Vec::with_capacity(inputs.len());
-    for (ob, name) in inputs {
-        let r = rows::<6>(ob, name)?;
-        finite_rows(py, &r, name)?;
-        cols.push(r);
-    }
-    let lens: Vec<(&str, usize)> = inputs
-        .iter()
-        .zip(&cols)
-        .map(|((_, n), c)| (*n, c.len()))
-        .collect();
-    let k = same_len(py, &lens)?;
-    let mut d = rehab_core::robot::Data::new(model);
-    let mut args = Vec::with_capacity(cols.len());
-    let mats = chunked(py, k, |i| {
-        args.clear();
-        args.extend(cols.iter().map(|c| c[i]));
-        f(model, &mut d, &args)
-    })?;
-    let mut out = Vec::with_capacity(k * R * C);
-    for m in mats {
-        let m = m.map_err(|e| core_err(py, e))?;
-        crate::finite_result(py, m.as_slice())?;
-        for r in 0..R {
-            for c in 0..C {
-                out.push(m[(r, c)]);
-            }
-        }
-    }
-    if C == 1 {
-        Array2::from_shape_vec((k, R), out)
-            .map(|a| a.into_pyarray(py).into_any())
-            .map_err(|e| invalid(py, e.to_string()))
-    } else {
-        numpy::ndarray::Array3::from_shape_vec((k, R, C), out)
-            .map(|a| a.into_pyarray(py).into_any())
-            .map_err(|e| invalid(py, e.to_string()))
-    }
 }
