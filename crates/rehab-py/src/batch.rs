@@ -49,11 +49,6 @@ pub(crate) fn chunked<T: Send>(
     Ok(out)
 }
 
-/// The first status other than `Ok` in a run, else `Ok`.
-pub(crate) fn first_flag(mut it: impl Iterator<Item = Status>) -> Status {
-    it.find(|s| *s != Status::Ok).unwrap_or(Status::Ok)
-}
-
 /// The Python name of a status.
 pub(crate) fn status_name(s: Status) -> &'static str {
     match s {
@@ -229,7 +224,8 @@ pub(crate) trait Out: Sized + Clone + Send {
     /// One sample's value.
     fn one<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>>;
     /// K samples: arrays with K rows (tuples and dicts of them).
-    fn many<'py>(v: &[Self], py: Python<'py>) -> PyResult<Bound<'py, PyAny>>;
+    /// Takes the vector: a scalar column becomes the array without a copy.
+    fn many<'py>(v: Vec<Self>, py: Python<'py>) -> PyResult<Bound<'py, PyAny>>;
 }
 
 macro_rules! scalar_out {
@@ -241,8 +237,8 @@ macro_rules! scalar_out {
             fn one<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
                 Ok(self.into_pyobject(py)?.to_owned().into_any())
             }
-            fn many<'py>(v: &[Self], py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-                Ok(PyArray1::from_slice(py, v).into_any())
+            fn many<'py>(v: Vec<Self>, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+                Ok(PyArray1::from_vec(py, v).into_any())
             }
         }
     )*};
@@ -257,7 +253,7 @@ impl Out for &'static str {
     fn one<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         Ok(pyo3::types::PyString::new(py, self).into_any())
     }
-    fn many<'py>(v: &[Self], py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+    fn many<'py>(v: Vec<Self>, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         Ok(pyo3::types::PyList::new(py, v)?.into_any())
     }
 }
@@ -277,7 +273,7 @@ impl<const R: usize, const C: usize> Out for SMatrix<f64, R, C> {
         })
     }
     /// (K, R) for vectors, (K, R, C) for matrices.
-    fn many<'py>(v: &[Self], py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+    fn many<'py>(v: Vec<Self>, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         Ok(if C == 1 {
             Array2::from_shape_fn((v.len(), R), |(k, r)| v[k][r])
                 .into_pyarray(py)
@@ -299,9 +295,9 @@ macro_rules! tuple_out {
             fn one<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
                 Ok(PyTuple::new(py, [$(self.$n.one(py)?),*])?.into_any())
             }
-            fn many<'py>(v: &[Self], py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+            fn many<'py>(v: Vec<Self>, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
                 Ok(PyTuple::new(py, [$(
-                    $t::many(&v.iter().map(|o| o.$n.clone()).collect::<Vec<_>>(), py)?
+                    $t::many(v.iter().map(|o| o.$n.clone()).collect::<Vec<_>>(), py)?
                 ),*])?.into_any())
             }
         }
@@ -326,10 +322,10 @@ macro_rules! record {
                     $crate::batch::Out::one(&$crate::record!(@get self, $key $(, $get)?), py)?)?;)*
                 Ok(d.into_any())
             }
-            fn many<'py>(v: &[Self], py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+            fn many<'py>(v: Vec<Self>, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
                 let d = pyo3::types::PyDict::new(py);
                 $(d.set_item(stringify!($key), $crate::batch::Out::many(
-                    &v.iter().map(|o| $crate::record!(@get o, $key $(, $get)?)).collect::<Vec<_>>(),
+                    v.iter().map(|o| $crate::record!(@get o, $key $(, $get)?)).collect::<Vec<_>>(),
                     py,
                 )?)?;)*
                 Ok(d.into_any())
@@ -349,7 +345,7 @@ pub(crate) fn emit_one<'py, T: Out>(py: Python<'py>, out: &T) -> PyResult<Bound<
 }
 
 /// K samples' results to Python, refused at the first that is not finite.
-pub(crate) fn emit_many<'py, T: Out>(py: Python<'py>, outs: &[T]) -> PyResult<Bound<'py, PyAny>> {
+pub(crate) fn emit_many<'py, T: Out>(py: Python<'py>, outs: Vec<T>) -> PyResult<Bound<'py, PyAny>> {
     if let Some(i) = outs.iter().position(|o| !o.finite()) {
         return Err(overflow(py, &format!("the result of sample {i}")));
     }
@@ -447,13 +443,18 @@ macro_rules! sampled {
                 $(let $arg: Vec<$ty> = <$ty as $crate::batch::Arg>::many($arg, stringify!($arg))?;)+
                 let k = $crate::batch::same_len(py, &[$((stringify!($arg), $arg.len())),+])?;
                 let $c = &mut self.inner;
+                // the first flag is kept as the samples go: one pass, one output vector
+                let mut flag = rehab_core::control::Status::Ok;
                 let outs = $crate::batch::chunked(py, k, |i| {
                     $(let $arg = $arg[i];)+
-                    $body
+                    let (out, status) = $body;
+                    if flag == rehab_core::control::Status::Ok {
+                        flag = status;
+                    }
+                    out
                 })?;
-                self.status = $crate::batch::first_flag(outs.iter().map(|o| o.1));
-                let outs: Vec<_> = outs.into_iter().map(|o| o.0).collect();
-                $crate::batch::emit_many(py, &outs)
+                self.status = flag;
+                $crate::batch::emit_many(py, outs)
             }
             /// The status of the last `step`, or the first flag of the last `run`: "ok",
             /// "non-finite-input" (the output held), "saturated", "singular" or

@@ -453,7 +453,7 @@ macro_rules! dynamics {
                 })?;
                 let outs: Vec<_> = outs.into_iter().collect::<Result<_, _>>()
                     .map_err(|e| core_err(py, e))?;
-                batch::emit_many(py, &outs)
+                batch::emit_many(py, outs)
             }
             )+
         }
