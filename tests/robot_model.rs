@@ -756,3 +756,27 @@ fn ik_of_another_tip_solves_for_that_tip() {
         Err(RehabError::Unreachable { .. })
     ));
 }
+
+#[test]
+fn a_non_finite_origin_is_refused() {
+    // found by the proptest of mangled URDF: `1e400` parses as infinity, and a joint origin
+    // of inf gave NaN kinematics instead of an error
+    let good = two_link("revolute", "", "1", GOOD_I);
+    let inf = good.replacen(
+        r#"<parent link="l1"/>"#,
+        r#"<parent link="l1"/><origin xyz="1e400 0 0" rpy="0 0 0"/>"#,
+        1,
+    );
+    let r = Model::<2>::from_urdf_str(&inf, "base", "l2");
+    assert_eq!(
+        r.err(),
+        Some(UrdfError::BadOrigin {
+            element: "joint `j2`".into()
+        })
+    );
+    let ur5 = UR5.replacen(r#"rpy=""#, r#"rpy="nan "#, 1);
+    assert!(matches!(
+        Model::<6>::from_urdf_str(&ur5, "base_link", "tool0"),
+        Err(UrdfError::BadOrigin { .. }) | Err(UrdfError::Parse(_))
+    ));
+}

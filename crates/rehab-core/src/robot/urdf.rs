@@ -104,6 +104,13 @@ pub enum UrdfError {
         /// Joint name.
         joint: String,
     },
+    /// A joint origin or a link's inertial origin with a non-finite xyz [m] or rpy [rad]
+    /// (e.g. `1e400`, which parses as infinity).
+    #[error("{element} has a non-finite origin (xyz [m] and rpy [rad] must be finite)")]
+    BadOrigin {
+        /// `joint \`name\`` or `link \`name\` (inertial)`.
+        element: String,
+    },
 }
 
 fn pose(p: &urdf_rs::Pose) -> Isometry3<f64> {
@@ -230,6 +237,22 @@ impl<const N: usize> Model<N> {
     #[allow(clippy::too_many_lines)]
     pub fn from_urdf_str(text: &str, root: &str, tip: &str) -> Result<Self, UrdfError> {
         let robot = urdf_rs::read_from_string(text).map_err(|e| UrdfError::Parse(e.to_string()))?;
+        let finite =
+            |p: &urdf_rs::Pose| p.xyz.0.iter().chain(p.rpy.0.iter()).all(|v| v.is_finite());
+        for j in &robot.joints {
+            if !finite(&j.origin) {
+                return Err(UrdfError::BadOrigin {
+                    element: format!("joint `{}`", j.name),
+                });
+            }
+        }
+        for l in &robot.links {
+            if !finite(&l.inertial.origin) {
+                return Err(UrdfError::BadOrigin {
+                    element: format!("link `{}` (inertial)", l.name),
+                });
+            }
+        }
         let mut links: HashMap<&str, &urdf_rs::Link> = HashMap::new();
         for l in &robot.links {
             if links.insert(l.name.as_str(), l).is_some() {
