@@ -266,15 +266,8 @@ fn safety_steps_allocate_nothing() {
     )
     .unwrap();
     let mut sl = SlidingImpedance::new(SlidingImpedanceConfig {
-        kd: SVector::repeat(30.0),
-        kp: SVector::repeat(100.0),
-        kf: SVector::repeat(1.0),
-        k1: SVector::repeat(1.0),
-        k2: SVector::repeat(1.0),
-        k3: SVector::repeat(1.0),
         k: SVector::repeat(1.0),
-        boundary_layer: SVector::repeat(0.1),
-        dt_s: 0.002,
+        ..SlidingImpedanceConfig::joint_default(0.002)
     })
     .unwrap();
     let r = TaskReference {

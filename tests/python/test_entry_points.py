@@ -229,7 +229,7 @@ def test_a_long_batch_run_stops_on_ctrl_c():
 
 def test_every_controller_reports_its_status():
     pid = rehab.control.Pid(kp=1.0, ki=0.5, dt_s=0.01)
-    assert pid.step(1.0) == pytest.approx(pid.step(1.0), rel=1) and pid.status == "ok"
+    assert np.isfinite(pid.step(1.0)) and pid.status == "ok"
     held = pid.step(np.nan)
     assert np.isfinite(held) and pid.status == "non-finite-input"
     out = pid.run(np.array([1.0, np.nan, 1.0]))

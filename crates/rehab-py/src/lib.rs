@@ -545,8 +545,9 @@ fn to_toml(ob: &Bound<'_, PyAny>, at: &str) -> PyResult<toml::Value> {
 }
 
 /// Run `work` on its own thread with the GIL released, checking for signals every 20 ms: on
-/// Ctrl-C, `stop` is set (the session finishes its log cleanly) and `KeyboardInterrupt`
-/// raised once the thread has ended.
+/// Ctrl-C, `stop` is set (a session finishes its log cleanly, a chart stops between rows;
+/// work that reads no flag runs to its end) and `KeyboardInterrupt` is raised once the
+/// thread has ended.
 pub(crate) fn interruptible<T: Send + 'static>(
     py: Python<'_>,
     stop: &std::sync::Arc<std::sync::atomic::AtomicBool>,

@@ -564,12 +564,33 @@ pub fn inverse_kinematics_nearest(
     check_pose(base_from_flange, "pose")?;
     check_seed(q_current)?;
     let sols = inverse_kinematics(dh, base_from_flange, q_current[5]);
+    nearest_verified(base_from_flange, valid_branches(&sols), q_current, |q| {
+        fk_jacobian_dh(dh, q)
+    })
+    .ok_or(RehabError::Unreachable {
+        what: "pose: no joint vector reproduces it within 1e-9 (outside the UR5 workspace)",
+    })
+}
+
+/// The branches that exist.
+fn valid_branches(sols: &IkSolutions) -> impl Iterator<Item = SVector<f64, 6>> + '_ {
+    sols.q
+        .iter()
+        .zip(sols.valid)
+        .filter_map(|(q, v)| v.then_some(*q))
+}
+
+/// Of the `seeds`, polished on `fkj`, those that reproduce `t` within [`IK_TOLERANCE`]: the
+/// one nearest to `q_current` (angles as their representatives nearest to it).
+fn nearest_verified(
+    t: &Matrix4<f64>,
+    seeds: impl Iterator<Item = SVector<f64, 6>>,
+    q_current: &SVector<f64, 6>,
+    mut fkj: impl FnMut(&SVector<f64, 6>) -> (Matrix4<f64>, SMatrix<f64, 6, 6>),
+) -> Option<SVector<f64, 6>> {
     let mut best: Option<(f64, SVector<f64, 6>)> = None;
-    for k in 0..8 {
-        if !sols.valid[k] {
-            continue;
-        }
-        let (q, res) = polish(base_from_flange, &sols.q[k], |q| fk_jacobian_dh(dh, q));
+    for seed in seeds {
+        let (q, res) = polish(t, &seed, &mut fkj);
         if res > IK_TOLERANCE {
             continue;
         }
@@ -578,9 +599,7 @@ pub fn inverse_kinematics_nearest(
             best = Some((dist, q));
         }
     }
-    best.map(|(_, q)| q).ok_or(RehabError::Unreachable {
-        what: "pose: no joint vector reproduces it within 1e-9 (outside the UR5 workspace)",
-    })
+    best.map(|(_, q)| q)
 }
 
 /// IK of `model`'s own tip (any fixed frame after the UR5's sixth joint, e.g. a tool or
@@ -616,28 +635,12 @@ pub fn inverse_kinematics_of(
         });
     };
     let sols = inverse_kinematics(dh, &(base_from_tip * offset_inv), q_current[5]);
-    let mut fkj = |q: &SVector<f64, 6>| {
+    let seeds = valid_branches(&sols).chain(core::iter::once(*q_current));
+    nearest_verified(base_from_tip, seeds, q_current, |q| {
         let j = *model.jacobian(data, q);
         (data.base_from_tip().to_homogeneous(), j)
-    };
-    let mut best: Option<(f64, SVector<f64, 6>)> = None;
-    let seeds = sols
-        .q
-        .iter()
-        .zip(sols.valid)
-        .filter_map(|(q, v)| v.then_some(*q))
-        .chain(core::iter::once(*q_current));
-    for seed in seeds {
-        let (q, res) = polish(base_from_tip, &seed, &mut fkj);
-        if res > IK_TOLERANCE {
-            continue;
-        }
-        let (q, dist) = nearest_representative(&q, q_current);
-        if best.as_ref().is_none_or(|(b, _)| dist < *b) {
-            best = Some((dist, q));
-        }
-    }
-    best.map(|(_, q)| q).ok_or(RehabError::Unreachable {
+    })
+    .ok_or(RehabError::Unreachable {
         what: "pose: no joint vector of this chain reproduces it within 1e-9",
     })
 }
