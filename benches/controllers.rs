@@ -107,20 +107,14 @@ fn bench(c: &mut Criterion) {
         rehab::core::safety::supervisor::SupervisorConfig::ur5(dt),
     )
     .unwrap();
-    let inp = rehab::core::safety::supervisor::SafetyInput {
-        t_s: 0.0,
+    let inp = rehab::core::safety::supervisor::SafetyInput::nominal(
+        0.0,
         q,
         qd,
-        tau_cmd: SVector::repeat(10.0),
-        wrench: w,
-        sensor_seq: 0,
-        path_point_m: Vector3::zeros(),
-        overrun: false,
-        estop: false,
-        power_ok: true,
-        sensor_saturated: false,
-        singularity_measure: f64::INFINITY,
-    };
+        SVector::repeat(10.0),
+        w,
+        0,
+    );
     let mut seq = 0u64;
     g.bench_function("ur5_safety_supervisor", |b| {
         b.iter(|| {

@@ -282,19 +282,13 @@ fn safety_steps_allocate_nothing() {
             #[allow(clippy::cast_precision_loss)]
             let x = k as f64 * 1e-3;
             let q = SVector::<f64, 6>::from([1.2, -1.6, 1.6, 0.0, 0.3 - x * 0.1, 0.0]);
+            let wrench = SVector::from([200.0 * (x * 2.0).sin(), 0.0, 0.0, 0.0, 0.0, 0.0]);
+            let tau = SVector::repeat(200.0 * (x * 3.0).sin());
             let inp = SafetyInput {
-                t_s: x,
-                q,
-                qd: SVector::repeat(0.1),
-                tau_cmd: SVector::repeat(200.0 * (x * 3.0).sin()),
-                wrench: SVector::from([200.0 * (x * 2.0).sin(), 0.0, 0.0, 0.0, 0.0, 0.0]),
-                sensor_seq: k / 2,
-                path_point_m: Vector3::zeros(),
                 overrun: k % 777 == 0,
                 estop: k % 1999 == 0,
                 power_ok: k % 2999 != 0,
-                sensor_saturated: false,
-                singularity_measure: f64::INFINITY,
+                ..SafetyInput::nominal(x, q, SVector::repeat(0.1), tau, wrench, k / 2)
             };
             if k % 500 == 0 {
                 sup.request_reset();

@@ -28,21 +28,15 @@ fn q0() -> SVector<f64, 6> {
 }
 
 fn input(k: u64) -> SafetyInput {
-    SafetyInput {
-        #[allow(clippy::cast_precision_loss)]
-        t_s: k as f64 * DT,
-        q: q0(),
-        qd: SVector::zeros(),
-        tau_cmd: SVector::from([1.0, 30.0, 10.0, 1.0, 0.5, 0.1]),
-        wrench: SVector::from([2.0, 1.0, -3.0, 0.1, 0.0, 0.0]),
-        sensor_seq: k,
-        path_point_m: Vector3::zeros(),
-        overrun: false,
-        estop: false,
-        power_ok: true,
-        sensor_saturated: false,
-        singularity_measure: f64::INFINITY,
-    }
+    #[allow(clippy::cast_precision_loss)]
+    SafetyInput::nominal(
+        k as f64 * DT,
+        q0(),
+        SVector::zeros(),
+        SVector::from([1.0, 30.0, 10.0, 1.0, 0.5, 0.1]),
+        SVector::from([2.0, 1.0, -3.0, 0.1, 0.0, 0.0]),
+        k,
+    )
 }
 
 fn sup(cfg: SupervisorConfig) -> Supervisor {

@@ -87,19 +87,11 @@ impl LoopShare {
             });
         }
         let so = self.session.servo.torque(&self.held, &q, &qd, &f);
+        let wrench = SVector::from([wrench_x_n, 0.0, 0.0, 0.0, 0.0, 0.0]);
         let out = self.sup.step(&SafetyInput {
-            t_s: t,
-            q,
-            qd,
-            tau_cmd: so.tau_nm,
-            wrench: SVector::from([wrench_x_n, 0.0, 0.0, 0.0, 0.0, 0.0]),
-            sensor_seq: k / every.max(1),
             path_point_m: law.path_point(),
-            overrun: false,
-            estop: false,
-            power_ok: true,
-            sensor_saturated: false,
             singularity_measure: so.gamma,
+            ..SafetyInput::nominal(t, q, qd, so.tau_nm, wrench, k / every.max(1))
         });
         let load = phase.load.force(&LoadInput {
             t_s: t,

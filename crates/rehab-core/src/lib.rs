@@ -28,3 +28,7 @@ pub mod robot;
 pub mod error;
 
 pub use error::RehabError;
+
+/// serde forms of the configurations (rows of a rotation, `kind`-first tagged tables).
+#[cfg(feature = "serde")]
+pub mod serde_repr;

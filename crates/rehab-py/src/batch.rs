@@ -12,12 +12,11 @@
 
 use nalgebra::{Matrix3, SMatrix, SVector};
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1};
+use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyTuple};
+use pyo3::types::PyTuple;
 use rehab_core::control::Status;
 
-use crate::config::PyField;
 use crate::{err, invalid, vecn};
 
 /// Batch work with the GIL released, in chunks of 65 536 samples with a signal check
@@ -101,18 +100,17 @@ pub(crate) fn rows<const N: usize>(
         .collect())
 }
 
-/// K fixed-size rows as a (K, N) array.
-pub(crate) fn out_rows<'py, const N: usize>(
-    py: Python<'py>,
-    v: &[SVector<f64, N>],
-) -> Bound<'py, PyArray2<f64>> {
-    Array2::from_shape_fn((v.len(), N), |(r, c)| v[r][c]).into_pyarray(py)
-}
-
 /// A (3, 3) rotation from a nested sequence or array.
 pub(crate) fn rot(ob: &Bound<'_, PyAny>, name: &str) -> PyResult<Matrix3<f64>> {
-    let mut m = Matrix3::identity();
-    m.update(ob, name)?;
+    let rows: Vec<Vec<f64>> = ob
+        .extract()
+        .ok()
+        .filter(|r: &Vec<Vec<f64>>| r.len() == 3 && r.iter().all(|r| r.len() == 3))
+        .ok_or_else(|| invalid(ob.py(), format!("`{name}` must have shape (3, 3)")))?;
+    let m = Matrix3::from_fn(|r, c| rows[r][c]);
+    if m.iter().any(|x| !x.is_finite()) {
+        return Err(invalid(ob.py(), format!("`{name}` must be finite")));
+    }
     Ok(m)
 }
 
@@ -244,7 +242,7 @@ macro_rules! scalar_out {
     )*};
 }
 scalar_out!(f64 => |x: &f64| x.is_finite(), bool => |_: &bool| true, u8 => |_: &u8| true,
-            u64 => |_: &u64| true);
+            u64 => |_: &u64| true, i64 => |_: &i64| true);
 
 impl Out for &'static str {
     fn finite(&self) -> bool {
@@ -363,43 +361,6 @@ fn overflow(py: Python<'_>, what: &str) -> PyErr {
     )
 }
 
-/// A dict of a config's fields, or a core error with its field renamed to the dotted path
-/// the user gave (`path.radius_m`, not `radius_m`).
-pub(crate) fn named_field(
-    py: Python<'_>,
-    e: rehab_core::RehabError,
-    cfg: &Bound<'_, PyAny>,
-) -> PyErr {
-    let msg = e.to_string();
-    let field = match &e {
-        rehab_core::RehabError::OutOfRange { field, .. }
-        | rehab_core::RehabError::SizeMismatch { field, .. }
-        | rehab_core::RehabError::BadGrid { field, .. } => Some(*field),
-        _ => None,
-    };
-    let path = field.and_then(|f| cfg.cast::<PyDict>().ok().and_then(|d| dotted(d, f, "")));
-    let msg = match (field, path) {
-        (Some(f), Some(p)) if p != f => msg.replacen(&format!("`{f}`"), &format!("`{p}`"), 1),
-        _ => msg,
-    };
-    crate::core_err_msg(py, &e, msg)
-}
-
-fn dotted(d: &Bound<'_, PyDict>, field: &str, prefix: &str) -> Option<String> {
-    for (k, v) in d.iter() {
-        let k: String = k.extract().ok()?;
-        if k == field {
-            return Some(format!("{prefix}{k}"));
-        }
-        if let Ok(sub) = v.cast::<PyDict>() {
-            if let Some(p) = dotted(sub, field, &format!("{prefix}{k}.")) {
-                return Some(p);
-            }
-        }
-    }
-    None
-}
-
 /// `step`, `run` and `status` of a controller binding from one signature:
 ///
 /// ```ignore
@@ -463,6 +424,34 @@ macro_rules! sampled {
             fn status(&self) -> &'static str {
                 $crate::batch::status_name(self.status)
             }
+        }
+    };
+}
+
+/// A class's `#[new]` from one list: the keyword-only arguments, each `name: Type` with an
+/// optional `= default` (one token, so that the text signature shows it: a literal, `None`
+/// or a constant's name), then optionally `; **kwargs` (a dict of the rest); the body gives
+/// `PyResult<Self>`.
+///
+/// ```ignore
+/// new!(LowPass(py, gain: f64 = 1.0, tau_s: f64, dt_s: f64) {
+///     core::LowPass::new(gain, tau_s, dt_s).wrapped(py)
+/// });
+/// ```
+#[macro_export]
+macro_rules! new {
+    ($cls:ident($py:ident $(, $arg:ident: $ty:ty $(= $def:tt)?)* $(; **$kw:ident)?)
+        $body:block) => {
+        #[pymethods]
+        impl $cls {
+            #[new]
+            #[pyo3(signature = (*, $($arg $(= $def)?,)* $(**$kw)?))]
+            #[allow(clippy::too_many_arguments)]
+            fn new(
+                $py: Python<'_>,
+                $($arg: $ty,)*
+                $($kw: Option<&Bound<'_, pyo3::types::PyDict>>)?
+            ) -> PyResult<Self> $body
         }
     };
 }

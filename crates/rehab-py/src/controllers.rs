@@ -18,18 +18,20 @@ use rehab_core::robot::Model;
 use rehab_core::safety::singularity::{Region, RegionConfig, RobustOutput, SlidingImpedanceConfig};
 use rehab_core::safety::supervisor::{SafetyInput, SupervisorConfig};
 
-use crate::batch::{out_rows, rot, rows, same_len};
-use crate::config::{configure, PyField};
-use crate::{core_err, count, invalid, record, sampled, vecn, Robot};
+use crate::batch::{rot, rows, same_len};
+use crate::config::{configure, dict, named_field};
+use crate::{count, invalid, new, record, sampled, vecn, OrRaise, Robot};
 
 type V3 = SVector<f64, 3>;
 type V6 = SVector<f64, 6>;
 type M3 = Matrix3<f64>;
+const INF: f64 = f64::INFINITY;
+const NEG_INF: f64 = f64::NEG_INFINITY;
 
 fn model_of(py: Python<'_>, robot: Option<PyRef<'_, Robot>>) -> PyResult<Model<6>> {
     match robot {
         Some(r) => Ok(r.model.clone()),
-        None => ur5_model().map_err(|e| core_err(py, e)),
+        None => ur5_model().or_raise(py),
     }
 }
 
@@ -45,7 +47,7 @@ trait Wrapped<I> {
 
 impl<I> Wrapped<I> for Result<I, rehab_core::RehabError> {
     fn wrapped<B: Wrap<I>>(self, py: Python<'_>) -> PyResult<B> {
-        self.map(B::wrap).map_err(|e| core_err(py, e))
+        self.map(B::wrap).or_raise(py)
     }
 }
 
@@ -78,17 +80,16 @@ macro_rules! binding {
 
 /// A config patched from keyword arguments, and the controller built from it; a core error
 /// names the dotted path the user gave (`trigger.threshold_n`, `mode_ramp_s`).
-fn build<C: PyField + Clone, T>(
+fn build<C: serde::Serialize + serde::de::DeserializeOwned + Clone, T>(
     py: Python<'_>,
     preset: C,
     kwargs: Option<&Bound<'_, PyDict>>,
     make: impl FnOnce(C) -> Result<T, rehab_core::RehabError>,
 ) -> PyResult<(T, C)> {
-    let cfg = configure(preset, kwargs)?;
-    match make(cfg.clone()) {
-        Ok(t) => Ok((t, cfg)),
-        Err(e) => Err(crate::batch::named_field(py, e, &cfg.to_py(py)?)),
-    }
+    let (cfg, table) = configure(py, &preset, kwargs)?;
+    make(cfg.clone())
+        .map(|t| (t, cfg))
+        .map_err(|e| named_field(py, e, &table))
 }
 
 fn task(position_m: V3, rotation: M3, twist: V6, accel: V6) -> TaskReference {
@@ -146,33 +147,21 @@ binding!(
     Pid(rehab_core::control::blocks::Pid)
 );
 
+new!(Pid(py, kp: f64, ki: f64 = 0.0, kd: f64 = 0.0, tf_s: f64 = 0.05, dt_s: f64,
+    out_min: f64 = NEG_INF, out_max: f64 = INF) {
+    let mut cfg = rehab_core::control::blocks::PidConfig::parallel(kp, ki, kd, tf_s, dt_s);
+    cfg.out_min = out_min;
+    cfg.out_max = out_max;
+    rehab_core::control::blocks::Pid::new(cfg).wrapped(py)
+});
+
 #[pymethods]
 impl Pid {
-    #[new]
-    #[pyo3(signature = (*, kp, ki=0.0, kd=0.0, tf_s=0.05, dt_s, out_min=f64::NEG_INFINITY, out_max=f64::INFINITY))]
-    #[allow(clippy::too_many_arguments)]
-    fn new(
-        py: Python<'_>,
-        kp: f64,
-        ki: f64,
-        kd: f64,
-        tf_s: f64,
-        dt_s: f64,
-        out_min: f64,
-        out_max: f64,
-    ) -> PyResult<Self> {
-        let mut cfg = rehab_core::control::blocks::PidConfig::parallel(kp, ki, kd, tf_s, dt_s);
-        cfg.out_min = out_min;
-        cfg.out_max = out_max;
-        rehab_core::control::blocks::Pid::new(cfg).wrapped(py)
-    }
     /// Change gains without a bump (parallel form).
     fn set_gains(&mut self, py: Python<'_>, kp: f64, ki: f64, kd: f64) -> PyResult<()> {
         let ti = if ki == 0.0 { f64::INFINITY } else { kp / ki };
         let td = if kp == 0.0 { 0.0 } else { kd / kp };
-        self.inner
-            .set_gains(kp, ti, td)
-            .map_err(|e| core_err(py, e))
+        self.inner.set_gains(kp, ti, td).or_raise(py)
     }
 }
 sampled!(
@@ -188,15 +177,10 @@ binding!(
     KovacsStepan(rehab_core::control::force::KovacsStepan1)
 );
 
-#[pymethods]
-impl KovacsStepan {
-    #[new]
-    #[pyo3(signature = (*, kp_s_per_kg, delay_samples=1))]
-    fn new(py: Python<'_>, kp_s_per_kg: f64, delay_samples: i64) -> PyResult<Self> {
-        let delay_samples = count(py, delay_samples, "delay_samples")?;
-        rehab_core::control::force::KovacsStepan1::new(kp_s_per_kg, delay_samples).wrapped(py)
-    }
-}
+new!(KovacsStepan(py, kp_s_per_kg: f64, delay_samples: i64 = 1) {
+    let delay_samples = count(py, delay_samples, "delay_samples")?;
+    rehab_core::control::force::KovacsStepan1::new(kp_s_per_kg, delay_samples).wrapped(py)
+});
 sampled!(
     KovacsStepan,
     "The sensed force [N] and the handle velocity [m/s] → the commanded \
@@ -210,14 +194,9 @@ binding!(
     LowPass(rehab_core::control::blocks::LowPass)
 );
 
-#[pymethods]
-impl LowPass {
-    #[new]
-    #[pyo3(signature = (*, gain=1.0, tau_s, dt_s))]
-    fn new(py: Python<'_>, gain: f64, tau_s: f64, dt_s: f64) -> PyResult<Self> {
-        rehab_core::control::blocks::LowPass::new(gain, tau_s, dt_s).wrapped(py)
-    }
-}
+new!(LowPass(py, gain: f64 = 1.0, tau_s: f64, dt_s: f64) {
+    rehab_core::control::blocks::LowPass::new(gain, tau_s, dt_s).wrapped(py)
+});
 sampled!(LowPass, "The input x → the output y.", |c, x: f64| c
     .step(x));
 
@@ -227,56 +206,46 @@ binding!(
     ForceLaw(rehab_core::control::hybrid::TangentialForceLaw)
 );
 
+// the trigger's settings left out (None) are those of `TriggerConfig::thesis(dt_s)`
+new!(ForceLaw(py, law: &str = "pid", dt_s: f64, reference_n: Option<f64> = None,
+    threshold_n: Option<f64> = None, enabled: Option<bool> = None,
+    mean_window: Option<i64> = None, dwell_s: Option<f64> = None,
+    hysteresis_n: Option<f64> = None, adapt_fraction: Option<f64> = None) {
+    use rehab_core::control::hybrid::ForceLaw as L;
+    let l = match law {
+        "pid" => L::thesis_pid(dt_s),
+        "lowpass" => L::thesis_low_pass(),
+        other => {
+            return Err(invalid(
+                py,
+                format!("`law` = {other}: expected \"pid\" or \"lowpass\""),
+            ))
+        }
+    };
+    let p = TriggerConfig::thesis(dt_s);
+    let (threshold_n, reference_n) = (
+        threshold_n.unwrap_or(p.threshold_n),
+        reference_n.unwrap_or(p.reference_n),
+    );
+    let t = TriggerConfig {
+        threshold_n,
+        reference_n,
+        enabled: enabled.unwrap_or(p.enabled),
+        mean_window: match mean_window {
+            Some(n) => count(py, n, "mean_window")?,
+            None => p.mean_window,
+        },
+        dwell_s: dwell_s.unwrap_or(p.dwell_s),
+        hysteresis_n: hysteresis_n.unwrap_or(p.hysteresis_n),
+        adapt_fraction: adapt_fraction.unwrap_or(p.adapt_fraction),
+        adapt_max_n: threshold_n.max(reference_n),
+        dt_s,
+    };
+    rehab_core::control::hybrid::TangentialForceLaw::new(l, t).wrapped(py)
+});
+
 #[pymethods]
 impl ForceLaw {
-    #[new]
-    /// The trigger's settings left out (None) are those of `TriggerConfig::thesis(dt_s)`.
-    #[pyo3(signature = (*, law="pid", dt_s, reference_n=None, threshold_n=None, enabled=None, mean_window=None, dwell_s=None, hysteresis_n=None, adapt_fraction=None))]
-    #[allow(clippy::too_many_arguments)]
-    fn new(
-        py: Python<'_>,
-        law: &str,
-        dt_s: f64,
-        reference_n: Option<f64>,
-        threshold_n: Option<f64>,
-        enabled: Option<bool>,
-        mean_window: Option<i64>,
-        dwell_s: Option<f64>,
-        hysteresis_n: Option<f64>,
-        adapt_fraction: Option<f64>,
-    ) -> PyResult<Self> {
-        use rehab_core::control::hybrid::ForceLaw as L;
-        let l = match law {
-            "pid" => L::thesis_pid(dt_s),
-            "lowpass" => L::thesis_low_pass(),
-            other => {
-                return Err(invalid(
-                    py,
-                    format!("`law` = {other}: expected \"pid\" or \"lowpass\""),
-                ))
-            }
-        };
-        let p = TriggerConfig::thesis(dt_s);
-        let (threshold_n, reference_n) = (
-            threshold_n.unwrap_or(p.threshold_n),
-            reference_n.unwrap_or(p.reference_n),
-        );
-        let t = TriggerConfig {
-            threshold_n,
-            reference_n,
-            enabled: enabled.unwrap_or(p.enabled),
-            mean_window: match mean_window {
-                Some(n) => count(py, n, "mean_window")?,
-                None => p.mean_window,
-            },
-            dwell_s: dwell_s.unwrap_or(p.dwell_s),
-            hysteresis_n: hysteresis_n.unwrap_or(p.hysteresis_n),
-            adapt_fraction: adapt_fraction.unwrap_or(p.adapt_fraction),
-            adapt_max_n: threshold_n.max(reference_n),
-            dt_s,
-        };
-        rehab_core::control::hybrid::TangentialForceLaw::new(l, t).wrapped(py)
-    }
     /// Trigger switches so far.
     #[getter]
     fn switches(&self) -> u32 {
@@ -301,29 +270,28 @@ binding!(
     cfg: TriggerConfig
 );
 
+new!(Trigger(py, dt_s: f64; **config) {
+    let (inner, cfg) = build(py, TriggerConfig::thesis(dt_s), config, |c| {
+        rehab_core::control::assist::Trigger::new(c)
+    })?;
+    Ok(Self {
+        inner,
+        status: Status::Ok,
+        cfg,
+    })
+});
+
 #[pymethods]
 impl Trigger {
-    #[new]
-    #[pyo3(signature = (*, dt_s, **config))]
-    fn new(py: Python<'_>, dt_s: f64, config: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        let (inner, cfg) = build(py, TriggerConfig::thesis(dt_s), config, |c| {
-            rehab_core::control::assist::Trigger::new(c)
-        })?;
-        Ok(Self {
-            inner,
-            status: Status::Ok,
-            cfg,
-        })
-    }
     /// The thesis preset as a dict.
     #[staticmethod]
     fn default_config(py: Python<'_>, dt_s: f64) -> PyResult<Bound<'_, PyAny>> {
-        TriggerConfig::thesis(dt_s).to_py(py)
+        dict(py, &TriggerConfig::thesis(dt_s))
     }
     /// The configuration in use.
     #[getter]
     fn config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        self.cfg.to_py(py)
+        dict(py, &self.cfg)
     }
     /// Switches so far.
     #[getter]
@@ -348,62 +316,51 @@ binding!(
     cfg: GuardConfig
 );
 
+new!(StabilityGuard(py, m2_kg: f64, tau_s: f64, kp_nominal_s_per_kg: f64, margin: f64 = 0.7,
+    forgetting: f64 = 0.995, s_initial_n_per_m: f64 = 1000.0, max_gain_rate: f64 = 0.05,
+    table_s_range_n_per_m: Option<(f64, f64)> = None, table_delay_samples: i64 = 1,
+    table_node_mass_kg: f64 = 0.0) {
+    let cfg = GuardConfig {
+        m2_kg,
+        tau_s,
+        kp_nominal_s_per_kg,
+        margin,
+        forgetting,
+        s_initial_n_per_m,
+        max_gain_rate,
+    };
+    let table_delay_samples = count(py, table_delay_samples, "table_delay_samples")?;
+    let inner = if let Some((lo, hi)) = table_s_range_n_per_m {
+        let t = py
+            .detach(|| {
+                rehab_core::analysis::table::kp_crit_table(
+                    m2_kg,
+                    tau_s,
+                    table_delay_samples,
+                    table_node_mass_kg,
+                    lo,
+                    hi,
+                )
+            })
+            .or_raise(py)?;
+        rehab_core::control::guard::StabilityGuard::with_table(cfg, t)
+    } else {
+        rehab_core::control::guard::StabilityGuard::new(cfg)
+    }
+    .or_raise(py)?;
+    Ok(Self {
+        inner,
+        status: Status::Ok,
+        cfg,
+    })
+});
+
 #[pymethods]
 impl StabilityGuard {
-    #[new]
-    #[pyo3(signature = (*, m2_kg, tau_s, kp_nominal_s_per_kg, margin=0.7, forgetting=0.995, s_initial_n_per_m=1000.0, max_gain_rate=0.05, table_s_range_n_per_m=None, table_delay_samples=1, table_node_mass_kg=0.0))]
-    #[allow(clippy::too_many_arguments)]
-    fn new(
-        py: Python<'_>,
-        m2_kg: f64,
-        tau_s: f64,
-        kp_nominal_s_per_kg: f64,
-        margin: f64,
-        forgetting: f64,
-        s_initial_n_per_m: f64,
-        max_gain_rate: f64,
-        table_s_range_n_per_m: Option<(f64, f64)>,
-        table_delay_samples: i64,
-        table_node_mass_kg: f64,
-    ) -> PyResult<Self> {
-        let cfg = GuardConfig {
-            m2_kg,
-            tau_s,
-            kp_nominal_s_per_kg,
-            margin,
-            forgetting,
-            s_initial_n_per_m,
-            max_gain_rate,
-        };
-        let table_delay_samples = count(py, table_delay_samples, "table_delay_samples")?;
-        let inner = if let Some((lo, hi)) = table_s_range_n_per_m {
-            let t = py
-                .detach(|| {
-                    rehab_core::analysis::table::kp_crit_table(
-                        m2_kg,
-                        tau_s,
-                        table_delay_samples,
-                        table_node_mass_kg,
-                        lo,
-                        hi,
-                    )
-                })
-                .map_err(|e| core_err(py, e))?;
-            rehab_core::control::guard::StabilityGuard::with_table(cfg, t)
-        } else {
-            rehab_core::control::guard::StabilityGuard::new(cfg)
-        }
-        .map_err(|e| core_err(py, e))?;
-        Ok(Self {
-            inner,
-            status: Status::Ok,
-            cfg,
-        })
-    }
     /// The configuration in use.
     #[getter]
     fn config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        self.cfg.to_py(py)
+        dict(py, &self.cfg)
     }
 }
 sampled!(
@@ -424,19 +381,10 @@ binding!(
     JointId(rehab_core::control::inverse_dynamics::JointId<6>)
 );
 
-#[pymethods]
-impl JointId {
-    #[new]
-    #[pyo3(signature = (*, omega_rad_per_s, robot=None))]
-    fn new(
-        py: Python<'_>,
-        omega_rad_per_s: &Bound<'_, PyAny>,
-        robot: Option<PyRef<'_, Robot>>,
-    ) -> PyResult<Self> {
-        let w = vecn::<6>(omega_rad_per_s, "omega_rad_per_s")?;
-        rehab_core::control::inverse_dynamics::JointId::new(model_of(py, robot)?, w).wrapped(py)
-    }
-}
+new!(JointId(py, omega_rad_per_s: &Bound<'_, PyAny>, robot: Option<PyRef<'_, Robot>> = None) {
+    let w = vecn::<6>(omega_rad_per_s, "omega_rad_per_s")?;
+    rehab_core::control::inverse_dynamics::JointId::new(model_of(py, robot)?, w).wrapped(py)
+});
 sampled!(
     JointId,
     "q [rad], q̇ [rad/s] and the reference (q_r, q̇_r, q̈_r) → τ [N·m] (6,).",
@@ -450,27 +398,17 @@ binding!(
     TaskId(rehab_core::control::inverse_dynamics::TaskId)
 );
 
-#[pymethods]
-impl TaskId {
-    #[new]
-    #[pyo3(signature = (*, omega_rad_per_s, dls_epsilon=0.02, dls_lambda_max=0.05, robot=None))]
-    fn new(
-        py: Python<'_>,
-        omega_rad_per_s: &Bound<'_, PyAny>,
-        dls_epsilon: f64,
-        dls_lambda_max: f64,
-        robot: Option<PyRef<'_, Robot>>,
-    ) -> PyResult<Self> {
-        let w = vecn::<6>(omega_rad_per_s, "omega_rad_per_s")?;
-        rehab_core::control::inverse_dynamics::TaskId::new(
-            model_of(py, robot)?,
-            w,
-            dls_epsilon,
-            dls_lambda_max,
-        )
-        .wrapped(py)
-    }
-}
+new!(TaskId(py, omega_rad_per_s: &Bound<'_, PyAny>, dls_epsilon: f64 = 0.02,
+    dls_lambda_max: f64 = 0.05, robot: Option<PyRef<'_, Robot>> = None) {
+    let w = vecn::<6>(omega_rad_per_s, "omega_rad_per_s")?;
+    rehab_core::control::inverse_dynamics::TaskId::new(
+        model_of(py, robot)?,
+        w,
+        dls_epsilon,
+        dls_lambda_max,
+    )
+    .wrapped(py)
+});
 sampled!(
     TaskId,
     "q [rad], q̇ [rad/s] and the tool reference in the base frame (position [m], \
@@ -489,32 +427,22 @@ binding!(
     RaibertCraig(rehab_core::control::hybrid::RaibertCraig)
 );
 
-#[pymethods]
-impl RaibertCraig {
-    #[new]
-    #[pyo3(signature = (*, omega_rad_per_s, kf, select, base_from_constraint=None, robot=None))]
-    fn new(
-        py: Python<'_>,
-        omega_rad_per_s: &Bound<'_, PyAny>,
-        kf: f64,
-        select: &Bound<'_, PyAny>,
-        base_from_constraint: Option<&Bound<'_, PyAny>>,
-        robot: Option<PyRef<'_, Robot>>,
-    ) -> PyResult<Self> {
-        let r = match base_from_constraint {
-            Some(b) => rot(b, "base_from_constraint")?,
-            None => Matrix3::identity(),
-        };
-        rehab_core::control::hybrid::RaibertCraig::new(
-            model_of(py, robot)?,
-            vecn(omega_rad_per_s, "omega_rad_per_s")?,
-            kf,
-            vecn(select, "select")?,
-            r,
-        )
-        .wrapped(py)
-    }
-}
+new!(RaibertCraig(py, omega_rad_per_s: &Bound<'_, PyAny>, kf: f64, select: &Bound<'_, PyAny>,
+    base_from_constraint: Option<&Bound<'_, PyAny>> = None,
+    robot: Option<PyRef<'_, Robot>> = None) {
+    let r = match base_from_constraint {
+        Some(b) => rot(b, "base_from_constraint")?,
+        None => Matrix3::identity(),
+    };
+    rehab_core::control::hybrid::RaibertCraig::new(
+        model_of(py, robot)?,
+        vecn(omega_rad_per_s, "omega_rad_per_s")?,
+        kf,
+        vecn(select, "select")?,
+        r,
+    )
+    .wrapped(py)
+});
 sampled!(
     RaibertCraig,
     "q, q̇, the tool reference (position [m], rotation, twist, accel) and \
@@ -543,24 +471,15 @@ binding!(
     WedelSaridis(rehab_core::control::hybrid::WedelSaridis)
 );
 
-#[pymethods]
-impl WedelSaridis {
-    #[new]
-    #[pyo3(signature = (*, omega_rad_per_s, kf, robot=None))]
-    fn new(
-        py: Python<'_>,
-        omega_rad_per_s: &Bound<'_, PyAny>,
-        kf: f64,
-        robot: Option<PyRef<'_, Robot>>,
-    ) -> PyResult<Self> {
-        rehab_core::control::hybrid::WedelSaridis::new(
-            model_of(py, robot)?,
-            vecn(omega_rad_per_s, "omega_rad_per_s")?,
-            kf,
-        )
-        .wrapped(py)
-    }
-}
+new!(WedelSaridis(py, omega_rad_per_s: &Bound<'_, PyAny>, kf: f64,
+    robot: Option<PyRef<'_, Robot>> = None) {
+    rehab_core::control::hybrid::WedelSaridis::new(
+        model_of(py, robot)?,
+        vecn(omega_rad_per_s, "omega_rad_per_s")?,
+        kf,
+    )
+    .wrapped(py)
+});
 sampled!(
     WedelSaridis,
     "q, q̇, the joint reference (q_r, q̇_r, q̈_r) and the desired and \
@@ -591,31 +510,25 @@ binding!(
     ThesisHybrid(rehab_core::control::hybrid::ThesisHybrid)
 );
 
+new!(ThesisHybrid(py, dt_s: f64, robot: Option<PyRef<'_, Robot>> = None; **config) {
+    let model = model_of(py, robot)?;
+    let (inner, _) = build(py, ThesisHybridConfig::ur5_circle(dt_s), config, |c| {
+        rehab_core::control::hybrid::ThesisHybrid::new(model, c)
+    })?;
+    Ok(Self::wrap(inner))
+});
+
 #[pymethods]
 impl ThesisHybrid {
-    #[new]
-    #[pyo3(signature = (*, dt_s, robot=None, **config))]
-    fn new(
-        py: Python<'_>,
-        dt_s: f64,
-        robot: Option<PyRef<'_, Robot>>,
-        config: Option<&Bound<'_, PyDict>>,
-    ) -> PyResult<Self> {
-        let model = model_of(py, robot)?;
-        let (inner, _) = build(py, ThesisHybridConfig::ur5_circle(dt_s), config, |c| {
-            rehab_core::control::hybrid::ThesisHybrid::new(model, c)
-        })?;
-        Ok(Self::wrap(inner))
-    }
     /// The preset for a period `dt_s` [s], as a dict of every field.
     #[staticmethod]
     fn default_config(py: Python<'_>, dt_s: f64) -> PyResult<Bound<'_, PyAny>> {
-        ThesisHybridConfig::ur5_circle(dt_s).to_py(py)
+        dict(py, &ThesisHybridConfig::ur5_circle(dt_s))
     }
     /// The configuration in use.
     #[getter]
     fn config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        self.inner.config().to_py(py)
+        dict(py, self.inner.config())
     }
 }
 sampled!(
@@ -648,20 +561,11 @@ binding!(
     Impedance(rehab_core::control::impedance::Impedance)
 );
 
-#[pymethods]
-impl Impedance {
-    #[new]
-    #[pyo3(signature = (*, mass_kg, damping_n_s_per_m, stiffness_n_per_m))]
-    fn new(
-        py: Python<'_>,
-        mass_kg: &Bound<'_, PyAny>,
-        damping_n_s_per_m: &Bound<'_, PyAny>,
-        stiffness_n_per_m: &Bound<'_, PyAny>,
-    ) -> PyResult<Self> {
-        let p = impedance_params(mass_kg, damping_n_s_per_m, stiffness_n_per_m)?;
-        rehab_core::control::impedance::Impedance::new(p).wrapped(py)
-    }
-}
+new!(Impedance(py, mass_kg: &Bound<'_, PyAny>, damping_n_s_per_m: &Bound<'_, PyAny>,
+    stiffness_n_per_m: &Bound<'_, PyAny>) {
+    let p = impedance_params(mass_kg, damping_n_s_per_m, stiffness_n_per_m)?;
+    rehab_core::control::impedance::Impedance::new(p).wrapped(py)
+});
 sampled!(
     Impedance,
     "x [m], ẋ [m/s], the reference (x_r, ẋ_r, ẍ_r) and the external force \
@@ -678,22 +582,11 @@ binding!(
     Admittance(rehab_core::control::impedance::Admittance)
 );
 
-#[pymethods]
-impl Admittance {
-    #[new]
-    #[pyo3(signature = (*, mass_kg, damping_n_s_per_m, stiffness_n_per_m, dt_s, x0_m))]
-    fn new(
-        py: Python<'_>,
-        mass_kg: &Bound<'_, PyAny>,
-        damping_n_s_per_m: &Bound<'_, PyAny>,
-        stiffness_n_per_m: &Bound<'_, PyAny>,
-        dt_s: f64,
-        x0_m: &Bound<'_, PyAny>,
-    ) -> PyResult<Self> {
-        let p = impedance_params(mass_kg, damping_n_s_per_m, stiffness_n_per_m)?;
-        rehab_core::control::impedance::Admittance::new(p, dt_s, vecn(x0_m, "x0_m")?).wrapped(py)
-    }
-}
+new!(Admittance(py, mass_kg: &Bound<'_, PyAny>, damping_n_s_per_m: &Bound<'_, PyAny>,
+    stiffness_n_per_m: &Bound<'_, PyAny>, dt_s: f64, x0_m: &Bound<'_, PyAny>) {
+    let p = impedance_params(mass_kg, damping_n_s_per_m, stiffness_n_per_m)?;
+    rehab_core::control::impedance::Admittance::new(p, dt_s, vecn(x0_m, "x0_m")?).wrapped(py)
+});
 sampled!(
     Admittance,
     "The external force [N] (3,) → (x_ref [m] (3,), ẋ_ref [m/s] (3,)).",
@@ -740,8 +633,8 @@ impl Moughamir {
             max_force_n,
             max_error_m,
         )
-        .map_err(|e| core_err(py, e))?;
-        let m = rehab_core::control::impedance::Moughamir::new(cfg).map_err(|e| core_err(py, e))?;
+        .or_raise(py)?;
+        let m = rehab_core::control::impedance::Moughamir::new(cfg).or_raise(py)?;
         Ok(Self {
             inner: (m, traj),
             status: Status::Ok,
@@ -768,34 +661,27 @@ binding!(
     SingularityRobust(rehab_core::safety::singularity::SingularityRobust)
 );
 
+new!(SingularityRobust(py, dt_s: f64, omega_task: &Bound<'_, PyAny>,
+    omega_joint: &Bound<'_, PyAny>, robot: Option<PyRef<'_, Robot>> = None; **regions) {
+    let (model, wt, wj) = (
+        model_of(py, robot)?,
+        vecn(omega_task, "omega_task")?,
+        vecn(omega_joint, "omega_joint")?,
+    );
+    let (inner, _) = build(py, RegionConfig::ur5(), regions, |reg| {
+        rehab_core::safety::singularity::SingularityRobust::new(
+            model, UR5_DH, reg, wt, wj, dt_s,
+        )
+    })?;
+    Ok(Self::wrap(inner))
+});
+
 #[pymethods]
 impl SingularityRobust {
-    #[new]
-    #[pyo3(signature = (*, dt_s, omega_task, omega_joint, robot=None, **regions))]
-    fn new(
-        py: Python<'_>,
-        dt_s: f64,
-        omega_task: &Bound<'_, PyAny>,
-        omega_joint: &Bound<'_, PyAny>,
-        robot: Option<PyRef<'_, Robot>>,
-        regions: Option<&Bound<'_, PyDict>>,
-    ) -> PyResult<Self> {
-        let (model, wt, wj) = (
-            model_of(py, robot)?,
-            vecn(omega_task, "omega_task")?,
-            vecn(omega_joint, "omega_joint")?,
-        );
-        let (inner, _) = build(py, RegionConfig::ur5(), regions, |reg| {
-            rehab_core::safety::singularity::SingularityRobust::new(
-                model, UR5_DH, reg, wt, wj, dt_s,
-            )
-        })?;
-        Ok(Self::wrap(inner))
-    }
     /// The UR5 region preset as a dict.
     #[staticmethod]
     fn default_regions(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
-        RegionConfig::ur5().to_py(py)
+        dict(py, &RegionConfig::ur5())
     }
     /// Region switches so far.
     #[getter]
@@ -820,26 +706,19 @@ binding!(
     SingularityRobustRate(rehab_core::safety::singularity::SingularityRobustRate)
 );
 
+new!(SingularityRobustRate(py, dt_s: f64, k_task: f64, k_joint: f64,
+    robot: Option<PyRef<'_, Robot>> = None; **regions) {
+    let model = model_of(py, robot)?;
+    let (inner, _) = build(py, RegionConfig::ur5(), regions, |reg| {
+        rehab_core::safety::singularity::SingularityRobustRate::new(
+            model, UR5_DH, reg, k_task, k_joint, dt_s,
+        )
+    })?;
+    Ok(Self::wrap(inner))
+});
+
 #[pymethods]
 impl SingularityRobustRate {
-    #[new]
-    #[pyo3(signature = (*, dt_s, k_task, k_joint, robot=None, **regions))]
-    fn new(
-        py: Python<'_>,
-        dt_s: f64,
-        k_task: f64,
-        k_joint: f64,
-        robot: Option<PyRef<'_, Robot>>,
-        regions: Option<&Bound<'_, PyDict>>,
-    ) -> PyResult<Self> {
-        let model = model_of(py, robot)?;
-        let (inner, _) = build(py, RegionConfig::ur5(), regions, |reg| {
-            rehab_core::safety::singularity::SingularityRobustRate::new(
-                model, UR5_DH, reg, k_task, k_joint, dt_s,
-            )
-        })?;
-        Ok(Self::wrap(inner))
-    }
     /// Region switches so far.
     #[getter]
     fn switches(&self) -> u32 {
@@ -863,24 +742,23 @@ binding!(
     SlidingImpedance(rehab_core::safety::singularity::SlidingImpedance)
 );
 
+new!(SlidingImpedance(py, dt_s: f64; **config) {
+    let (inner, _) = build(
+        py,
+        SlidingImpedanceConfig::joint_default(dt_s),
+        config,
+        rehab_core::safety::singularity::SlidingImpedance::new,
+    )?;
+    Ok(Self::wrap(inner))
+});
+
 #[pymethods]
 impl SlidingImpedance {
-    #[new]
-    #[pyo3(signature = (*, dt_s, **config))]
-    fn new(py: Python<'_>, dt_s: f64, config: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        let (inner, _) = build(
-            py,
-            SlidingImpedanceConfig::joint_default(dt_s),
-            config,
-            rehab_core::safety::singularity::SlidingImpedance::new,
-        )?;
-        Ok(Self::wrap(inner))
-    }
     /// The default tuning for a period `dt_s` [s] (`SlidingImpedanceConfig::joint_default`),
     /// as a dict of every field: `SlidingImpedance(**default_config(dt))` round-trips.
     #[staticmethod]
     fn default_config(py: Python<'_>, dt_s: f64) -> PyResult<Bound<'_, PyAny>> {
-        SlidingImpedanceConfig::joint_default(dt_s).to_py(py)
+        dict(py, &SlidingImpedanceConfig::joint_default(dt_s))
     }
 }
 sampled!(
@@ -897,16 +775,11 @@ binding!(
     KovacsStepan6(rehab_core::control::force::KovacsStepan6)
 );
 
-#[pymethods]
-impl KovacsStepan6 {
-    #[new]
-    #[pyo3(signature = (*, gains, delay_samples=1))]
-    fn new(py: Python<'_>, gains: &Bound<'_, PyAny>, delay_samples: i64) -> PyResult<Self> {
-        let delay_samples = count(py, delay_samples, "delay_samples")?;
-        rehab_core::control::force::KovacsStepan6::new(vecn(gains, "gains")?, delay_samples)
-            .wrapped(py)
-    }
-}
+new!(KovacsStepan6(py, gains: &Bound<'_, PyAny>, delay_samples: i64 = 1) {
+    let delay_samples = count(py, delay_samples, "delay_samples")?;
+    rehab_core::control::force::KovacsStepan6::new(vecn(gains, "gains")?, delay_samples)
+        .wrapped(py)
+});
 sampled!(
     KovacsStepan6,
     "The wrench in the sensor frame [N, N·m] (6,), the sensor's \
@@ -930,39 +803,38 @@ pub struct Supervisor {
     inner: rehab_core::safety::supervisor::Supervisor,
 }
 
-fn supervisor_dict<'py>(
-    py: Python<'py>,
-    o: &rehab_core::safety::supervisor::SafetyOutput,
-) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    d.set_item("tau_nm", crate::arr1(py, o.tau_nm.as_slice()))?;
-    d.set_item("brake", o.brake)?;
-    d.set_item("state", o.state.name())?;
-    d.set_item("clipped", o.clipped)?;
-    d.set_item("new_events", o.new_events)?;
-    Ok(d)
-}
+record!(rehab_core::safety::supervisor::SafetyOutput {
+    tau_nm,
+    brake,
+    state: |o: &rehab_core::safety::supervisor::SafetyOutput| o.state.name(),
+    clipped,
+    new_events: |o: &rehab_core::safety::supervisor::SafetyOutput| u64::from(o.new_events),
+});
+record!(rehab_core::safety::supervisor::SafetyEvent {
+    t_s,
+    kind: |e: &rehab_core::safety::supervisor::SafetyEvent| e.kind.name(),
+    reason,
+    value,
+    limit,
+    index: |e: &rehab_core::safety::supervisor::SafetyEvent| i64::from(e.index),
+    from: |e: &rehab_core::safety::supervisor::SafetyEvent| e.from.name(),
+    to: |e: &rehab_core::safety::supervisor::SafetyEvent| e.to.name(),
+});
+
+new!(Supervisor(py, dt_s: f64, robot: Option<PyRef<'_, Robot>> = None; **config) {
+    let model = model_of(py, robot)?;
+    let (inner, _) = build(py, SupervisorConfig::ur5(dt_s), config, |c| {
+        rehab_core::safety::supervisor::Supervisor::new(model, c)
+    })?;
+    Ok(Self { inner })
+});
 
 #[pymethods]
 impl Supervisor {
-    #[new]
-    #[pyo3(signature = (*, dt_s, robot=None, **config))]
-    fn new(
-        py: Python<'_>,
-        dt_s: f64,
-        robot: Option<PyRef<'_, Robot>>,
-        config: Option<&Bound<'_, PyDict>>,
-    ) -> PyResult<Self> {
-        let model = model_of(py, robot)?;
-        let (inner, _) = build(py, SupervisorConfig::ur5(dt_s), config, |c| {
-            rehab_core::safety::supervisor::Supervisor::new(model, c)
-        })?;
-        Ok(Self { inner })
-    }
     /// The UR5 preset as a dict.
     #[staticmethod]
     fn default_config(py: Python<'_>, dt_s: f64) -> PyResult<Bound<'_, PyAny>> {
-        SupervisorConfig::ur5(dt_s).to_py(py)
+        dict(py, &SupervisorConfig::ur5(dt_s))
     }
     /// One period. Time [s], q [rad], q̇ [rad/s], commanded τ [N·m], sensed wrench [N, N·m]
     /// in the base frame, the sensor's sample counter, the nearest path point [m] →
@@ -982,25 +854,22 @@ impl Supervisor {
         overrun: bool,
         estop: bool,
         power_ok: bool,
-    ) -> PyResult<Bound<'py, PyDict>> {
+    ) -> PyResult<Bound<'py, PyAny>> {
         let inp = SafetyInput {
-            t_s,
-            q: vecn(q, "q")?,
-            qd: vecn(qd, "qd")?,
-            tau_cmd: vecn(tau_cmd, "tau_cmd")?,
-            wrench: vecn(wrench, "wrench")?,
-            sensor_seq,
-            path_point_m: match path_point_m {
-                Some(p) => vecn(p, "path_point_m")?,
-                None => Vector3::zeros(),
-            },
+            path_point_m: path_point_m.map_or(Ok(Vector3::zeros()), |p| vecn(p, "path_point_m"))?,
             overrun,
             estop,
             power_ok,
-            sensor_saturated: false,
-            singularity_measure: f64::INFINITY,
+            ..SafetyInput::nominal(
+                t_s,
+                vecn(q, "q")?,
+                vecn(qd, "qd")?,
+                vecn(tau_cmd, "tau_cmd")?,
+                vecn(wrench, "wrench")?,
+                sensor_seq,
+            )
         };
-        supervisor_dict(py, &self.inner.step(&inp))
+        crate::batch::emit_one(py, &self.inner.step(&inp))
     }
     /// Ask for a reset (leaves a protective stop through hold → passive).
     fn request_reset(&mut self) {
@@ -1013,25 +882,12 @@ impl Supervisor {
     }
     /// The events so far: list of dicts (t_s, kind, reason, value, limit, index, from, to).
     #[getter]
-    fn events<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
-        self.inner
-            .events()
-            .map(|e| {
-                let d = PyDict::new(py);
-                d.set_item("t_s", e.t_s)?;
-                d.set_item("kind", e.kind.name())?;
-                d.set_item("reason", e.reason)?;
-                d.set_item("value", e.value)?;
-                d.set_item("limit", e.limit)?;
-                d.set_item("index", e.index)?;
-                d.set_item("from", e.from.name())?;
-                d.set_item("to", e.to.name())?;
-                Ok(d)
-            })
-            .collect()
+    fn events<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyAny>>> {
+        use crate::batch::Out;
+        self.inner.events().map(|e| e.one(py)).collect()
     }
     /// Batch: t_s (K,), q, q̇, τ_cmd, wrench (K, 6), sensor_seq (K,) → dict(tau_nm (K, 6),
-    /// brake (K,), clipped (K,), state (list of K names)); no path point, e-stop or faults.
+    /// brake (K,), state (list of K names), clipped (K,), new_events (K,)); no path point, e-stop or faults.
     #[allow(clippy::too_many_arguments)]
     fn run<'py>(
         &mut self,
@@ -1042,7 +898,7 @@ impl Supervisor {
         tau_cmd: &Bound<'_, PyAny>,
         wrench: &Bound<'_, PyAny>,
         sensor_seq: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyDict>> {
+    ) -> PyResult<Bound<'py, PyAny>> {
         use crate::batch::Arg;
         let (a, b, c, w) = (
             rows::<6>(q, "q")?,
@@ -1064,34 +920,11 @@ impl Supervisor {
         )?;
         let inner = &mut self.inner;
         let outs = crate::batch::chunked(py, k, |i| {
-            inner.step(&SafetyInput {
-                t_s: t_s[i],
-                q: a[i],
-                qd: b[i],
-                tau_cmd: c[i],
-                wrench: w[i],
-                sensor_seq: seq[i],
-                path_point_m: Vector3::zeros(),
-                overrun: false,
-                estop: false,
-                power_ok: true,
-                sensor_saturated: false,
-                singularity_measure: f64::INFINITY,
-            })
+            inner.step(&SafetyInput::nominal(
+                t_s[i], a[i], b[i], c[i], w[i], seq[i],
+            ))
         })?;
-        let d = PyDict::new(py);
-        let tau: Vec<V6> = outs.iter().map(|o| o.tau_nm).collect();
-        d.set_item("tau_nm", out_rows(py, &tau))?;
-        let flags = |f: fn(&rehab_core::safety::supervisor::SafetyOutput) -> bool| {
-            numpy::PyArray1::from_vec(py, outs.iter().map(f).collect())
-        };
-        d.set_item("brake", flags(|o| o.brake))?;
-        d.set_item("clipped", flags(|o| o.clipped))?;
-        d.set_item(
-            "state",
-            outs.iter().map(|o| o.state.name()).collect::<Vec<_>>(),
-        )?;
-        Ok(d)
+        crate::batch::emit_many(py, outs)
     }
 }
 

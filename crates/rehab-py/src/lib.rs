@@ -5,7 +5,7 @@
 
 use nalgebra::{Matrix4, SVector};
 use numpy::ndarray::{Array1, Array2};
-use numpy::{Complex64, IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2};
+use numpy::{Complex64, IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use rehab_core::analysis::chart::{Axis, Method, Param, TeachingInChart};
@@ -14,6 +14,7 @@ use rehab_core::analysis::TeachingIn as CoreTeachingIn;
 use rehab_core::robot::ur5::{inverse_kinematics_of, Ur5Singularity, UR5_DH};
 use rehab_core::robot::{Data, Model};
 use rehab_core::RehabError;
+use std::sync::{atomic::AtomicBool, Arc};
 
 mod batch;
 mod config;
@@ -76,11 +77,6 @@ pub(crate) fn count(py: Python<'_>, v: i64, name: &str) -> PyResult<usize> {
         })
 }
 
-/// A 1-D float array.
-pub(crate) fn arr1<'py>(py: Python<'py>, v: &[f64]) -> Bound<'py, PyArray1<f64>> {
-    PyArray1::from_slice(py, v)
-}
-
 pub(crate) fn err(py: Python<'_>, class: &str, msg: String) -> PyErr {
     match py.import("rehab.errors").and_then(|m| m.getattr(class)) {
         Ok(cls) => match cls.cast_into::<pyo3::types::PyType>() {
@@ -88,6 +84,17 @@ pub(crate) fn err(py: Python<'_>, class: &str, msg: String) -> PyErr {
             Err(_) => pyo3::exceptions::PyValueError::new_err(msg),
         },
         Err(e) => e,
+    }
+}
+
+/// `core_result.or_raise(py)`: the value, or the core error as its Python exception.
+pub(crate) trait OrRaise<T> {
+    fn or_raise(self, py: Python<'_>) -> PyResult<T>;
+}
+
+impl<T> OrRaise<T> for Result<T, RehabError> {
+    fn or_raise(self, py: Python<'_>) -> PyResult<T> {
+        self.map_err(|err| core_err(py, err))
     }
 }
 
@@ -120,15 +127,24 @@ struct TeachingIn {
     inner: CoreTeachingIn,
 }
 
+impl TeachingIn {
+    /// `f` at a checked gain `kp` [s/kg], refused when not finite.
+    fn at(&self, py: Python<'_>, kp: f64, f: fn(&CoreTeachingIn, f64) -> f64) -> PyResult<f64> {
+        CoreTeachingIn::check_gain(kp).or_raise(py)?;
+        let v = f(&self.inner, kp);
+        finite_result(py, &[v])?;
+        Ok(v)
+    }
+}
+
+new!(TeachingIn(py, m2: f64, s2: f64, tau: f64, s1: Option<f64> = None) {
+    CoreTeachingIn::new(m2, s2, tau, s1)
+        .map(|inner| Self { inner })
+        .or_raise(py)
+});
+
 #[pymethods]
 impl TeachingIn {
-    #[new]
-    #[pyo3(signature = (*, m2, s2, tau, s1=None))]
-    fn new(py: Python<'_>, m2: f64, s2: f64, tau: f64, s1: Option<f64>) -> PyResult<Self> {
-        CoreTeachingIn::new(m2, s2, tau, s1)
-            .map(|inner| Self { inner })
-            .map_err(|e| core_err(py, e))
-    }
     /// Natural angular frequency ωn = √(s/m2) [rad/s] (eq. (5)).
     #[getter]
     fn omega_n(&self) -> f64 {
@@ -161,10 +177,7 @@ impl TeachingIn {
     }
     /// Dimensionless gain p = kp·s/ωn (eq. (22)) of `kp` [s/kg].
     fn p(&self, py: Python<'_>, kp: f64) -> PyResult<f64> {
-        CoreTeachingIn::check_gain(kp).map_err(|e| core_err(py, e))?;
-        let v = self.inner.p(kp);
-        finite_result(py, &[v])?;
-        Ok(v)
+        self.at(py, kp, CoreTeachingIn::p)
     }
     /// The three multipliers [μ1 = 1, μ2, μ3] at `kp` [s/kg] (eqs. (23), (28)).
     fn multipliers<'py>(
@@ -172,30 +185,23 @@ impl TeachingIn {
         py: Python<'py>,
         kp: f64,
     ) -> PyResult<Bound<'py, PyArray1<Complex64>>> {
-        CoreTeachingIn::check_gain(kp).map_err(|e| core_err(py, e))?;
+        CoreTeachingIn::check_gain(kp).or_raise(py)?;
         let m = self.inner.multipliers(kp);
         finite_result(py, &m.iter().flat_map(|z| [z.re, z.im]).collect::<Vec<_>>())?;
         Ok(Array1::from_iter(m.iter().map(|z| Complex64::new(z.re, z.im))).into_pyarray(py))
     }
     /// max(|μ2|, |μ3|) at `kp` [s/kg] (μ1 = 1 is the free translation, §5.3).
     fn spectral_radius(&self, py: Python<'_>, kp: f64) -> PyResult<f64> {
-        CoreTeachingIn::check_gain(kp).map_err(|e| core_err(py, e))?;
-        let v = self.inner.spectral_radius(kp);
-        finite_result(py, &[v])?;
-        Ok(v)
+        self.at(py, kp, CoreTeachingIn::spectral_radius)
     }
     /// Spectral radius < 1 at `kp` [s/kg].
     fn is_stable(&self, py: Python<'_>, kp: f64) -> PyResult<bool> {
-        CoreTeachingIn::check_gain(kp).map_err(|e| core_err(py, e))?;
-        finite_result(py, &[self.inner.spectral_radius(kp)])?;
+        self.at(py, kp, CoreTeachingIn::spectral_radius)?;
         Ok(self.inner.is_stable(kp))
     }
     /// |ΔF/F0| = 3τ/(2·kp·m2 + 3τ) at `kp` [s/kg] (eq. (7)).
     fn force_error_ratio(&self, py: Python<'_>, kp: f64) -> PyResult<f64> {
-        CoreTeachingIn::check_gain(kp).map_err(|e| core_err(py, e))?;
-        let v = self.inner.force_error_ratio(kp);
-        finite_result(py, &[v])?;
-        Ok(v)
+        self.at(py, kp, CoreTeachingIn::force_error_ratio)
     }
     /// Exact sampled-data simulation (piecewise analytic, ZOH, one sample of delay) at
     /// `kp` [s/kg] under a constant `force` [N] for `duration` [s], `substeps` output points
@@ -212,41 +218,24 @@ impl TeachingIn {
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
         let substeps = count(py, substeps, "substeps")?;
         if !force.is_finite() {
-            return Err(err(
-                py,
-                "InvalidInputError",
-                "`force` must be finite".into(),
-            ));
+            return Err(invalid(py, "`force` must be finite".into()));
         }
         let ti = self.inner;
-        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-        let (t, fe) = interruptible(py, &stop, move || {
+        let (t, fe) = interruptible(py, move |_| {
             simulate_teaching_in(&ti, kp, &|_| force, duration, substeps)
         })?
-        .map_err(|e| core_err(py, e))?;
+        .or_raise(py)?;
         finite_result(py, &fe)?;
         Ok((t.into_pyarray(py), fe.into_pyarray(py)))
     }
 }
 
 fn param(py: Python<'_>, name: &str) -> PyResult<Param> {
-    Ok(match name {
-        "gamma" => Param::Gamma,
-        "p" => Param::P,
-        "tau" | "tau_s" => Param::TauS,
-        "kp" | "kp_s_per_kg" => Param::KpSPerKg,
-        "s2" | "s2_n_per_m" => Param::S2NPerM,
-        "m2" | "m2_kg" => Param::M2Kg,
-        "delay" | "delay_samples" => Param::Delay,
-        other => {
-            return Err(err(
-                py,
-                "InvalidInputError",
-                format!(
-                    "unknown chart axis `{other}`: expected gamma, p, tau, kp, s2, m2 or delay"
-                ),
-            ))
-        }
+    Param::from_name(name).ok_or_else(|| {
+        invalid(
+            py,
+            format!("unknown chart axis `{name}`: expected gamma, p, tau, kp, s2, m2 or delay"),
+        )
     })
 }
 
@@ -266,32 +255,23 @@ fn chart<'py>(
     method: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
     let delay = count(py, delay, "delay")?;
-    let base = CoreTeachingIn::new(m2, s2, tau, None).map_err(|e| core_err(py, e))?;
+    let base = CoreTeachingIn::new(m2, s2, tau, None).or_raise(py)?;
     let (xn, yn) = (count(py, x.3, "x.n")?, count(py, y.3, "y.n")?);
-    let ax = Axis::new(param(py, &x.0)?, x.1, x.2, xn).map_err(|e| core_err(py, e))?;
-    let ay = Axis::new(param(py, &y.0)?, y.1, y.2, yn).map_err(|e| core_err(py, e))?;
-    let m = match method {
-        "closed-form" => Method::ClosedForm,
-        "eigen" => Method::MapEigenvalues,
-        "general" => Method::General,
-        other => {
-            return Err(err(
-                py,
-                "InvalidInputError",
-                format!("unknown method `{other}`: closed-form, eigen or general"),
-            ))
-        }
-    };
+    let ax = Axis::new(param(py, &x.0)?, x.1, x.2, xn).or_raise(py)?;
+    let ay = Axis::new(param(py, &y.0)?, y.1, y.2, yn).or_raise(py)?;
+    let m = Method::from_name(method).ok_or_else(|| {
+        invalid(
+            py,
+            format!("unknown method `{method}`: closed-form, eigen or general"),
+        )
+    })?;
     let spec = TeachingInChart {
         base,
         kp_s_per_kg: kp,
         delay_samples: delay,
         ms_kg: 0.0,
     };
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let flag = stop.clone();
-    let c = interruptible(py, &stop, move || spec.compute_until(ax, ay, m, &flag))?
-        .map_err(|e| core_err(py, e))?;
+    let c = interruptible(py, move |stop| spec.compute_until(ax, ay, m, stop))?.or_raise(py)?;
     let rho = Array2::from_shape_vec((ay.n, ax.n), c.spectral_radius.clone())
         .map_err(|e| err(py, "NumericalError", e.to_string()))?;
     let stable = rho.mapv(|r| r < 1.0);
@@ -308,16 +288,6 @@ fn chart<'py>(
 pub(crate) struct Robot {
     pub(crate) model: Model<6>,
     data: Data<6>,
-}
-
-/// A result matrix, refused when not finite: finite inputs far outside what the dynamics
-/// can represent (a joint speed of 1e300 rad/s) overflow, and NaN must not travel on.
-pub(crate) fn mat<'py, const R: usize, const C: usize>(
-    py: Python<'py>,
-    m: &nalgebra::SMatrix<f64, R, C>,
-) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    finite_result(py, m.as_slice())?;
-    Ok(Array2::from_shape_fn((R, C), |(r, c)| m[(r, c)]).into_pyarray(py))
 }
 
 fn vec_out<'py>(py: Python<'py>, v: &SVector<f64, 6>) -> PyResult<Bound<'py, PyArray1<f64>>> {
@@ -340,33 +310,38 @@ pub(crate) fn finite_result(py: Python<'_>, v: &[f64]) -> PyResult<()> {
     }
 }
 
+impl Robot {
+    fn of(model: Model<6>) -> Self {
+        let data = Data::new(&model);
+        Self { model, data }
+    }
+}
+
 #[pymethods]
 impl Robot {
     /// Load the chain `root` → `tip` from a URDF file.
     #[staticmethod]
     #[pyo3(signature = (path, *, tip="tool0", root="base_link"))]
     fn from_urdf(py: Python<'_>, path: &str, tip: &str, root: &str) -> PyResult<Self> {
-        let model = Model::<6>::from_urdf_file(path, root, tip)
-            .map_err(|e| err(py, "InvalidInputError", e.to_string()))?;
-        let data = Data::new(&model);
-        Ok(Self { model, data })
+        Model::from_urdf_file(path, root, tip)
+            .map(Self::of)
+            .map_err(|e| invalid(py, e.to_string()))
     }
     /// Load the chain `root` → `tip` from URDF text.
     #[staticmethod]
     #[pyo3(signature = (text, *, tip="tool0", root="base_link"))]
     fn from_urdf_str(py: Python<'_>, text: &str, tip: &str, root: &str) -> PyResult<Self> {
-        let model = Model::<6>::from_urdf_str(text, root, tip)
-            .map_err(|e| err(py, "InvalidInputError", e.to_string()))?;
-        let data = Data::new(&model);
-        Ok(Self { model, data })
+        Model::from_urdf_str(text, root, tip)
+            .map(Self::of)
+            .map_err(|e| invalid(py, e.to_string()))
     }
     /// The UR5 from its DH table (base_link → tool0, the flange), with the reference
     /// masses and inertias: the same model the controllers use by default.
     #[staticmethod]
     fn ur5(py: Python<'_>) -> PyResult<Self> {
-        let model = rehab_core::robot::ur5::ur5_model().map_err(|e| core_err(py, e))?;
-        let data = Data::new(&model);
-        Ok(Self { model, data })
+        rehab_core::robot::ur5::ur5_model()
+            .map(Self::of)
+            .or_raise(py)
     }
     /// Joint names.
     #[getter]
@@ -387,16 +362,14 @@ impl Robot {
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let p = pose.as_array();
         if p.shape() != [4, 4] {
-            return Err(err(
+            return Err(invalid(
                 py,
-                "InvalidInputError",
                 format!("`pose` must have shape (4, 4), got {:?}", p.shape()),
             ));
         }
         let t = Matrix4::from_fn(|r, c| p[[r, c]]);
         let qn = vecn::<6>(q_near, "q_near")?;
-        let q = inverse_kinematics_of(&self.model, &mut self.data, &t, &qn)
-            .map_err(|e| core_err(py, e))?;
+        let q = inverse_kinematics_of(&self.model, &mut self.data, &t, &qn).or_raise(py)?;
         vec_out(py, &q)
     }
     /// UR5 singularity measures: dict(shoulder_m, elbow, wrist).
@@ -431,7 +404,7 @@ macro_rules! dynamics {
             ) -> PyResult<Bound<'py, PyAny>> {
                 $(let $arg = vecn::<6>($arg, stringify!($arg))?;)+
                 let ($m, $d) = (&self.model, &mut self.data);
-                let out = ($body).map_err(|e| core_err(py, e))?;
+                let out = ($body).or_raise(py)?;
                 batch::emit_one(py, &out)
             }
             #[doc = concat!("`", stringify!($one), "` of a batch: ", $(stringify!($arg), " ",)+
@@ -452,7 +425,7 @@ macro_rules! dynamics {
                     $body
                 })?;
                 let outs: Vec<_> = outs.into_iter().collect::<Result<_, _>>()
-                    .map_err(|e| core_err(py, e))?;
+                    .or_raise(py)?;
                 batch::emit_many(py, outs)
             }
             )+
@@ -477,83 +450,17 @@ dynamics! {
     forward_dynamics / forward_dynamics_batch => |m, d, q, qd, tau| m.forward_dynamics(d, &q, &qd, &tau);
 }
 
-/// A Python value as a TOML value, `at` (its dotted path) named in errors: dicts → tables,
-/// `bool` (numpy's too), ints (anything with `__index__`), floats (anything with
-/// `__float__`: numpy scalars too), `str`, and lists, tuples and arrays → arrays.
-fn to_toml(ob: &Bound<'_, PyAny>, at: &str) -> PyResult<toml::Value> {
-    use pyo3::types::{PyBool, PyList, PyString, PyTuple};
-    let py = ob.py();
-    if let Ok(d) = ob.cast::<PyDict>() {
-        let mut t = toml::Table::new();
-        for (k, v) in d.iter() {
-            let k: String = k.extract().map_err(|_| {
-                pyo3::exceptions::PyTypeError::new_err(format!("`{at}`: keys must be strings"))
-            })?;
-            let path = if at.is_empty() {
-                k.clone()
-            } else {
-                format!("{at}.{k}")
-            };
-            let v = to_toml(&v, &path)?;
-            t.insert(k, v);
-        }
-        return Ok(toml::Value::Table(t));
-    }
-    let is_numpy_bool = ob
-        .getattr("dtype")
-        .and_then(|d| d.getattr("kind"))
-        .and_then(|k| k.extract::<String>())
-        .is_ok_and(|k| k == "b")
-        && ob.hasattr("item")?;
-    if ob.is_instance_of::<PyBool>() || is_numpy_bool {
-        return Ok(toml::Value::Boolean(ob.is_truthy()?));
-    }
-    if let Ok(s) = ob.cast::<PyString>() {
-        return Ok(toml::Value::String(s.to_str()?.to_string()));
-    }
-    if ob.is_instance_of::<PyList>() || ob.is_instance_of::<PyTuple>() || ob.hasattr("tolist")? {
-        let items = if ob.hasattr("tolist")? {
-            ob.call_method0("tolist")?
-        } else {
-            ob.clone()
-        };
-        if items.is_instance_of::<PyList>() || items.is_instance_of::<PyTuple>() {
-            let v = items
-                .try_iter()?
-                .enumerate()
-                .map(|(i, x)| to_toml(&x?, &format!("{at}[{i}]")))
-                .collect::<PyResult<Vec<_>>>()?;
-            return Ok(toml::Value::Array(v));
-        }
-        // a numpy scalar's tolist() is its Python value
-        return to_toml(&items, at);
-    }
-    if ob.hasattr("__index__")? {
-        let i: i64 = ob
-            .call_method0("__index__")?
-            .extract()
-            .map_err(|_| invalid(py, format!("`{at}`: an integer beyond ±2^63")))?;
-        return Ok(toml::Value::Integer(i));
-    }
-    if let Ok(f) = ob.extract::<f64>() {
-        return Ok(toml::Value::Float(f));
-    }
-    Err(pyo3::exceptions::PyTypeError::new_err(format!(
-        "`{at}`: a {} is not a scenario value (expected a dict, bool, int, float, str or sequence)",
-        ob.get_type().name()?
-    )))
-}
-
 /// Run `work` on its own thread with the GIL released, checking for signals every 20 ms: on
 /// Ctrl-C, `stop` is set (a session finishes its log cleanly, a chart stops between rows;
 /// work that reads no flag runs to its end) and `KeyboardInterrupt` is raised once the
 /// thread has ended.
 pub(crate) fn interruptible<T: Send + 'static>(
     py: Python<'_>,
-    stop: &std::sync::Arc<std::sync::atomic::AtomicBool>,
-    work: impl FnOnce() -> T + Send + 'static,
+    work: impl FnOnce(&Arc<AtomicBool>) -> T + Send + 'static,
 ) -> PyResult<T> {
-    let handle = std::thread::spawn(work);
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    let handle = std::thread::spawn(move || work(&flag));
     loop {
         if handle.is_finished() {
             break;
@@ -591,7 +498,7 @@ fn run_session(
     let text = if let Ok(s) = scenario.extract::<String>() {
         s
     } else {
-        match to_toml(scenario, "")? {
+        match config::to_toml(scenario, "")? {
             toml::Value::Table(t) => {
                 toml::to_string(&t).map_err(|e| invalid(py, format!("{name}: {e}")))?
             }
@@ -608,17 +515,14 @@ fn run_session(
             let k: String = k.extract().map_err(|_| {
                 pyo3::exceptions::PyTypeError::new_err("`overrides`: keys are dotted paths (str)")
             })?;
-            sets.push(format!("{k}={}", to_toml(&v, &k)?));
+            sets.push(format!("{k}={}", config::to_toml(&v, &k)?));
         }
     }
-    let text = Scenario::apply_overrides(&text, &sets, &name)
-        .map_err(|e| err(py, "InvalidInputError", e.to_string()))?;
-    let sc = Scenario::from_toml(&text, &name)
-        .map_err(|e| err(py, "InvalidInputError", e.to_string()))?;
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let flag = stop.clone();
-    let summary = interruptible(py, &stop, move || {
-        rehab_sim::session::run(&sc, out.map(Into::into), &flag, &mut |_| {})
+    let text =
+        Scenario::apply_overrides(&text, &sets, &name).map_err(|e| invalid(py, e.to_string()))?;
+    let sc = Scenario::from_toml(&text, &name).map_err(|e| invalid(py, e.to_string()))?;
+    let summary = interruptible(py, move |stop| {
+        rehab_sim::session::run(&sc, out.map(Into::into), stop, &mut |_| {})
             .map_err(|e| e.to_string())
     })?
     .map_err(|e| err(py, "SimulationError", e))?;
@@ -637,7 +541,7 @@ fn read_mcap<'py>(py: Python<'py>, path: &str) -> PyResult<Bound<'py, PyDict>> {
     let p = std::path::PathBuf::from(path);
     let chans = py
         .detach(move || rehab_sim::log::read_counts(&p).map_err(|e| e.to_string()))
-        .map_err(|e| err(py, "InvalidInputError", format!("{path}: {e}")))?;
+        .map_err(|e| invalid(py, format!("{path}: {e}")))?;
     let d = PyDict::new(py);
     for (topic, (t, rows)) in chans {
         let k = rows.first().map_or(0, Vec::len);
@@ -662,11 +566,7 @@ fn dmat(
     let v = a.as_array();
     let (r, c) = (v.nrows(), v.ncols());
     if v.iter().any(|x| !x.is_finite()) {
-        return Err(err(
-            py,
-            "InvalidInputError",
-            format!("`{name}` must be finite"),
-        ));
+        return Err(invalid(py, format!("`{name}` must be finite")));
     }
     Ok(nalgebra::DMatrix::from_fn(r, c, |i, j| v[[i, j]]))
 }
@@ -702,25 +602,18 @@ fn sampled_loop<'py>(
         Some(x) => dmat(py, x, "e")?,
         None => nalgebra::DMatrix::zeros(am.nrows(), 0),
     };
-    let mut plant = ContinuousPlant::new(am, dmat(py, &b, "b")?, dmat(py, &c, "c")?, em)
-        .map_err(|x| core_err(py, x))?;
+    let mut plant =
+        ContinuousPlant::new(am, dmat(py, &b, "b")?, dmat(py, &c, "c")?, em).or_raise(py)?;
     plant.free_modes = free_modes;
-    let l = match law {
-        "p" => ControlLaw::P { kp },
-        "pi" => ControlLaw::Pi { kp, ki },
-        "pid" => ControlLaw::Pid { kp, ki, kd, tf_s },
-        "kovacs-stepan" => ControlLaw::KovacsStepan { kp_s_per_kg: kp },
-        other => {
-            return Err(err(
-                py,
-                "InvalidInputError",
-                format!("`law` = {other}: expected p, pi, pid or kovacs-stepan"),
-            ))
-        }
-    };
-    let lp = SampledLoop::new(plant, &l, tau, delay).map_err(|x| core_err(py, x))?;
-    let map = lp.map().map_err(|x| core_err(py, x))?;
-    map.verify_free_modes().map_err(|x| core_err(py, x))?;
+    let l = ControlLaw::from_name(law, kp, ki, kd, tf_s).ok_or_else(|| {
+        invalid(
+            py,
+            format!("`law` = {law}: expected p, pi, pid or kovacs-stepan"),
+        )
+    })?;
+    let lp = SampledLoop::new(plant, &l, tau, delay).or_raise(py)?;
+    let map = lp.map().or_raise(py)?;
+    map.verify_free_modes().or_raise(py)?;
     let d = PyDict::new(py);
     let n = map.m.nrows();
     d.set_item(
@@ -767,19 +660,15 @@ fn certify<'py>(
         .map(|d| count(py, d, "delays"))
         .collect::<PyResult<Vec<usize>>>()?;
     let points = count(py, points, "points")?;
-    let base =
-        CoreTeachingIn::new(m2, s2_range.0.max(1e-9), tau, None).map_err(|e| core_err(py, e))?;
+    let base = CoreTeachingIn::new(m2, s2_range.0.max(1e-9), tau, None).or_raise(py)?;
     let unc = Uncertainty {
         s2_n_per_m: s2_range,
         tau_s: tau_range.unwrap_or((tau, tau)),
         delays,
         points,
     };
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let rep = interruptible(py, &stop, move || {
-        certify_teaching_in(&base, kp, &unc, 1e-3)
-    })?
-    .map_err(|e| core_err(py, e))?;
+    let rep =
+        interruptible(py, move |_| certify_teaching_in(&base, kp, &unc, 1e-3))?.or_raise(py)?;
     let d = PyDict::new(py);
     d.set_item("certified", rep.certified)?;
     d.set_item("decay_rate", rep.decay_rate)?;

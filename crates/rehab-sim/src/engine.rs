@@ -449,18 +449,10 @@ pub fn run(session: &mut Session, observer: &mut dyn Observer) -> Result<Outcome
             }
             let so = session.servo.torque(&held, &q, &qd, &f_payload);
             let out = sup.step(&SafetyInput {
-                t_s: clock.time_s(k),
-                q,
-                qd,
-                tau_cmd: so.tau_nm,
-                wrench,
-                sensor_seq: seq,
                 path_point_m: law.path_point(),
-                overrun: false,
-                estop: false,
-                power_ok: true,
                 sensor_saturated: saturated,
                 singularity_measure: so.gamma,
+                ..SafetyInput::nominal(clock.time_s(k), q, qd, so.tau_nm, wrench, seq)
             });
             session.world.set_brakes(out.brake);
             session.world.set_joint_torques(&out.tau_nm);

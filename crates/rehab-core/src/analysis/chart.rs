@@ -43,6 +43,22 @@ pub enum Param {
 }
 
 impl Param {
+    /// The parameter of a name: the CSV column ([`Self::name`]) or its short form (`gamma`,
+    /// `p`, `tau`, `kp`, `s2`, `m2`, `delay`), as Python's `chart` takes them.
+    #[must_use]
+    pub fn from_name(name: &str) -> Option<Self> {
+        Some(match name {
+            "gamma" => Self::Gamma,
+            "p" => Self::P,
+            "tau" | "tau_s" => Self::TauS,
+            "kp" | "kp_s_per_kg" => Self::KpSPerKg,
+            "s2" | "s2_n_per_m" => Self::S2NPerM,
+            "m2" | "m2_kg" => Self::M2Kg,
+            "delay" | "delay_samples" => Self::Delay,
+            _ => return None,
+        })
+    }
+
     /// Column name in CSV output.
     #[must_use]
     pub const fn name(self) -> &'static str {
@@ -148,6 +164,19 @@ pub enum Method {
     MapEigenvalues,
     /// Eigenvalues of the general exact map (any delay, sensor mass).
     General,
+}
+
+impl Method {
+    /// The method of a name: `closed-form`, `eigen` or `general` (the CLI's `--method`).
+    #[must_use]
+    pub fn from_name(name: &str) -> Option<Self> {
+        Some(match name {
+            "closed-form" => Self::ClosedForm,
+            "eigen" => Self::MapEigenvalues,
+            "general" => Self::General,
+            _ => return None,
+        })
+    }
 }
 
 /// One segment of a level curve, in axis units.

@@ -211,6 +211,19 @@ pub enum ControlLaw {
 }
 
 impl ControlLaw {
+    /// A ready-made law by name (`p`, `pi`, `pid`, `kovacs-stepan`) from parallel gains; `kp`
+    /// is kp_s_per_kg for `kovacs-stepan`, and each law takes the gains it has.
+    #[must_use]
+    pub fn from_name(name: &str, kp: f64, ki: f64, kd: f64, tf_s: f64) -> Option<Self> {
+        Some(match name {
+            "p" => Self::P { kp },
+            "pi" => Self::Pi { kp, ki },
+            "pid" => Self::Pid { kp, ki, kd, tf_s },
+            "kovacs-stepan" => Self::KovacsStepan { kp_s_per_kg: kp },
+            _ => return None,
+        })
+    }
+
     /// Realise the law as a discrete state space for a plant with `q` outputs and `m` inputs,
     /// sampled every `tau_s`.
     ///

@@ -11,6 +11,11 @@ use nalgebra::RealField as _;
 /// How the trigger decides, against the chatter of a spastic patient near the threshold
 /// (Blokkum §7: the reference chatters between 0 and 5 N).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub struct TriggerConfig {
     /// Trigger threshold on the patient's force along the path [N] (thesis: 0.5 N).
     pub threshold_n: f64,
@@ -214,6 +219,11 @@ impl Trigger {
 /// The reference the robot controller tracks is F_ref − F_g, so the patient's share is the
 /// same everywhere on the circle.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub struct GravityAwareReference {
     /// Arm mass m_arm [kg] (thesis: 6.5 % of 88 kg = 5.7 kg).
     pub arm_mass_kg: f64,
@@ -254,6 +264,11 @@ impl GravityAwareReference {
 
 /// Therapy modes (Blokkum §2.3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "kebab-case")
+)]
 pub enum Mode {
     /// Passive: the robot moves the arm; no trigger.
     Passive,

@@ -23,8 +23,14 @@ pub enum AntiWindup {
 }
 
 /// Configuration of [`Pid`], in the form of Blokkum eq. (5.1):
-/// U = K_p·(U_p + U_i + U_d).
+/// U = K_p·(U_p + U_i + U_d). serde form: the fields, with `anti_windup = "clamping"` or
+/// `"back-calculation"` and then `tt_s`.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(into = "serde_pid::Repr", try_from = "serde_pid::Repr")
+)]
 pub struct PidConfig {
     /// Proportional gain K_p (output units per error unit).
     pub kp: f64,
@@ -42,6 +48,99 @@ pub struct PidConfig {
     pub out_max: f64,
     /// Anti-windup strategy (default clamping).
     pub anti_windup: AntiWindup,
+}
+
+#[cfg(feature = "serde")]
+mod serde_pid {
+    use super::{AntiWindup, PidConfig};
+
+    #[derive(serde::Serialize, serde::Deserialize)]
+    #[serde(rename_all = "kebab-case")]
+    pub enum Strategy {
+        Clamping,
+        BackCalculation,
+    }
+
+    /// [`PidConfig`] with the anti-windup flattened: `tt_s` only with back-calculation.
+    #[derive(serde::Serialize, serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    pub struct Repr {
+        kp: f64,
+        ti_s: f64,
+        td_s: f64,
+        tf_s: f64,
+        dt_s: f64,
+        out_min: f64,
+        out_max: f64,
+        anti_windup: Strategy,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        tt_s: Option<f64>,
+    }
+
+    impl From<PidConfig> for Repr {
+        fn from(c: PidConfig) -> Self {
+            let (anti_windup, tt_s) = match c.anti_windup {
+                AntiWindup::Clamping => (Strategy::Clamping, None),
+                AntiWindup::BackCalculation { tt_s } => (Strategy::BackCalculation, Some(tt_s)),
+            };
+            let PidConfig {
+                kp,
+                ti_s,
+                td_s,
+                tf_s,
+                dt_s,
+                out_min,
+                out_max,
+                ..
+            } = c;
+            Self {
+                kp,
+                ti_s,
+                td_s,
+                tf_s,
+                dt_s,
+                out_min,
+                out_max,
+                anti_windup,
+                tt_s,
+            }
+        }
+    }
+
+    impl TryFrom<Repr> for PidConfig {
+        type Error = &'static str;
+        fn try_from(r: Repr) -> Result<Self, Self::Error> {
+            let anti_windup = match (r.anti_windup, r.tt_s) {
+                (Strategy::Clamping, None) => AntiWindup::Clamping,
+                (Strategy::Clamping, Some(_)) => {
+                    return Err("`tt_s` applies to anti_windup = \"back-calculation\" only")
+                }
+                (Strategy::BackCalculation, tt) => AntiWindup::BackCalculation {
+                    tt_s: tt.unwrap_or(1.0),
+                },
+            };
+            let Repr {
+                kp,
+                ti_s,
+                td_s,
+                tf_s,
+                dt_s,
+                out_min,
+                out_max,
+                ..
+            } = r;
+            Ok(Self {
+                kp,
+                ti_s,
+                td_s,
+                tf_s,
+                dt_s,
+                out_min,
+                out_max,
+                anti_windup,
+            })
+        }
+    }
 }
 
 impl PidConfig {

@@ -56,6 +56,11 @@ impl CritTable {
 
 /// Configuration of [`StabilityGuard`].
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub struct GuardConfig {
     /// Handle mass m2 [kg].
     pub m2_kg: f64,

@@ -249,19 +249,53 @@ impl CirclePath {
     }
 }
 
-/// The force law along the path tangent.
+/// The force law along the path tangent; serde form `{kind = "pid", <PidConfig>}` or
+/// `{kind = "lowpass", gain, tau_s}`.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize), serde(tag = "kind"))]
 pub enum ForceLaw {
     /// PID on e_f = F_ref − (F_p + u_f) (Blokkum eq. (5.7)), the algebraic loop solved
     /// exactly each sample.
+    #[cfg_attr(feature = "serde", serde(rename = "pid"))]
     Pid(PidConfig),
     /// Low-pass of F_ref − F_p (Blokkum eq. (5.8)): gain K, time constant τ [s].
+    #[cfg_attr(feature = "serde", serde(rename = "lowpass"))]
     LowPass {
         /// Gain K.
         gain: f64,
         /// Time constant [s].
         tau_s: f64,
     },
+}
+
+#[cfg(feature = "serde")]
+impl crate::serde_repr::KindFirst for ForceLaw {
+    const KINDS: &'static [&'static str] = &["pid", "lowpass"];
+    fn rest<'de, A: serde::de::MapAccess<'de>>(kind: usize, rest: A) -> Result<Self, A::Error> {
+        #[derive(serde::Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct LowPass {
+            gain: f64,
+            tau_s: f64,
+        }
+        use crate::serde_repr::rest_as;
+        Ok(if kind == 0 {
+            Self::Pid(rest_as(rest)?)
+        } else {
+            let l: LowPass = rest_as(rest)?;
+            Self::LowPass {
+                gain: l.gain,
+                tau_s: l.tau_s,
+            }
+        })
+    }
+}
+
+#[cfg(feature = "serde")]
+impl<'de> serde::Deserialize<'de> for ForceLaw {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        crate::serde_repr::kind_first(d)
+    }
 }
 
 impl ForceLaw {
@@ -283,6 +317,11 @@ impl ForceLaw {
 
 /// Configuration of [`ThesisHybrid`].
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub struct ThesisHybridConfig {
     /// Sample time [s].
     pub dt_s: f64,
@@ -303,6 +342,7 @@ pub struct ThesisHybridConfig {
     /// Orientation hold: damping [N·m·s/rad].
     pub rot_kd_nm_s_per_rad: f64,
     /// Desired tool orientation (base_from_tip).
+    #[cfg_attr(feature = "serde", serde(with = "crate::serde_repr::rows3"))]
     pub rotation_ref: Matrix3<f64>,
     /// Viscous guide along the tangent [N·s/m]: with a constant total force F the speed
     /// settles at F/b.

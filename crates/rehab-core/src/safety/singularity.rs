@@ -45,6 +45,11 @@ pub enum Region {
 
 /// Region thresholds (normalised measures) and hysteresis.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub struct RegionConfig {
     /// Neighbourhood sizes ε: shoulder [m], elbow [1], wrist [1].
     pub eps: [f64; 3],
@@ -480,6 +485,11 @@ impl SingularityRobust {
 
 /// Configuration of [`SlidingImpedance`].
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub struct SlidingImpedanceConfig {
     /// Desired impedance per joint, as K_d = M_d⁻¹C_d [1/s] and K_p = M_d⁻¹G_d [1/s²] (eq. (9)).
     pub kd: SVector<f64, 6>,

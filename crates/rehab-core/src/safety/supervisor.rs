@@ -30,6 +30,11 @@ use crate::robot::{Data, Model};
 
 /// Body regions with ISO/TS 15066 Annex A quasi-static contact force limits.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "kebab-case")
+)]
 pub enum BodyRegion {
     /// Upper arm and elbow: 150 N.
     UpperArm,
@@ -59,6 +64,11 @@ impl BodyRegion {
 
 /// What to do when a limit is exceeded.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "kebab-case")
+)]
 pub enum LimitAction {
     /// Clip the command to the limit (torques), or brake the excess (speeds), or push back
     /// (workspace), and go on.
@@ -69,6 +79,11 @@ pub enum LimitAction {
 
 /// Stop categories (IEC 60204-1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "kebab-case")
+)]
 pub enum StopCategory {
     /// Power off and brakes at once.
     Cat0,
@@ -78,8 +93,14 @@ pub enum StopCategory {
     Cat2,
 }
 
-/// A workspace limit.
+/// A workspace limit; serde form `{kind = "none" | "box" | "around-path" | "sphere",
+/// <the variant's fields>}`.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize),
+    serde(tag = "kind", rename_all = "kebab-case")
+)]
 pub enum Workspace {
     /// No workspace limit.
     None,
@@ -104,8 +125,62 @@ pub enum Workspace {
     },
 }
 
+#[cfg(feature = "serde")]
+impl crate::serde_repr::KindFirst for Workspace {
+    const KINDS: &'static [&'static str] = &["none", "box", "around-path", "sphere"];
+    fn rest<'de, A: serde::de::MapAccess<'de>>(kind: usize, rest: A) -> Result<Self, A::Error> {
+        use crate::serde_repr::rest_as;
+        #[derive(serde::Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct None {}
+        #[derive(serde::Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct Box {
+            min_m: Vector3<f64>,
+            max_m: Vector3<f64>,
+        }
+        #[derive(serde::Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct AroundPath {
+            radius_m: f64,
+        }
+        #[derive(serde::Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct Sphere {
+            center_m: Vector3<f64>,
+            radius_m: f64,
+        }
+        Ok(match kind {
+            0 => rest_as::<None, A>(rest).map(|_| Self::None)?,
+            1 => rest_as(rest).map(|b: Box| Self::Box {
+                min_m: b.min_m,
+                max_m: b.max_m,
+            })?,
+            2 => rest_as(rest).map(|a: AroundPath| Self::AroundPath {
+                radius_m: a.radius_m,
+            })?,
+            _ => rest_as(rest).map(|s: Sphere| Self::Sphere {
+                center_m: s.center_m,
+                radius_m: s.radius_m,
+            })?,
+        })
+    }
+}
+
+#[cfg(feature = "serde")]
+impl<'de> serde::Deserialize<'de> for Workspace {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        crate::serde_repr::kind_first(d)
+    }
+}
+
 /// Configuration of [`Supervisor`].
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub struct SupervisorConfig {
     /// Controller period [s].
     pub dt_s: f64,
@@ -416,6 +491,36 @@ pub struct SafetyInput {
     /// Normalised singularity measure γ at q (Sharifi et al.; `f64::INFINITY`: not known),
     /// checked against `min_singularity_measure`.
     pub singularity_measure: f64,
+}
+
+impl SafetyInput {
+    /// A period with no fault: no path point (the origin), no overrun or e-stop, power on,
+    /// the sensor in range and no singularity measure (γ = ∞). Set the others with struct
+    /// update syntax: `SafetyInput { estop: true, ..SafetyInput::nominal(..) }`.
+    #[must_use]
+    pub fn nominal(
+        t_s: f64,
+        q: SVector<f64, 6>,
+        qd: SVector<f64, 6>,
+        tau_cmd: SVector<f64, 6>,
+        wrench: SVector<f64, 6>,
+        sensor_seq: u64,
+    ) -> Self {
+        Self {
+            t_s,
+            q,
+            qd,
+            tau_cmd,
+            wrench,
+            sensor_seq,
+            path_point_m: Vector3::zeros(),
+            overrun: false,
+            estop: false,
+            power_ok: true,
+            sensor_saturated: false,
+            singularity_measure: f64::INFINITY,
+        }
+    }
 }
 
 /// The supervisor's output.
