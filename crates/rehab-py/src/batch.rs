@@ -100,14 +100,17 @@ pub(crate) fn rows<const N: usize>(
         .collect())
 }
 
-/// A (3, 3) rotation from a nested sequence or array.
-pub(crate) fn rot(ob: &Bound<'_, PyAny>, name: &str) -> PyResult<Matrix3<f64>> {
+/// An (R, C) matrix (a rotation, a pose) from a nested sequence or array, finite.
+pub(crate) fn fixed<const R: usize, const C: usize>(
+    ob: &Bound<'_, PyAny>,
+    name: &str,
+) -> PyResult<SMatrix<f64, R, C>> {
     let rows: Vec<Vec<f64>> = ob
         .extract()
         .ok()
-        .filter(|r: &Vec<Vec<f64>>| r.len() == 3 && r.iter().all(|r| r.len() == 3))
-        .ok_or_else(|| invalid(ob.py(), format!("`{name}` must have shape (3, 3)")))?;
-    let m = Matrix3::from_fn(|r, c| rows[r][c]);
+        .filter(|r: &Vec<Vec<f64>>| r.len() == R && r.iter().all(|r| r.len() == C))
+        .ok_or_else(|| invalid(ob.py(), format!("`{name}` must have shape ({R}, {C})")))?;
+    let m = SMatrix::<f64, R, C>::from_fn(|r, c| rows[r][c]);
     if m.iter().any(|x| !x.is_finite()) {
         return Err(invalid(ob.py(), format!("`{name}` must be finite")));
     }
@@ -206,9 +209,9 @@ impl<const N: usize> Arg for SVector<f64, N> {
 }
 
 impl Arg for Matrix3<f64> {
-    /// (3, 3) ([`rot`]); (K, 3, 3) stacked ([`rotations`]).
+    /// (3, 3) ([`fixed`]); (K, 3, 3) stacked ([`rotations`]).
     fn one(ob: &Bound<'_, PyAny>, name: &str) -> PyResult<Self> {
-        rot(ob, name)
+        fixed(ob, name)
     }
     fn many(ob: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<Self>> {
         rotations(ob, name)

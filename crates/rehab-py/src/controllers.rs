@@ -18,7 +18,7 @@ use rehab_core::robot::Model;
 use rehab_core::safety::singularity::{Region, RegionConfig, RobustOutput, SlidingImpedanceConfig};
 use rehab_core::safety::supervisor::{SafetyInput, SupervisorConfig};
 
-use crate::batch::{rot, rows, same_len};
+use crate::batch::{fixed, rows, same_len};
 use crate::config::{configure, dict, named_field};
 use crate::{count, invalid, new, record, sampled, vecn, OrRaise, Robot};
 
@@ -206,42 +206,22 @@ binding!(
     ForceLaw(rehab_core::control::hybrid::TangentialForceLaw)
 );
 
-// the trigger's settings left out (None) are those of `TriggerConfig::thesis(dt_s)`
-new!(ForceLaw(py, law: &str = "pid", dt_s: f64, reference_n: Option<f64> = None,
-    threshold_n: Option<f64> = None, enabled: Option<bool> = None,
-    mean_window: Option<i64> = None, dwell_s: Option<f64> = None,
-    hysteresis_n: Option<f64> = None, adapt_fraction: Option<f64> = None) {
+// keywords beyond `law` and `dt_s` patch `TriggerConfig::thesis(dt_s)`; the adaptive cap
+// follows the reference and threshold given unless it is given itself
+new!(ForceLaw(py, law: &str = "pid", dt_s: f64; **trigger) {
     use rehab_core::control::hybrid::ForceLaw as L;
     let l = match law {
         "pid" => L::thesis_pid(dt_s),
         "lowpass" => L::thesis_low_pass(),
-        other => {
-            return Err(invalid(
-                py,
-                format!("`law` = {other}: expected \"pid\" or \"lowpass\""),
-            ))
-        }
+        other => return Err(invalid(py, format!("`law` = {other}: expected pid or lowpass"))),
     };
-    let p = TriggerConfig::thesis(dt_s);
-    let (threshold_n, reference_n) = (
-        threshold_n.unwrap_or(p.threshold_n),
-        reference_n.unwrap_or(p.reference_n),
-    );
-    let t = TriggerConfig {
-        threshold_n,
-        reference_n,
-        enabled: enabled.unwrap_or(p.enabled),
-        mean_window: match mean_window {
-            Some(n) => count(py, n, "mean_window")?,
-            None => p.mean_window,
-        },
-        dwell_s: dwell_s.unwrap_or(p.dwell_s),
-        hysteresis_n: hysteresis_n.unwrap_or(p.hysteresis_n),
-        adapt_fraction: adapt_fraction.unwrap_or(p.adapt_fraction),
-        adapt_max_n: threshold_n.max(reference_n),
-        dt_s,
-    };
-    rehab_core::control::hybrid::TangentialForceLaw::new(l, t).wrapped(py)
+    let (mut t, table) = configure(py, &TriggerConfig::thesis(dt_s), trigger)?;
+    if !trigger.is_some_and(|d| d.contains("adapt_max_n").unwrap_or(false)) {
+        t.adapt_max_n = t.threshold_n.max(t.reference_n);
+    }
+    rehab_core::control::hybrid::TangentialForceLaw::new(l, t)
+        .map(Self::wrap)
+        .map_err(|e| named_field(py, e, &table))
 });
 
 #[pymethods]
@@ -431,7 +411,7 @@ new!(RaibertCraig(py, omega_rad_per_s: &Bound<'_, PyAny>, kf: f64, select: &Boun
     base_from_constraint: Option<&Bound<'_, PyAny>> = None,
     robot: Option<PyRef<'_, Robot>> = None) {
     let r = match base_from_constraint {
-        Some(b) => rot(b, "base_from_constraint")?,
+        Some(b) => fixed(b, "base_from_constraint")?,
         None => Matrix3::identity(),
     };
     rehab_core::control::hybrid::RaibertCraig::new(
@@ -619,15 +599,10 @@ impl Moughamir {
         if traj.is_empty() {
             return Err(invalid(
                 py,
-                "`trajectory` must have shape (N, 3) with N >= 1, got (0, 3)".into(),
+                "`trajectory` must have shape (N, 3), N >= 1".into(),
             ));
         }
-        if traj.iter().any(|r| r.iter().any(|x| !x.is_finite())) {
-            return Err(invalid(
-                py,
-                "`trajectory` must be finite (no NaN or inf)".into(),
-            ));
-        }
+        crate::finite_rows(py, &traj, "trajectory")?;
         let cfg = rehab_core::control::impedance::MoughamirConfig::tuned(
             mass_kg,
             max_force_n,

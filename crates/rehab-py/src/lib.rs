@@ -3,7 +3,7 @@
 //! classes of `rehab.errors` (all under `rehab.RehabError`; bad input also `ValueError`).
 #![allow(clippy::needless_pass_by_value, clippy::type_complexity, unsafe_code)]
 
-use nalgebra::{Matrix4, SVector};
+use nalgebra::SVector;
 use numpy::ndarray::{Array1, Array2};
 use numpy::{Complex64, IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray2};
 use pyo3::prelude::*;
@@ -357,17 +357,10 @@ impl Robot {
     fn inverse_kinematics<'py>(
         &mut self,
         py: Python<'py>,
-        pose: PyReadonlyArray2<'_, f64>,
+        pose: &Bound<'_, PyAny>,
         q_near: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let p = pose.as_array();
-        if p.shape() != [4, 4] {
-            return Err(invalid(
-                py,
-                format!("`pose` must have shape (4, 4), got {:?}", p.shape()),
-            ));
-        }
-        let t = Matrix4::from_fn(|r, c| p[[r, c]]);
+        let t = batch::fixed::<4, 4>(pose, "pose")?;
         let qn = vecn::<6>(q_near, "q_near")?;
         let q = inverse_kinematics_of(&self.model, &mut self.data, &t, &qn).or_raise(py)?;
         vec_out(py, &q)
