@@ -22,12 +22,7 @@ fn bench(c: &mut Criterion) {
     let qd = SVector::<f64, 6>::from([0.1, -0.1, 0.2, 0.05, 0.1, 0.03]);
     let rot = Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0);
     let w = SVector::<f64, 6>::from([1.0, 2.0, 3.0, 0.1, 0.2, 0.3]);
-    let tref = TaskReference {
-        position_m: Vector3::new(0.1, 0.4, 0.4),
-        rotation: rot,
-        twist: SVector::zeros(),
-        accel: SVector::zeros(),
-    };
+    let tref = TaskReference::hold(Vector3::new(0.1, 0.4, 0.4), rot);
     let mut g = c.benchmark_group("controller_step");
     let mut pid = Pid::new(PidConfig::parallel(12.0, 6.0, 6.0, 0.05, dt)).unwrap();
     g.bench_function("pid", |b| b.iter(|| pid.step(black_box(0.3))));

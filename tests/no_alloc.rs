@@ -176,12 +176,7 @@ fn controller_steps_allocate_nothing() {
     let mut rec = TeachingInRecorder::new(20_000, 0.0).unwrap();
     let q = SVector::<f64, 6>::from([1.2, -1.6, 1.6, 0.0, 1.57, 0.0]);
     let qd = SVector::<f64, 6>::from([0.1, -0.1, 0.2, 0.0, 0.1, 0.0]);
-    let tref = TaskReference {
-        position_m: Vector3::new(0.1, 0.4, 0.4),
-        rotation: rot,
-        twist: SVector::zeros(),
-        accel: SVector::zeros(),
-    };
+    let tref = TaskReference::hold(Vector3::new(0.1, 0.4, 0.4), rot);
     let w = SVector::<f64, 6>::from([1.0, 2.0, 3.0, 0.1, 0.2, 0.3]);
     let mut sink = 0.0;
     let n = allocations(|| {
@@ -270,12 +265,7 @@ fn safety_steps_allocate_nothing() {
         ..SlidingImpedanceConfig::joint_default(0.002)
     })
     .unwrap();
-    let r = TaskReference {
-        position_m: Vector3::new(0.1, 0.4, 0.4),
-        rotation: Matrix3::identity(),
-        twist: SVector::zeros(),
-        accel: SVector::zeros(),
-    };
+    let r = TaskReference::hold(Vector3::new(0.1, 0.4, 0.4), Matrix3::identity());
     let mut sink = 0.0;
     let n = allocations(|| {
         for k in 0..5000u64 {

@@ -353,13 +353,13 @@ pub(crate) fn emit_many<'py, T: Out>(py: Python<'py>, outs: Vec<T>) -> PyResult<
     T::many(outs, py)
 }
 
-fn overflow(py: Python<'_>, what: &str) -> PyErr {
+pub(crate) fn overflow(py: Python<'_>, what: &str) -> PyErr {
     err(
         py,
         "NumericalError",
         format!(
             "{what} overflowed (not finite): the inputs or gains are beyond what the \
-             controller can represent"
+             model or controller can represent"
         ),
     )
 }
@@ -455,6 +455,19 @@ macro_rules! new {
                 $($arg: $ty,)*
                 $($kw: Option<&Bound<'_, pyo3::types::PyDict>>)?
             ) -> PyResult<Self> $body
+        }
+    };
+}
+
+/// Read-only properties that forward to `self.inner`, each with its docstring:
+/// `getters! { Cls { /// doc
+///     name -> Type = inner_method; } }`.
+#[macro_export]
+macro_rules! getters {
+    ($cls:ident { $($(#[$doc:meta])* $name:ident -> $t:ty = $call:ident;)* }) => {
+        #[pymethods]
+        impl $cls {
+            $($(#[$doc])* #[getter] fn $name(&self) -> $t { self.inner.$call() })*
         }
     };
 }

@@ -15,12 +15,12 @@ use rehab_core::control::inverse_dynamics::TaskReference;
 use rehab_core::control::Status;
 use rehab_core::robot::ur5::{ur5_model, UR5_DH};
 use rehab_core::robot::Model;
-use rehab_core::safety::singularity::{Region, RegionConfig, RobustOutput, SlidingImpedanceConfig};
-use rehab_core::safety::supervisor::{SafetyInput, SupervisorConfig};
+use rehab_core::safety::singularity::{RegionConfig, RobustOutput, SlidingImpedanceConfig};
+use rehab_core::safety::supervisor::{SafetyEvent, SafetyInput, SafetyOutput, SupervisorConfig};
 
 use crate::batch::{fixed, rows, same_len};
 use crate::config::{configure, dict, named_field};
-use crate::{count, invalid, new, record, sampled, vecn, OrRaise, Robot};
+use crate::{count, getters, invalid, new, record, sampled, vecn, OrRaise, Robot};
 
 type V3 = SVector<f64, 3>;
 type V6 = SVector<f64, 6>;
@@ -51,9 +51,10 @@ impl<I> Wrapped<I> for Result<I, rehab_core::RehabError> {
     }
 }
 
-/// A controller binding: the core controller and the status of its last step.
+/// A controller binding: the core controller and the status of its last step, and its
+/// constructor after `; new` ([`new!`](crate::new)'s argument list and body).
 macro_rules! binding {
-    ($(#[$doc:meta])* $cls:ident($inner:ty)) => {
+    ($(#[$doc:meta])* $cls:ident($inner:ty) $(; new $args:tt $body:block)?) => {
         binding!(@struct $(#[$doc])* $cls($inner));
         impl Wrap<$inner> for $cls {
             fn wrap(inner: $inner) -> Self {
@@ -63,9 +64,12 @@ macro_rules! binding {
                 }
             }
         }
+        $(new!($cls $args $body);)?
     };
-    ($(#[$doc:meta])* $cls:ident($inner:ty) $(, $extra:ident: $et:ty)+) => {
+    ($(#[$doc:meta])* $cls:ident($inner:ty) $(, $extra:ident: $et:ty)+
+        $(; new $args:tt $body:block)?) => {
         binding!(@struct $(#[$doc])* $cls($inner) $(, $extra: $et)+);
+        $(new!($cls $args $body);)?
     };
     (@struct $(#[$doc:meta])* $cls:ident($inner:ty) $(, $extra:ident: $et:ty)*) => {
         $(#[$doc])*
@@ -94,66 +98,44 @@ fn build<C: serde::Serialize + serde::de::DeserializeOwned + Clone, T>(
 
 fn task(position_m: V3, rotation: M3, twist: V6, accel: V6) -> TaskReference {
     TaskReference {
-        position_m,
-        rotation,
         twist,
         accel,
+        ..TaskReference::hold(position_m, rotation)
     }
 }
 
-record!(HybridOutput {
-    tau_nm,
-    wrench_cmd,
-    radial_error_m,
-    plane_error_m,
-    phase_rad,
-    patient_force_n,
-    control_force_n,
-    total_force_n,
-    reference_n,
-    triggered,
-    tangential_speed_m_per_s,
-});
-record!(GuardOutput {
-    kp_s_per_kg,
-    stiffness_n_per_m,
-    kp_crit_s_per_kg,
-    margin,
-});
-record!(RobustOutput {
+record! { HybridOutput {
+    tau_nm, wrench_cmd, radial_error_m, plane_error_m, phase_rad, patient_force_n,
+    control_force_n, total_force_n, reference_n, triggered, tangential_speed_m_per_s,
+} }
+record! { GuardOutput {
+    kp_s_per_kg, stiffness_n_per_m, kp_crit_s_per_kg, margin,
+} }
+record! { RobustOutput {
     command,
-    region: |o: &RobustOutput| match o.region {
-        Region::Omega0 => 0u8,
-        Region::Omega1 => 1,
-        Region::Omega2 => 2,
-    },
-    gamma,
-    position_error_m,
-    orientation_error_rad,
-});
-record!(MoughamirOutput {
+    region: |o: &RobustOutput| o.region as u8, // Ω0, Ω1, Ω2 as 0, 1, 2
+    gamma, position_error_m, orientation_error_rad,
+} }
+record! { MoughamirOutput {
     accel: |o: &MoughamirOutput| o.accel_m_per_s2,
-    alpha,
-    alpha_index,
-    x_desired_m,
+    alpha, alpha_index, x_desired_m,
     index: |o: &MoughamirOutput| o.index as u64,
-});
+} }
 
 // ---------------------------------------------------------------- scalar laws
 
 binding!(
     /// Discrete PID with filtered derivative (Blokkum eqs. (5.1)–(5.4)), parallel gains
     /// kp, ki [1/s], kd [s], derivative filter `tf_s` [s], period `dt_s` [s], output limits.
-    Pid(rehab_core::control::blocks::Pid)
+    Pid(rehab_core::control::blocks::Pid);
+    new(py, kp: f64, ki: f64 = 0.0, kd: f64 = 0.0, tf_s: f64 = 0.05, dt_s: f64,
+        out_min: f64 = NEG_INF, out_max: f64 = INF) {
+        let mut cfg = rehab_core::control::blocks::PidConfig::parallel(kp, ki, kd, tf_s, dt_s);
+        cfg.out_min = out_min;
+        cfg.out_max = out_max;
+        rehab_core::control::blocks::Pid::new(cfg).wrapped(py)
+    }
 );
-
-new!(Pid(py, kp: f64, ki: f64 = 0.0, kd: f64 = 0.0, tf_s: f64 = 0.05, dt_s: f64,
-    out_min: f64 = NEG_INF, out_max: f64 = INF) {
-    let mut cfg = rehab_core::control::blocks::PidConfig::parallel(kp, ki, kd, tf_s, dt_s);
-    cfg.out_min = out_min;
-    cfg.out_max = out_max;
-    rehab_core::control::blocks::Pid::new(cfg).wrapped(py)
-});
 
 #[pymethods]
 impl Pid {
@@ -164,102 +146,92 @@ impl Pid {
         self.inner.set_gains(kp, ti, td).or_raise(py)
     }
 }
-sampled!(
+sampled! {
     Pid,
-    "The error e → the output (held, with `status` \"non-finite-input\", for a \
-    non-finite e).",
+    "The error e → the output (held, with `status` \"non-finite-input\", for a non-finite e).",
     |c, e: f64| c.step(e)
-);
+}
 
 binding!(
     /// The Kovács–Stépán velocity law (eq. (3)), one axis: v = −kp·F + ẋ2 with kp [s/kg],
     /// delayed `delay_samples` samples.
-    KovacsStepan(rehab_core::control::force::KovacsStepan1)
+    KovacsStepan(rehab_core::control::force::KovacsStepan1);
+    new(py, kp_s_per_kg: f64, delay_samples: i64 = 1) {
+        let delay_samples = count(py, delay_samples, "delay_samples")?;
+        rehab_core::control::force::KovacsStepan1::new(kp_s_per_kg, delay_samples).wrapped(py)
+    }
 );
-
-new!(KovacsStepan(py, kp_s_per_kg: f64, delay_samples: i64 = 1) {
-    let delay_samples = count(py, delay_samples, "delay_samples")?;
-    rehab_core::control::force::KovacsStepan1::new(kp_s_per_kg, delay_samples).wrapped(py)
-});
-sampled!(
+sampled! {
     KovacsStepan,
-    "The sensed force [N] and the handle velocity [m/s] → the commanded \
-    TCP velocity [m/s].",
+    "The sensed force [N] and the handle velocity [m/s] → the commanded TCP velocity [m/s].",
     |c, force_n: f64, handle_velocity_m_per_s: f64| c.step(force_n, handle_velocity_m_per_s)
-);
+}
 
 binding!(
     /// First-order low-pass y' = (g·x − y)/T, backward Euler at `dt_s` [s] (Blokkum's
     /// low-pass law), time constant `tau_s` [s].
-    LowPass(rehab_core::control::blocks::LowPass)
+    LowPass(rehab_core::control::blocks::LowPass);
+    new(py, gain: f64 = 1.0, tau_s: f64, dt_s: f64) {
+        rehab_core::control::blocks::LowPass::new(gain, tau_s, dt_s).wrapped(py)
+    }
 );
-
-new!(LowPass(py, gain: f64 = 1.0, tau_s: f64, dt_s: f64) {
-    rehab_core::control::blocks::LowPass::new(gain, tau_s, dt_s).wrapped(py)
-});
-sampled!(LowPass, "The input x → the output y.", |c, x: f64| c
-    .step(x));
+sampled! {
+    LowPass,
+    "The input x → the output y.",
+    |c, x: f64| c.step(x)
+}
 
 binding!(
     /// Triggered assistance with the thesis's force law along the path (Blokkum §5.1: the PID
     /// of table 9.3 or the low-pass), forces [N], times [s].
-    ForceLaw(rehab_core::control::hybrid::TangentialForceLaw)
+    ForceLaw(rehab_core::control::hybrid::TangentialForceLaw);
+    new(py, law: &str = "pid", dt_s: f64; **trigger) {
+        use rehab_core::control::hybrid::ForceLaw as L;
+        let l = match law {
+            "pid" => L::thesis_pid(dt_s),
+            "lowpass" => L::thesis_low_pass(),
+            other => return Err(invalid(py, format!("`law` = {other}: expected pid or lowpass"))),
+        };
+        let (mut t, table) = configure(py, &TriggerConfig::thesis(dt_s), trigger)?;
+        if !trigger.is_some_and(|d| d.contains("adapt_max_n").unwrap_or(false)) {
+            t.adapt_max_n = t.threshold_n.max(t.reference_n);
+        }
+        rehab_core::control::hybrid::TangentialForceLaw::new(l, t)
+            .map(Self::wrap)
+            .map_err(|e| named_field(py, e, &table))
+    }
 );
 
-// keywords beyond `law` and `dt_s` patch `TriggerConfig::thesis(dt_s)`; the adaptive cap
-// follows the reference and threshold given unless it is given itself
-new!(ForceLaw(py, law: &str = "pid", dt_s: f64; **trigger) {
-    use rehab_core::control::hybrid::ForceLaw as L;
-    let l = match law {
-        "pid" => L::thesis_pid(dt_s),
-        "lowpass" => L::thesis_low_pass(),
-        other => return Err(invalid(py, format!("`law` = {other}: expected pid or lowpass"))),
-    };
-    let (mut t, table) = configure(py, &TriggerConfig::thesis(dt_s), trigger)?;
-    if !trigger.is_some_and(|d| d.contains("adapt_max_n").unwrap_or(false)) {
-        t.adapt_max_n = t.threshold_n.max(t.reference_n);
-    }
-    rehab_core::control::hybrid::TangentialForceLaw::new(l, t)
-        .map(Self::wrap)
-        .map_err(|e| named_field(py, e, &table))
-});
-
-#[pymethods]
-impl ForceLaw {
+getters! { ForceLaw {
     /// Trigger switches so far.
-    #[getter]
-    fn switches(&self) -> u32 {
-        self.inner.switches()
-    }
-}
-sampled!(
+    switches -> u32 = switches;
+} }
+sampled! {
     ForceLaw,
-    "The patient's force along the path [N] → (the robot's force u_f [N], \
-    triggered).",
+    "The patient's force along the path [N] → (the robot's force u_f [N], triggered).",
     |c, patient_force_n: f64| {
         let (u, active, st) = c.step(patient_force_n);
         ((u, active), st)
     }
-);
+}
 
 binding!(
     /// Triggered assistance (Blokkum §2.3, §5.1): the robot engages once the patient's force
     /// along the path exceeds the trigger threshold; below it (patient 4) it does nothing.
     /// Keyword arguments patch `TriggerConfig::thesis(dt_s)`.
     Trigger(rehab_core::control::assist::Trigger),
-    cfg: TriggerConfig
+    cfg: TriggerConfig;
+    new(py, dt_s: f64; **config) {
+        let (inner, cfg) = build(py, TriggerConfig::thesis(dt_s), config, |c| {
+            rehab_core::control::assist::Trigger::new(c)
+        })?;
+        Ok(Self {
+            inner,
+            status: Status::Ok,
+            cfg,
+        })
+    }
 );
-
-new!(Trigger(py, dt_s: f64; **config) {
-    let (inner, cfg) = build(py, TriggerConfig::thesis(dt_s), config, |c| {
-        rehab_core::control::assist::Trigger::new(c)
-    })?;
-    Ok(Self {
-        inner,
-        status: Status::Ok,
-        cfg,
-    })
-});
 
 #[pymethods]
 impl Trigger {
@@ -279,61 +251,59 @@ impl Trigger {
         self.inner.switches()
     }
 }
-sampled!(
+sampled! {
     Trigger,
-    "The patient's force along the path [N] → (active, reference [N], \
-    threshold [N]).",
+    "The patient's force along the path [N] → (active, reference [N], threshold [N]).",
     |c, patient_force_n: f64| {
         let o: TriggerOutput = c.step(patient_force_n);
         ((o.active, o.reference_n, o.threshold_n), o.status)
     }
-);
+}
 
 binding!(
     /// The online stability guard: RLS estimate of the contact stiffness [N/m] and the gain
     /// [s/kg] scheduled under the Kovács–Stépán critical gain (eq. (39)) with a margin.
     StabilityGuard(rehab_core::control::guard::StabilityGuard),
-    cfg: GuardConfig
-);
-
-new!(StabilityGuard(py, m2_kg: f64, tau_s: f64, kp_nominal_s_per_kg: f64, margin: f64 = 0.7,
-    forgetting: f64 = 0.995, s_initial_n_per_m: f64 = 1000.0, max_gain_rate: f64 = 0.05,
-    table_s_range_n_per_m: Option<(f64, f64)> = None, table_delay_samples: i64 = 1,
-    table_node_mass_kg: f64 = 0.0) {
-    let cfg = GuardConfig {
-        m2_kg,
-        tau_s,
-        kp_nominal_s_per_kg,
-        margin,
-        forgetting,
-        s_initial_n_per_m,
-        max_gain_rate,
-    };
-    let table_delay_samples = count(py, table_delay_samples, "table_delay_samples")?;
-    let inner = if let Some((lo, hi)) = table_s_range_n_per_m {
-        let t = py
-            .detach(|| {
-                rehab_core::analysis::table::kp_crit_table(
-                    m2_kg,
-                    tau_s,
-                    table_delay_samples,
-                    table_node_mass_kg,
-                    lo,
-                    hi,
-                )
-            })
-            .or_raise(py)?;
-        rehab_core::control::guard::StabilityGuard::with_table(cfg, t)
-    } else {
-        rehab_core::control::guard::StabilityGuard::new(cfg)
+    cfg: GuardConfig;
+    new(py, m2_kg: f64, tau_s: f64, kp_nominal_s_per_kg: f64, margin: f64 = 0.7,
+        forgetting: f64 = 0.995, s_initial_n_per_m: f64 = 1000.0, max_gain_rate: f64 = 0.05,
+        table_s_range_n_per_m: Option<(f64, f64)> = None, table_delay_samples: i64 = 1,
+        table_node_mass_kg: f64 = 0.0) {
+        let cfg = GuardConfig {
+            m2_kg,
+            tau_s,
+            kp_nominal_s_per_kg,
+            margin,
+            forgetting,
+            s_initial_n_per_m,
+            max_gain_rate,
+        };
+        let table_delay_samples = count(py, table_delay_samples, "table_delay_samples")?;
+        let inner = if let Some((lo, hi)) = table_s_range_n_per_m {
+            let t = py
+                .detach(|| {
+                    rehab_core::analysis::table::kp_crit_table(
+                        m2_kg,
+                        tau_s,
+                        table_delay_samples,
+                        table_node_mass_kg,
+                        lo,
+                        hi,
+                    )
+                })
+                .or_raise(py)?;
+            rehab_core::control::guard::StabilityGuard::with_table(cfg, t)
+        } else {
+            rehab_core::control::guard::StabilityGuard::new(cfg)
+        }
+        .or_raise(py)?;
+        Ok(Self {
+            inner,
+            status: Status::Ok,
+            cfg,
+        })
     }
-    .or_raise(py)?;
-    Ok(Self {
-        inner,
-        status: Status::Ok,
-        cfg,
-    })
-});
+);
 
 #[pymethods]
 impl StabilityGuard {
@@ -343,160 +313,129 @@ impl StabilityGuard {
         dict(py, &self.cfg)
     }
 }
-sampled!(
+sampled! {
     StabilityGuard,
-    "The measured force [N] and the handle displacement [m] → \
-    dict(kp_s_per_kg, stiffness_n_per_m, kp_crit_s_per_kg, margin).",
+    "The measured force [N] and the handle displacement [m] → dict(kp_s_per_kg, \
+    stiffness_n_per_m, kp_crit_s_per_kg, margin).",
     |c, force_n: f64, displacement_m: f64| {
         let o = c.step(force_n, displacement_m);
         (o, o.status)
     }
-);
+}
 
 // ---------------------------------------------------------------- model-based laws
 
 binding!(
     /// Joint-space inverse dynamics (computed torque), Blokkum §4.4 / eq. (4.44):
     /// τ = M(q)(q̈_r + K1 ė + K0 e) + h(q, q̇), K0 = ω², K1 = 2ω, ω [rad/s] per joint.
-    JointId(rehab_core::control::inverse_dynamics::JointId<6>)
+    JointId(rehab_core::control::inverse_dynamics::JointId<6>);
+    new(py, omega_rad_per_s: &Bound<'_, PyAny>, robot: Option<PyRef<'_, Robot>> = None) {
+        let w = vecn::<6>(omega_rad_per_s, "omega_rad_per_s")?;
+        rehab_core::control::inverse_dynamics::JointId::new(model_of(py, robot)?, w).wrapped(py)
+    }
 );
-
-new!(JointId(py, omega_rad_per_s: &Bound<'_, PyAny>, robot: Option<PyRef<'_, Robot>> = None) {
-    let w = vecn::<6>(omega_rad_per_s, "omega_rad_per_s")?;
-    rehab_core::control::inverse_dynamics::JointId::new(model_of(py, robot)?, w).wrapped(py)
-});
-sampled!(
+sampled! {
     JointId,
     "q [rad], q̇ [rad/s] and the reference (q_r, q̇_r, q̈_r) → τ [N·m] (6,).",
-    |c, q: V6, qd: V6, q_ref: V6, qd_ref: V6, qdd_ref: V6| c
-        .step(&q, &qd, &q_ref, &qd_ref, &qdd_ref)
-);
+    |c, q: V6, qd: V6, q_ref: V6, qd_ref: V6, qdd_ref: V6|
+        c.step(&q, &qd, &q_ref, &qd_ref, &qdd_ref)
+}
 
 binding!(
     /// Task-space inverse dynamics with a damped least-squares inverse (Blokkum eqs.
     /// (4.45)–(4.47)); ω [rad/s] per task axis.
-    TaskId(rehab_core::control::inverse_dynamics::TaskId)
+    TaskId(rehab_core::control::inverse_dynamics::TaskId);
+    new(py, omega_rad_per_s: &Bound<'_, PyAny>, dls_epsilon: f64 = 0.02,
+        dls_lambda_max: f64 = 0.05, robot: Option<PyRef<'_, Robot>> = None) {
+        let w = vecn::<6>(omega_rad_per_s, "omega_rad_per_s")?;
+        rehab_core::control::inverse_dynamics::TaskId::new(
+            model_of(py, robot)?,
+            w,
+            dls_epsilon,
+            dls_lambda_max,
+        )
+        .wrapped(py)
+    }
 );
-
-new!(TaskId(py, omega_rad_per_s: &Bound<'_, PyAny>, dls_epsilon: f64 = 0.02,
-    dls_lambda_max: f64 = 0.05, robot: Option<PyRef<'_, Robot>> = None) {
-    let w = vecn::<6>(omega_rad_per_s, "omega_rad_per_s")?;
-    rehab_core::control::inverse_dynamics::TaskId::new(
-        model_of(py, robot)?,
-        w,
-        dls_epsilon,
-        dls_lambda_max,
-    )
-    .wrapped(py)
-});
-sampled!(
+sampled! {
     TaskId,
     "q [rad], q̇ [rad/s] and the tool reference in the base frame (position [m], \
     rotation (3, 3), twist [m/s, rad/s] (6,), acceleration (6,)) → τ [N·m] (6,).",
-    |c, q: V6, qd: V6, position_m: V3, rotation: M3, twist: V6, accel: V6| c.step(
-        &q,
-        &qd,
-        &task(position_m, rotation, twist, accel)
-    )
-);
+    |c, q: V6, qd: V6, position_m: V3, rotation: M3, twist: V6, accel: V6|
+        c.step(&q, &qd, &task(position_m, rotation, twist, accel))
+}
 
 binding!(
     /// Raibert–Craig hybrid position/force control (Blokkum eqs. (3.4)–(3.5)): a selection
     /// vector (1 = position, 0 = force) in the constraint frame, task-space inverse dynamics
     /// with ω [rad/s] per axis, and a force gain kf (dimensionless) on F_d − F [N, N·m].
-    RaibertCraig(rehab_core::control::hybrid::RaibertCraig)
+    RaibertCraig(rehab_core::control::hybrid::RaibertCraig);
+    new(py, omega_rad_per_s: &Bound<'_, PyAny>, kf: f64, select: &Bound<'_, PyAny>,
+        base_from_constraint: Option<&Bound<'_, PyAny>> = None,
+        robot: Option<PyRef<'_, Robot>> = None) {
+        let r = match base_from_constraint {
+            Some(b) => fixed(b, "base_from_constraint")?,
+            None => Matrix3::identity(),
+        };
+        rehab_core::control::hybrid::RaibertCraig::new(
+            model_of(py, robot)?,
+            vecn(omega_rad_per_s, "omega_rad_per_s")?,
+            kf,
+            vecn(select, "select")?,
+            r,
+        )
+        .wrapped(py)
+    }
 );
-
-new!(RaibertCraig(py, omega_rad_per_s: &Bound<'_, PyAny>, kf: f64, select: &Bound<'_, PyAny>,
-    base_from_constraint: Option<&Bound<'_, PyAny>> = None,
-    robot: Option<PyRef<'_, Robot>> = None) {
-    let r = match base_from_constraint {
-        Some(b) => fixed(b, "base_from_constraint")?,
-        None => Matrix3::identity(),
-    };
-    rehab_core::control::hybrid::RaibertCraig::new(
-        model_of(py, robot)?,
-        vecn(omega_rad_per_s, "omega_rad_per_s")?,
-        kf,
-        vecn(select, "select")?,
-        r,
-    )
-    .wrapped(py)
-});
-sampled!(
+sampled! {
     RaibertCraig,
-    "q, q̇, the tool reference (position [m], rotation, twist, accel) and \
-    the desired and measured wrenches [N, N·m] in the base frame → τ [N·m] (6,).",
-    |c,
-     q: V6,
-     qd: V6,
-     position_m: V3,
-     rotation: M3,
-     twist: V6,
-     accel: V6,
-     wrench_desired: V6,
-     wrench_measured: V6| c.step(
-        &q,
-        &qd,
-        &task(position_m, rotation, twist, accel),
-        &wrench_desired,
-        &wrench_measured
-    )
-);
+    "q, q̇, the tool reference (position [m], rotation, twist, accel) and the desired and \
+    measured wrenches [N, N·m] in the base frame → τ [N·m] (6,).",
+    |c, q: V6, qd: V6, position_m: V3, rotation: M3, twist: V6, accel: V6,
+     wrench_desired: V6, wrench_measured: V6| {
+        let reference = task(position_m, rotation, twist, accel);
+        c.step(&q, &qd, &reference, &wrench_desired, &wrench_measured)
+    }
+}
 
 binding!(
     /// The Wedel–Saridis simplification of hybrid control, τ = τ_F + τ_P + G (Blokkum eqs.
     /// (3.6)–(3.8)): joint-space position control with ω [rad/s] per joint and a force
     /// gain kf (dimensionless) on the wrench error [N, N·m].
-    WedelSaridis(rehab_core::control::hybrid::WedelSaridis)
+    WedelSaridis(rehab_core::control::hybrid::WedelSaridis);
+    new(py, omega_rad_per_s: &Bound<'_, PyAny>, kf: f64,
+        robot: Option<PyRef<'_, Robot>> = None) {
+        rehab_core::control::hybrid::WedelSaridis::new(
+            model_of(py, robot)?,
+            vecn(omega_rad_per_s, "omega_rad_per_s")?,
+            kf,
+        )
+        .wrapped(py)
+    }
 );
-
-new!(WedelSaridis(py, omega_rad_per_s: &Bound<'_, PyAny>, kf: f64,
-    robot: Option<PyRef<'_, Robot>> = None) {
-    rehab_core::control::hybrid::WedelSaridis::new(
-        model_of(py, robot)?,
-        vecn(omega_rad_per_s, "omega_rad_per_s")?,
-        kf,
-    )
-    .wrapped(py)
-});
-sampled!(
+sampled! {
     WedelSaridis,
-    "q, q̇, the joint reference (q_r, q̇_r, q̈_r) and the desired and \
-    measured wrenches [N, N·m] → τ [N·m] (6,).",
-    |c,
-     q: V6,
-     qd: V6,
-     q_ref: V6,
-     qd_ref: V6,
-     qdd_ref: V6,
-     wrench_desired: V6,
-     wrench_measured: V6| c.step(
-        &q,
-        &qd,
-        &q_ref,
-        &qd_ref,
-        &qdd_ref,
-        &wrench_desired,
-        &wrench_measured
-    )
-);
+    "q, q̇, the joint reference (q_r, q̇_r, q̈_r) and the desired and measured wrenches \
+    [N, N·m] → τ [N·m] (6,).",
+    |c, q: V6, qd: V6, q_ref: V6, qd_ref: V6, qdd_ref: V6, wrench_desired: V6,
+     wrench_measured: V6|
+        c.step(&q, &qd, &q_ref, &qd_ref, &qdd_ref, &wrench_desired, &wrench_measured)
+}
 
 binding!(
     /// The thesis's hybrid position/force controller on the circle (Blokkum ch. 5): task-space
     /// inverse dynamics holding the radius and the plane, the tangential force law with
     /// triggered assistance, modes and the gravity-aware reference. Configure with keyword
     /// arguments patching `ThesisHybridConfig::ur5_circle(dt_s)` (see `default_config`).
-    ThesisHybrid(rehab_core::control::hybrid::ThesisHybrid)
+    ThesisHybrid(rehab_core::control::hybrid::ThesisHybrid);
+    new(py, dt_s: f64, robot: Option<PyRef<'_, Robot>> = None; **config) {
+        let model = model_of(py, robot)?;
+        let (inner, _) = build(py, ThesisHybridConfig::ur5_circle(dt_s), config, |c| {
+            rehab_core::control::hybrid::ThesisHybrid::new(model, c)
+        })?;
+        Ok(Self::wrap(inner))
+    }
 );
-
-new!(ThesisHybrid(py, dt_s: f64, robot: Option<PyRef<'_, Robot>> = None; **config) {
-    let model = model_of(py, robot)?;
-    let (inner, _) = build(py, ThesisHybridConfig::ur5_circle(dt_s), config, |c| {
-        rehab_core::control::hybrid::ThesisHybrid::new(model, c)
-    })?;
-    Ok(Self::wrap(inner))
-});
 
 #[pymethods]
 impl ThesisHybrid {
@@ -511,17 +450,16 @@ impl ThesisHybrid {
         dict(py, self.inner.config())
     }
 }
-sampled!(
+sampled! {
     ThesisHybrid,
-    "q [rad], q̇ [rad/s] and the patient's force on the handle in the base \
-    frame [N] (3,) → dict(tau_nm, wrench_cmd, radial_error_m, plane_error_m, phase_rad, \
-    patient_force_n, control_force_n, total_force_n, reference_n, triggered, \
-    tangential_speed_m_per_s).",
+    "q [rad], q̇ [rad/s] and the patient's force on the handle in the base frame [N] (3,) → \
+    dict(tau_nm, wrench_cmd, radial_error_m, plane_error_m, phase_rad, patient_force_n, \
+    control_force_n, total_force_n, reference_n, triggered, tangential_speed_m_per_s).",
     |c, q: V6, qd: V6, patient_force_in_base: V3| {
         let o = c.step(&q, &qd, &patient_force_in_base);
         (o, o.status)
     }
-);
+}
 
 fn impedance_params(
     mass_kg: &Bound<'_, PyAny>,
@@ -538,43 +476,41 @@ fn impedance_params(
 binding!(
     /// Impedance control (Blokkum eqs. (3.1)–(3.3) / Moughamir eq. (3)) in 3-D: mass [kg],
     /// damping [N·s/m] and stiffness [N/m] per axis; returns the force to command [N].
-    Impedance(rehab_core::control::impedance::Impedance)
+    Impedance(rehab_core::control::impedance::Impedance);
+    new(py, mass_kg: &Bound<'_, PyAny>, damping_n_s_per_m: &Bound<'_, PyAny>,
+        stiffness_n_per_m: &Bound<'_, PyAny>) {
+        let p = impedance_params(mass_kg, damping_n_s_per_m, stiffness_n_per_m)?;
+        rehab_core::control::impedance::Impedance::new(p).wrapped(py)
+    }
 );
-
-new!(Impedance(py, mass_kg: &Bound<'_, PyAny>, damping_n_s_per_m: &Bound<'_, PyAny>,
-    stiffness_n_per_m: &Bound<'_, PyAny>) {
-    let p = impedance_params(mass_kg, damping_n_s_per_m, stiffness_n_per_m)?;
-    rehab_core::control::impedance::Impedance::new(p).wrapped(py)
-});
-sampled!(
+sampled! {
     Impedance,
-    "x [m], ẋ [m/s], the reference (x_r, ẋ_r, ẍ_r) and the external force \
-    [N], all (3,) in the base frame → the commanded force [N] (3,).",
-    |c, x: V3, xd: V3, x_ref: V3, xd_ref: V3, xdd_ref: V3, f_ext: V3| c
-        .step(&x, &xd, &x_ref, &xd_ref, &xdd_ref, &f_ext)
-);
+    "x [m], ẋ [m/s], the reference (x_r, ẋ_r, ẍ_r) and the external force [N], all (3,) \
+    in the base frame → the commanded force [N] (3,).",
+    |c, x: V3, xd: V3, x_ref: V3, xd_ref: V3, xdd_ref: V3, f_ext: V3|
+        c.step(&x, &xd, &x_ref, &xd_ref, &xdd_ref, &f_ext)
+}
 
 binding!(
     /// Admittance control, the dual of impedance control (Blokkum eqs. (3.1)–(3.3)): the
     /// measured force drives M v̇_r = F_ext − B v_r − K (x_r − x0) (per axis: mass [kg],
     /// damping [N·s/m], stiffness [N/m]) whose motion, from `x0_m` [m], is the position
     /// reference (semi-implicit Euler at `dt_s` [s]).
-    Admittance(rehab_core::control::impedance::Admittance)
+    Admittance(rehab_core::control::impedance::Admittance);
+    new(py, mass_kg: &Bound<'_, PyAny>, damping_n_s_per_m: &Bound<'_, PyAny>,
+        stiffness_n_per_m: &Bound<'_, PyAny>, dt_s: f64, x0_m: &Bound<'_, PyAny>) {
+        let p = impedance_params(mass_kg, damping_n_s_per_m, stiffness_n_per_m)?;
+        rehab_core::control::impedance::Admittance::new(p, dt_s, vecn(x0_m, "x0_m")?).wrapped(py)
+    }
 );
-
-new!(Admittance(py, mass_kg: &Bound<'_, PyAny>, damping_n_s_per_m: &Bound<'_, PyAny>,
-    stiffness_n_per_m: &Bound<'_, PyAny>, dt_s: f64, x0_m: &Bound<'_, PyAny>) {
-    let p = impedance_params(mass_kg, damping_n_s_per_m, stiffness_n_per_m)?;
-    rehab_core::control::impedance::Admittance::new(p, dt_s, vecn(x0_m, "x0_m")?).wrapped(py)
-});
-sampled!(
+sampled! {
     Admittance,
     "The external force [N] (3,) → (x_ref [m] (3,), ẋ_ref [m/s] (3,)).",
     |c, f_ext: V3| {
         let (x, v, st) = c.step(&f_ext);
         ((x, v), st)
     }
-);
+}
 
 binding!(
     /// Moughamir et al.'s hybrid force/impedance control weighted by the position error
@@ -616,15 +552,15 @@ impl Moughamir {
         })
     }
 }
-sampled!(
+sampled! {
     Moughamir,
-    "x [m], ẋ [m/s] and the measured force F [N], all (3,) → dict(accel \
-    [m/s²], alpha, alpha_index, x_desired_m, index).",
+    "x [m], ẋ [m/s] and the measured force F [N], all (3,) → dict(accel [m/s²], alpha, \
+    alpha_index, x_desired_m, index).",
     |c, x: V3, xd: V3, f: V3| {
         let o = c.0.step(&c.1, &x, &xd, &f);
         (o, o.status)
     }
-);
+}
 
 // ---------------------------------------------------------------- singularities
 
@@ -633,23 +569,22 @@ binding!(
     /// a damped least-squares inverse away from singularities, joint-level control near them,
     /// switched with hysteresis (regions Ω0, Ω1, Ω2). Torque output [N·m]; region settings
     /// patch `RegionConfig::ur5()`.
-    SingularityRobust(rehab_core::safety::singularity::SingularityRobust)
+    SingularityRobust(rehab_core::safety::singularity::SingularityRobust);
+    new(py, dt_s: f64, omega_task: &Bound<'_, PyAny>,
+        omega_joint: &Bound<'_, PyAny>, robot: Option<PyRef<'_, Robot>> = None; **regions) {
+        let (model, wt, wj) = (
+            model_of(py, robot)?,
+            vecn(omega_task, "omega_task")?,
+            vecn(omega_joint, "omega_joint")?,
+        );
+        let (inner, _) = build(py, RegionConfig::ur5(), regions, |reg| {
+            rehab_core::safety::singularity::SingularityRobust::new(
+                model, UR5_DH, reg, wt, wj, dt_s,
+            )
+        })?;
+        Ok(Self::wrap(inner))
+    }
 );
-
-new!(SingularityRobust(py, dt_s: f64, omega_task: &Bound<'_, PyAny>,
-    omega_joint: &Bound<'_, PyAny>, robot: Option<PyRef<'_, Robot>> = None; **regions) {
-    let (model, wt, wj) = (
-        model_of(py, robot)?,
-        vecn(omega_task, "omega_task")?,
-        vecn(omega_joint, "omega_joint")?,
-    );
-    let (inner, _) = build(py, RegionConfig::ur5(), regions, |reg| {
-        rehab_core::safety::singularity::SingularityRobust::new(
-            model, UR5_DH, reg, wt, wj, dt_s,
-        )
-    })?;
-    Ok(Self::wrap(inner))
-});
 
 #[pymethods]
 impl SingularityRobust {
@@ -664,68 +599,61 @@ impl SingularityRobust {
         self.inner.switches()
     }
 }
-sampled!(
+sampled! {
     SingularityRobust,
-    "q [rad], q̇ [rad/s] and the tool reference (position [m], \
-    rotation, twist, accel) → dict(command (τ [N·m]), region (0, 1, 2), gamma, \
-    position_error_m, orientation_error_rad).",
+    "q [rad], q̇ [rad/s] and the tool reference (position [m], rotation, twist, accel) → \
+    dict(command (τ [N·m]), region (0, 1, 2), gamma, position_error_m, \
+    orientation_error_rad).",
     |c, q: V6, qd: V6, position_m: V3, rotation: M3, twist: V6, accel: V6| {
         let o = c.step(&q, &qd, &task(position_m, rotation, twist, accel));
         (o, o.status)
     }
-);
+}
 
 binding!(
     /// The same switching at the velocity level (joint-rate command [rad/s]), for a robot
     /// whose inner loop takes joint speeds; gains `k_task`, `k_joint` [1/s].
-    SingularityRobustRate(rehab_core::safety::singularity::SingularityRobustRate)
+    SingularityRobustRate(rehab_core::safety::singularity::SingularityRobustRate);
+    new(py, dt_s: f64, k_task: f64, k_joint: f64,
+        robot: Option<PyRef<'_, Robot>> = None; **regions) {
+        let model = model_of(py, robot)?;
+        let (inner, _) = build(py, RegionConfig::ur5(), regions, |reg| {
+            rehab_core::safety::singularity::SingularityRobustRate::new(
+                model, UR5_DH, reg, k_task, k_joint, dt_s,
+            )
+        })?;
+        Ok(Self::wrap(inner))
+    }
 );
 
-new!(SingularityRobustRate(py, dt_s: f64, k_task: f64, k_joint: f64,
-    robot: Option<PyRef<'_, Robot>> = None; **regions) {
-    let model = model_of(py, robot)?;
-    let (inner, _) = build(py, RegionConfig::ur5(), regions, |reg| {
-        rehab_core::safety::singularity::SingularityRobustRate::new(
-            model, UR5_DH, reg, k_task, k_joint, dt_s,
-        )
-    })?;
-    Ok(Self::wrap(inner))
-});
-
-#[pymethods]
-impl SingularityRobustRate {
+getters! { SingularityRobustRate {
     /// Region switches so far.
-    #[getter]
-    fn switches(&self) -> u32 {
-        self.inner.switches()
-    }
-}
-sampled!(
+    switches -> u32 = switches;
+} }
+sampled! {
     SingularityRobustRate,
-    "q [rad] and the tool reference (position [m], rotation, \
-    twist) → dict(command (q̇ [rad/s]), region, gamma, position_error_m, \
-    orientation_error_rad).",
+    "q [rad] and the tool reference (position [m], rotation, twist) → dict(command (q̇ \
+    [rad/s]), region, gamma, position_error_m, orientation_error_rad).",
     |c, q: V6, position_m: V3, rotation: M3, twist: V6| {
         let o = c.step(&q, &task(position_m, rotation, twist, V6::zeros()));
         (o, o.status)
     }
-);
+}
 
 binding!(
     /// Sharifi et al.'s model-free sliding impedance control (eqs. (16)–(23)). All gains are
     /// per joint (6,); see `SlidingImpedanceConfig` for the units and `default_config`.
-    SlidingImpedance(rehab_core::safety::singularity::SlidingImpedance)
+    SlidingImpedance(rehab_core::safety::singularity::SlidingImpedance);
+    new(py, dt_s: f64; **config) {
+        let (inner, _) = build(
+            py,
+            SlidingImpedanceConfig::joint_default(dt_s),
+            config,
+            rehab_core::safety::singularity::SlidingImpedance::new,
+        )?;
+        Ok(Self::wrap(inner))
+    }
 );
-
-new!(SlidingImpedance(py, dt_s: f64; **config) {
-    let (inner, _) = build(
-        py,
-        SlidingImpedanceConfig::joint_default(dt_s),
-        config,
-        rehab_core::safety::singularity::SlidingImpedance::new,
-    )?;
-    Ok(Self::wrap(inner))
-});
 
 #[pymethods]
 impl SlidingImpedance {
@@ -736,36 +664,31 @@ impl SlidingImpedance {
         dict(py, &SlidingImpedanceConfig::joint_default(dt_s))
     }
 }
-sampled!(
+sampled! {
     SlidingImpedance,
-    "q [rad], q̇ [rad/s], the rest trajectory (q_d, q̇_d) and τ̂_d \
-    [N·m] → τ [N·m] (6,).",
+    "q [rad], q̇ [rad/s], the rest trajectory (q_d, q̇_d) and τ̂_d [N·m] → τ [N·m] (6,).",
     |c, q: V6, qd: V6, q_d: V6, qd_d: V6, tau_d_hat: V6| c.step(&q, &qd, &q_d, &qd_d, &tau_d_hat)
-);
+}
 
 binding!(
     /// The Kovács–Stépán law on all six axes: v = −K_p·F + ẋ_handle (eq. (3), per axis,
     /// gains [s/kg] and [s/(kg·m²)]), the wrench rotated from the sensor frame to the base
     /// frame, `delay_samples` samples of delay.
-    KovacsStepan6(rehab_core::control::force::KovacsStepan6)
+    KovacsStepan6(rehab_core::control::force::KovacsStepan6);
+    new(py, gains: &Bound<'_, PyAny>, delay_samples: i64 = 1) {
+        let delay_samples = count(py, delay_samples, "delay_samples")?;
+        rehab_core::control::force::KovacsStepan6::new(vecn(gains, "gains")?, delay_samples)
+            .wrapped(py)
+    }
 );
-
-new!(KovacsStepan6(py, gains: &Bound<'_, PyAny>, delay_samples: i64 = 1) {
-    let delay_samples = count(py, delay_samples, "delay_samples")?;
-    rehab_core::control::force::KovacsStepan6::new(vecn(gains, "gains")?, delay_samples)
-        .wrapped(py)
-});
-sampled!(
+sampled! {
     KovacsStepan6,
-    "The wrench in the sensor frame [N, N·m] (6,), the sensor's \
-    rotation in the base frame (3, 3) and the handle twist in the base frame (6,) → the \
-    commanded TCP twist [m/s, rad/s] in the base frame (6,).",
-    |c, wrench_in_sensor: V6, base_from_sensor: M3, handle_twist_in_base: V6| c.step(
-        &wrench_in_sensor,
-        &base_from_sensor,
-        &handle_twist_in_base
-    )
-);
+    "The wrench in the sensor frame [N, N·m] (6,), the sensor's rotation in the base frame \
+    (3, 3) and the handle twist in the base frame (6,) → the commanded TCP twist [m/s, \
+    rad/s] in the base frame (6,).",
+    |c, wrench_in_sensor: V6, base_from_sensor: M3, handle_twist_in_base: V6|
+        c.step(&wrench_in_sensor, &base_from_sensor, &handle_twist_in_base)
+}
 
 // ---------------------------------------------------------------- the supervisor
 
@@ -778,23 +701,20 @@ pub struct Supervisor {
     inner: rehab_core::safety::supervisor::Supervisor,
 }
 
-record!(rehab_core::safety::supervisor::SafetyOutput {
-    tau_nm,
-    brake,
-    state: |o: &rehab_core::safety::supervisor::SafetyOutput| o.state.name(),
+record! { SafetyOutput {
+    tau_nm, brake,
+    state: |o: &SafetyOutput| o.state.name(),
     clipped,
-    new_events: |o: &rehab_core::safety::supervisor::SafetyOutput| u64::from(o.new_events),
-});
-record!(rehab_core::safety::supervisor::SafetyEvent {
+    new_events: |o: &SafetyOutput| u64::from(o.new_events),
+} }
+record! { SafetyEvent {
     t_s,
-    kind: |e: &rehab_core::safety::supervisor::SafetyEvent| e.kind.name(),
-    reason,
-    value,
-    limit,
-    index: |e: &rehab_core::safety::supervisor::SafetyEvent| i64::from(e.index),
-    from: |e: &rehab_core::safety::supervisor::SafetyEvent| e.from.name(),
-    to: |e: &rehab_core::safety::supervisor::SafetyEvent| e.to.name(),
-});
+    kind: |e: &SafetyEvent| e.kind.name(),
+    reason, value, limit,
+    index: |e: &SafetyEvent| i64::from(e.index),
+    from: |e: &SafetyEvent| e.from.name(),
+    to: |e: &SafetyEvent| e.to.name(),
+} }
 
 new!(Supervisor(py, dt_s: f64, robot: Option<PyRef<'_, Robot>> = None; **config) {
     let model = model_of(py, robot)?;
@@ -862,7 +782,8 @@ impl Supervisor {
         self.inner.events().map(|e| e.one(py)).collect()
     }
     /// Batch: t_s (K,), q, q̇, τ_cmd, wrench (K, 6), sensor_seq (K,) → dict(tau_nm (K, 6),
-    /// brake (K,), state (list of K names), clipped (K,), new_events (K,)); no path point, e-stop or faults.
+    /// brake (K,), state (list of K names), clipped (K,), new_events (K,)); no path point,
+    /// e-stop or faults.
     #[allow(clippy::too_many_arguments)]
     fn run<'py>(
         &mut self,

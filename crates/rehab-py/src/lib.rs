@@ -4,8 +4,8 @@
 #![allow(clippy::needless_pass_by_value, clippy::type_complexity, unsafe_code)]
 
 use nalgebra::SVector;
-use numpy::ndarray::{Array1, Array2};
-use numpy::{Complex64, IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray2};
+use numpy::ndarray::Array2;
+use numpy::{Complex64, IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use rehab_core::analysis::chart::{Axis, Method, Param, TeachingInChart};
@@ -32,16 +32,15 @@ pub(crate) fn invalid(py: Python<'_>, msg: String) -> PyErr {
 pub(crate) fn vecn<const N: usize>(ob: &Bound<'_, PyAny>, name: &str) -> PyResult<SVector<f64, N>> {
     let py = ob.py();
     let bad_len = |n: usize| invalid(py, format!("`{name}` must have shape ({N},), got ({n},)"));
-    let v = if let Ok(a) = ob.cast::<PyArray1<f64>>() {
+    let v: SVector<f64, N> = if let Ok(a) = ob.cast::<PyArray1<f64>>() {
         // the fast path: a float64 array, read in place (strided views included).
         // SAFETY: the GIL is held and the values are copied out before returning; no Rust
         // code holds a mutable borrow of a Python array here (numpy's borrow tracking, which
         // `readonly()` would add, costs more than the copy).
         let view = unsafe { a.as_array() };
-        if view.len() != N {
-            return Err(bad_len(view.len()));
-        }
-        SVector::<f64, N>::from_iterator(view.iter().copied())
+        (view.len() == N)
+            .then(|| SVector::from_iterator(view.iter().copied()))
+            .ok_or(view.len())
     } else {
         let list: Vec<f64> = ob.extract().map_err(|_| {
             invalid(
@@ -49,11 +48,11 @@ pub(crate) fn vecn<const N: usize>(ob: &Bound<'_, PyAny>, name: &str) -> PyResul
                 format!("`{name}` must be a sequence of {N} numbers (shape ({N},))"),
             )
         })?;
-        if list.len() != N {
-            return Err(bad_len(list.len()));
-        }
-        SVector::<f64, N>::from_column_slice(&list)
-    };
+        (list.len() == N)
+            .then(|| SVector::from_column_slice(&list))
+            .ok_or(list.len())
+    }
+    .map_err(bad_len)?;
     if v.iter().any(|x| !x.is_finite()) {
         return Err(invalid(
             py,
@@ -66,15 +65,14 @@ pub(crate) fn vecn<const N: usize>(ob: &Bound<'_, PyAny>, name: &str) -> PyResul
 /// A count from Python (a delay in samples, a number of modes), or an error naming the
 /// keyword: a negative int would otherwise raise a bare `OverflowError` that names nothing.
 pub(crate) fn count(py: Python<'_>, v: i64, name: &str) -> PyResult<usize> {
-    usize::try_from(v)
-        .ok()
-        .filter(|&n| n <= 1_000_000)
-        .ok_or_else(|| {
-            invalid(
-                py,
-                format!("`{name}` = {v}: expected an integer in 0..=1000000"),
-            )
-        })
+    const MAX: usize = 1_000_000;
+    match usize::try_from(v) {
+        Ok(n) if n <= MAX => Ok(n),
+        _ => Err(invalid(
+            py,
+            format!("`{name}` = {v}: expected an integer in 0..={MAX}"),
+        )),
+    }
 }
 
 pub(crate) fn err(py: Python<'_>, class: &str, msg: String) -> PyErr {
@@ -94,13 +92,8 @@ pub(crate) trait OrRaise<T> {
 
 impl<T> OrRaise<T> for Result<T, RehabError> {
     fn or_raise(self, py: Python<'_>) -> PyResult<T> {
-        self.map_err(|err| core_err(py, err))
+        self.map_err(|e| core_err_msg(py, &e, e.to_string()))
     }
-}
-
-pub(crate) fn core_err(py: Python<'_>, e: RehabError) -> PyErr {
-    let msg = e.to_string();
-    core_err_msg(py, &e, msg)
 }
 
 /// The Python class of a core error, with `msg` (a field renamed to the user's path).
@@ -143,38 +136,23 @@ new!(TeachingIn(py, m2: f64, s2: f64, tau: f64, s1: Option<f64> = None) {
         .or_raise(py)
 });
 
+getters! { TeachingIn {
+    /// Natural angular frequency ωn = √(s/m2) [rad/s] (eq. (5)).
+    omega_n -> f64 = omega_n;
+    /// Dimensionless sampling time γ = ωn·τ (eq. (22)).
+    gamma -> f64 = gamma;
+    /// Stiffness limit m2·π²/(4τ²) [N/m] (eq. (38)): above it no positive gain is stable.
+    stiffness_limit -> f64 = stiffness_limit_n_per_m;
+    /// Critical gain ωn/(s·tan γ) [s/kg] (eq. (39)); None above the stiffness limit.
+    critical_gain -> Option<f64> = critical_gain;
+    /// Dimensionless Neimark–Sacker frequency ω (eqs. (32)–(33)); None where no NS boundary.
+    ns_omega -> Option<f64> = ns_omega;
+    /// Neimark–Sacker vibration frequency ω/(2πτ) [Hz] (eq. (41)).
+    ns_frequency_hz -> Option<f64> = ns_frequency_hz;
+} }
+
 #[pymethods]
 impl TeachingIn {
-    /// Natural angular frequency ωn = √(s/m2) [rad/s] (eq. (5)).
-    #[getter]
-    fn omega_n(&self) -> f64 {
-        self.inner.omega_n()
-    }
-    /// Dimensionless sampling time γ = ωn·τ (eq. (22)).
-    #[getter]
-    fn gamma(&self) -> f64 {
-        self.inner.gamma()
-    }
-    /// Stiffness limit m2·π²/(4τ²) [N/m] (eq. (38)): above it no positive gain is stable.
-    #[getter]
-    fn stiffness_limit(&self) -> f64 {
-        self.inner.stiffness_limit_n_per_m()
-    }
-    /// Critical gain ωn/(s·tan γ) [s/kg] (eq. (39)); None above the stiffness limit.
-    #[getter]
-    fn critical_gain(&self) -> Option<f64> {
-        self.inner.critical_gain()
-    }
-    /// Dimensionless Neimark–Sacker frequency ω (eqs. (32)–(33)); None where no NS boundary.
-    #[getter]
-    fn ns_omega(&self) -> Option<f64> {
-        self.inner.ns_omega()
-    }
-    /// Neimark–Sacker vibration frequency ω/(2πτ) [Hz] (eq. (41)).
-    #[getter]
-    fn ns_frequency_hz(&self) -> Option<f64> {
-        self.inner.ns_frequency_hz()
-    }
     /// Dimensionless gain p = kp·s/ωn (eq. (22)) of `kp` [s/kg].
     fn p(&self, py: Python<'_>, kp: f64) -> PyResult<f64> {
         self.at(py, kp, CoreTeachingIn::p)
@@ -186,9 +164,9 @@ impl TeachingIn {
         kp: f64,
     ) -> PyResult<Bound<'py, PyArray1<Complex64>>> {
         CoreTeachingIn::check_gain(kp).or_raise(py)?;
-        let m = self.inner.multipliers(kp);
+        let m = self.inner.multipliers(kp); // num-complex's Complex64, numpy's complex128
         finite_result(py, &m.iter().flat_map(|z| [z.re, z.im]).collect::<Vec<_>>())?;
-        Ok(Array1::from_iter(m.iter().map(|z| Complex64::new(z.re, z.im))).into_pyarray(py))
+        Ok(PyArray1::from_slice(py, &m))
     }
     /// max(|μ2|, |μ3|) at `kp` [s/kg] (μ1 = 1 is the free translation, §5.3).
     fn spectral_radius(&self, py: Python<'_>, kp: f64) -> PyResult<f64> {
@@ -290,24 +268,12 @@ pub(crate) struct Robot {
     data: Data<6>,
 }
 
-fn vec_out<'py>(py: Python<'py>, v: &SVector<f64, 6>) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    finite_result(py, v.as_slice())?;
-    Ok(Array1::from_iter(v.iter().copied()).into_pyarray(py))
-}
-
 /// `NumericalError` when a result computed from finite inputs is not finite (overflow).
 pub(crate) fn finite_result(py: Python<'_>, v: &[f64]) -> PyResult<()> {
-    if v.iter().all(|x| x.is_finite()) {
-        Ok(())
-    } else {
-        Err(err(
-            py,
-            "NumericalError",
-            "the result overflowed (not finite): the inputs are beyond what the model can \
-             represent"
-                .to_string(),
-        ))
-    }
+    let finite = v.iter().all(|x| x.is_finite());
+    finite
+        .then_some(())
+        .ok_or_else(|| batch::overflow(py, "the result"))
 }
 
 impl Robot {
@@ -359,27 +325,23 @@ impl Robot {
         py: Python<'py>,
         pose: &Bound<'_, PyAny>,
         q_near: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    ) -> PyResult<Bound<'py, PyAny>> {
         let t = batch::fixed::<4, 4>(pose, "pose")?;
         let qn = vecn::<6>(q_near, "q_near")?;
         let q = inverse_kinematics_of(&self.model, &mut self.data, &t, &qn).or_raise(py)?;
-        vec_out(py, &q)
+        batch::emit_one(py, &q)
     }
     /// UR5 singularity measures: dict(shoulder_m, elbow, wrist).
     fn singularity<'py>(
         &self,
         py: Python<'py>,
         q: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyDict>> {
-        let q = vecn::<6>(q, "q")?;
-        let s = Ur5Singularity::at(&UR5_DH, &q);
-        let d = PyDict::new(py);
-        d.set_item("shoulder_m", s.shoulder_m)?;
-        d.set_item("elbow", s.elbow)?;
-        d.set_item("wrist", s.wrist)?;
-        Ok(d)
+    ) -> PyResult<Bound<'py, PyAny>> {
+        batch::emit_one(py, &Ur5Singularity::at(&UR5_DH, &vecn::<6>(q, "q")?))
     }
 }
+
+record! { Ur5Singularity { shoulder_m, elbow, wrist } }
 
 /// The dynamics of a [`Robot`], each as a per-configuration method and its `_batch` twin
 /// ((K, 6) arguments → results stacked, without the GIL, Ctrl-C honoured) from one body.
@@ -551,6 +513,10 @@ fn read_mcap<'py>(py: Python<'py>, path: &str) -> PyResult<Bound<'py, PyDict>> {
     Ok(d)
 }
 
+fn dmat_out<'py>(py: Python<'py>, m: &nalgebra::DMatrix<f64>) -> Bound<'py, PyArray2<f64>> {
+    Array2::from_shape_fn(m.shape(), |(i, j)| m[(i, j)]).into_pyarray(py)
+}
+
 fn dmat(
     py: Python<'_>,
     a: &PyReadonlyArray2<'_, f64>,
@@ -609,16 +575,8 @@ fn sampled_loop<'py>(
     map.verify_free_modes().or_raise(py)?;
     let d = PyDict::new(py);
     let n = map.m.nrows();
-    d.set_item(
-        "map",
-        Array2::from_shape_fn((n, n), |(i, j)| map.m[(i, j)]).into_pyarray(py),
-    )?;
-    let mu: Vec<Complex64> = map
-        .multipliers()
-        .iter()
-        .map(|z| Complex64::new(z.re, z.im))
-        .collect();
-    d.set_item("multipliers", mu.into_pyarray(py))?;
+    d.set_item("map", dmat_out(py, &map.m))?;
+    d.set_item("multipliers", map.multipliers().into_pyarray(py))?;
     let rho = map.spectral_radius();
     if rho.is_nan() {
         return Err(err(
@@ -668,11 +626,7 @@ fn certify<'py>(
     d.set_item("worst_frozen_radius", rep.worst_frozen_radius)?;
     d.set_item("maps", rep.maps)?;
     if let Some(p) = rep.lyapunov {
-        let n = p.nrows();
-        d.set_item(
-            "lyapunov",
-            Array2::from_shape_fn((n, n), |(i, j)| p[(i, j)]).into_pyarray(py),
-        )?;
+        d.set_item("lyapunov", dmat_out(py, &p))?;
     }
     Ok(d)
 }

@@ -98,6 +98,19 @@ pub struct TaskReference {
     pub accel: SVector<f64, 6>,
 }
 
+impl TaskReference {
+    /// A pose held still: zero twist and acceleration.
+    #[must_use]
+    pub fn hold(position_m: Vector3<f64>, rotation: Matrix3<f64>) -> Self {
+        Self {
+            position_m,
+            rotation,
+            twist: SVector::zeros(),
+            accel: SVector::zeros(),
+        }
+    }
+}
+
 /// The rotation vector θ·k of a rotation matrix R (the log map), robust to rounding: with
 /// v = vee(R − Rᵀ)/2 = sin θ·k and cos θ = (tr R − 1)/2, θ = atan2(|v|, cos θ). An acos of
 /// (tr R − 1)/2 turns into NaN when rounding pushes it past 1 (nalgebra's `scaled_axis` does
