@@ -254,3 +254,36 @@ def test_every_batch_run_equals_stepping():
     singles = [b.step(t[i], q[i], qd[i], w[i] * 5, z6[i], int(seq[i])) for i in range(k)]
     np.testing.assert_array_equal(batch["tau_nm"], np.array([s["tau_nm"] for s in singles]))
     assert batch["state"] == [s["state"] for s in singles]
+
+
+def test_configs_patch_their_preset_through_serde():
+    """A config is its preset patched by keyword: nested tables merge, a new `kind` replaces
+    the old table, None clears an optional field, and every error names the user's path."""
+    h = rehab.control.ThesisHybrid(dt_s=0.002, gravity_ref={"arm_mass_kg": 5.7, "g_m_per_s2": 9.81},
+                                   force_law={"anti_windup": "back-calculation", "tt_s": 0.4},
+                                   rotation_ref=np.eye(3), path={"radius_m": np.float64(0.12)})
+    c = h.config
+    assert c["gravity_ref"] == {"arm_mass_kg": 5.7, "g_m_per_s2": 9.81}
+    assert c["force_law"]["kind"] == "pid" and c["force_law"]["tt_s"] == 0.4
+    assert c["force_law"]["kp"] == 12.0  # the rest of the preset's PID stays
+    np.testing.assert_array_equal(c["rotation_ref"], np.eye(3))
+    assert c["path"]["radius_m"] == 0.12 and c["path"]["center_m"].shape == (3,)
+    assert rehab.control.ThesisHybrid(**{**c, "gravity_ref": None}).config["gravity_ref"] is None
+    # the preset's rotation comes back as rows: the tool's z axis along −y of the base
+    np.testing.assert_array_equal(rehab.control.ThesisHybrid.default_config(0.002)["rotation_ref"],
+                                  [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+    s = rehab.control.Supervisor(dt_s=0.002, workspace={"kind": "sphere", "center_m": [0, 0.4, 0.3], "radius_m": 0.2})
+    assert s is not None and rehab.control.Supervisor.default_config(0.002)["taught_norm_n"] is None
+    for call, field in [
+        (lambda: rehab.control.ThesisHybrid(dt_s=0.002, force_law={"tt_s": 0.4}), "tt_s"),
+        (lambda: rehab.control.ThesisHybrid(dt_s=0.002, force_law={"kind": "lowpass", "gain": 2.0}), "tau_s"),
+        (lambda: rehab.control.ThesisHybrid(dt_s=0.002, gravity_ref={"arm_mass_kg": 5.7}), "g_m_per_s2"),
+        (lambda: rehab.control.ThesisHybrid(dt_s=0.002, path={"center_m": [0.0, np.nan, 0.3]}), "path.center_m[1]"),
+        (lambda: rehab.control.ThesisHybrid(dt_s=0.002, trigger={"mean_window": -1}), "trigger.mean_window"),
+        (lambda: rehab.control.Supervisor(dt_s=0.002, workspace={"kind": "sphere", "radius_m": 0.2}), "center_m"),
+        (lambda: rehab.control.Supervisor(dt_s=0.002, workspace={"kind": "none", "radius_m": 0.2}), "workspace.radius_m"),
+        (lambda: rehab.control.ForceLaw(dt_s=0.002, thresh=1.0), "thresh"),
+    ]:
+        with pytest.raises(InvalidInputError) as e:
+            call()
+        assert field in str(e.value), str(e.value)
