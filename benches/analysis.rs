@@ -33,6 +33,30 @@ fn bench(c: &mut Criterion) {
     g.bench_function("closed_form", |b| {
         b.iter(|| spec().compute(x, y, Method::ClosedForm).unwrap());
     });
+    // one core: the per-cell cost of the closed-form kernel (issue target ≤ 3 ns per cell)
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    g.bench_function("closed_form_one_thread", |b| {
+        b.iter(|| one.install(|| spec().compute(x, y, Method::ClosedForm).unwrap()));
+    });
+    let chart = spec().compute(x, y, Method::ClosedForm).unwrap();
+    g.bench_function("csv_to_memory", |b| {
+        b.iter(|| {
+            let mut out = Vec::with_capacity(48_000_000);
+            chart.write_csv(&mut out).unwrap();
+            out
+        });
+    });
+    let dir = std::env::temp_dir().join(format!("rehab-bench-npy-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    g.bench_function("npy_file", |b| {
+        b.iter(|| {
+            rehab::sim::npy::write_f64(&dir.join("rho.npy"), &[1000, 1000], &chart.spectral_radius)
+                .unwrap();
+        });
+    });
     g.bench_function("map_eigenvalues_rayon", |b| {
         b.iter(|| spec().compute(x, y, Method::MapEigenvalues).unwrap());
     });

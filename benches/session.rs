@@ -37,6 +37,11 @@ fn bench(c: &mut Criterion) {
     g.bench_function("mcap_log_1khz", |b| {
         b.iter(|| session::run(&sc, Some(out.clone()), &stop, &mut |_| {}).unwrap())
     });
+    // the compliant multibody orthosis (12 DOFs): the reference the rigid default is checked by
+    let multibody = scenario_from(DEFAULT_SCENARIO, 10.0, 1, &["orthosis.model=\"multibody\""]);
+    g.bench_function("no_log_multibody_orthosis", |b| {
+        b.iter(|| session::run(&multibody, None, &stop, &mut |_| {}).unwrap())
+    });
     let sc4 = scenario(10.0, 4);
     g.bench_function("no_log_4_substeps", |b| {
         b.iter(|| session::run(&sc4, None, &stop, &mut |_| {}).unwrap())
@@ -71,8 +76,9 @@ fn bench(c: &mut Criterion) {
         });
     }
     g.finish();
-    // Rapier's own share: the same world (UR5 + sensor + relaxer + handle, 12 DOF) stepped
-    // 10 000 times under constant gravity torques, nothing else
+    // Rapier's own share: the world stepped 10 000 times under constant gravity torques,
+    // nothing else: the default (rigid sensor, the handle stepped exactly: a 6-DOF multibody),
+    // the compliant multibody orthosis (12 DOFs) and the bare arm
     let arm = rehab::core::robot::Model::<6>::from_urdf_str(
         rehab::sim::session::UR5_URDF,
         "base_link",
@@ -85,11 +91,14 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("rapier_only_10s");
     g.sample_size(10);
     // and the bare 6-DOF arm (the orthosis detached), the arm the Rapier figures are for
-    for (name, substeps, attached) in [
-        ("world_step_1_substep", 1, true),
-        ("world_step_4_substeps", 4, true),
-        ("bare_arm_1_substep", 1, false),
-        ("bare_arm_4_substeps", 4, false),
+    use rehab::sim::world::OrthosisModel::{Multibody, Rigid};
+    for (name, substeps, attached, model) in [
+        ("world_step_1_substep", 1, true, Rigid),
+        ("world_step_4_substeps", 4, true, Rigid),
+        ("multibody_orthosis_1_substep", 1, true, Multibody),
+        ("multibody_orthosis_4_substeps", 4, true, Multibody),
+        ("bare_arm_1_substep", 1, false, Rigid),
+        ("bare_arm_4_substeps", 4, false, Rigid),
     ] {
         g.bench_function(name, |b| {
             b.iter_batched(
@@ -97,6 +106,7 @@ fn bench(c: &mut Criterion) {
                     let mut w = rehab::sim::world::Ur5World::builder(&arm)
                         .orthosis(rehab::sim::world::OrthosisParams {
                             attached,
+                            model,
                             ..rehab::sim::world::OrthosisParams::default()
                         })
                         .at(&q0)

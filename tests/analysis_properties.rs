@@ -94,6 +94,16 @@ proptest! {
         prop_assert_eq!(t.is_stable(kp), teaching_in::is_stable_closed_form(g, p));
     }
 
+    /// The chart's branch-free modulus is the larger root's modulus bit for bit, real roots,
+    /// complex pairs and double roots alike (b1² = 4b0).
+    #[test]
+    fn dominant_modulus_is_the_dominant_multiplier(b1 in -6.0f64..6.0, b0 in -6.0f64..6.0) {
+        for (b1, b0) in [(b1, b0), (b1, 0.25 * b1 * b1), (0.0, b0)] {
+            let (r, _) = teaching_in::dominant_multiplier(b1, b0);
+            prop_assert_eq!(teaching_in::dominant_modulus(b1, b0).to_bits(), r.to_bits());
+        }
+    }
+
     /// The general Van Loan map on the teaching-in plant reproduces eq. (17) to 1e-9.
     #[test]
     fn general_map_equals_closed_form(
@@ -136,6 +146,10 @@ proptest! {
     }
 }
 
+fn a_omega(c: &TeachingInChart) -> f64 {
+    c.base.omega_n()
+}
+
 #[test]
 fn chart_methods_agree() {
     let base = TeachingInChart {
@@ -152,6 +166,30 @@ fn chart_methods_agree() {
     for k in 0..a.spectral_radius.len() {
         assert!((a.spectral_radius[k] - b.spectral_radius[k]).abs() < 1e-6);
         assert!((a.spectral_radius[k] - c.spectral_radius[k]).abs() < 1e-6);
+    }
+    // the (γ, p) fast path equals the cell-by-cell closed form on the same grid, bit for bit,
+    // with γ on either axis, and its arguments (recomputed on demand) equal the stored ones
+    let tau = Axis::new(Param::TauS, 0.05 / a_omega(&base), 2.5 / a_omega(&base), 60).unwrap();
+    let cells = base.compute(tau, y, Method::ClosedForm).unwrap();
+    let swapped = base.compute(y, x, Method::ClosedForm).unwrap();
+    for j in 0..60 {
+        for i in 0..60 {
+            let g = x.value(i);
+            let want = teaching_in::dominant_multiplier(
+                1.0 - 2.0 * g.cos(),
+                1.0 - g.cos() + y.value(j) * g.sin(),
+            );
+            assert_eq!(a.at(i, j).to_bits(), swapped.at(j, i).to_bits());
+            assert!(
+                (a.at(i, j) - want.0).abs() < 1e-12 && (a.at(i, j) - cells.at(i, j)).abs() < 1e-9
+            );
+            assert!((a.dominant_arg(i, j) - want.1).abs() < 1e-12);
+            assert_eq!(
+                a.dominant_arg(i, j).to_bits(),
+                swapped.dominant_arg(j, i).to_bits()
+            );
+            assert!((a.dominant_arg(i, j) - cells.dominant_arg(i, j)).abs() < 1e-6);
+        }
     }
     // the boundary carries all three bifurcation types somewhere on this window
     let kinds: std::collections::HashSet<_> = a.boundaries().iter().map(|s| s.kind).collect();

@@ -266,3 +266,22 @@ def test_config_errors_name_the_users_keyword():
                                                          np.zeros(6))
     np.testing.assert_array_equal(a, b)
     assert np.abs(a).max() > 0
+
+
+def test_cli_chart_npy_is_what_numpy_loads_and_what_python_computes(sim_bin, tmp_path):
+    """`rehab-sim chart --format npy` arrays load with numpy as written ([y, x]) and equal the
+    Python chart to the bit; the CSV of the same chart reads back to the same values."""
+    args = [str(sim_bin), "chart", "teaching-in", "--gamma", "0.05:2.5:120", "--p", "-2:3:90", "--out", str(tmp_path)]
+    subprocess.run(args + ["--format", "npy"], check=True, capture_output=True)
+    subprocess.run(args, check=True, capture_output=True)
+    rho = np.load(tmp_path / "spectral_radius.npy")
+    stable = np.load(tmp_path / "stable.npy")
+    c = rehab.analysis.chart(x=("gamma", 0.05, 2.5, 120), y=("p", -2.0, 3.0, 90))
+    assert rho.shape == (90, 120) and rho.dtype == np.float64 and stable.dtype == np.bool_
+    np.testing.assert_array_equal(rho, c["spectral_radius"])
+    np.testing.assert_array_equal(stable, c["stable"])
+    np.testing.assert_array_equal(np.load(tmp_path / "x.npy"), c["x"])
+    np.testing.assert_array_equal(np.load(tmp_path / "y.npy"), c["y"])
+    csv = np.loadtxt(tmp_path / "chart.csv", delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(csv[:, 2], rho.ravel())
+    np.testing.assert_array_equal(csv[:, 3].astype(bool), stable.ravel())

@@ -250,7 +250,7 @@ fn chart<'py>(
         ms_kg: 0.0,
     };
     let c = interruptible(py, move |stop| spec.compute_until(ax, ay, m, stop))?.or_raise(py)?;
-    let rho = Array2::from_shape_vec((ay.n, ax.n), c.spectral_radius.clone())
+    let rho = Array2::from_shape_vec((ay.n, ax.n), c.spectral_radius)
         .map_err(|e| err(py, "NumericalError", e.to_string()))?;
     let stable = rho.mapv(|r| r < 1.0);
     let d = PyDict::new(py);

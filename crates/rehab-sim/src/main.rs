@@ -7,7 +7,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use rehab_core::analysis::chart::{Axis, Method, Param, TeachingInChart};
 use rehab_core::analysis::TeachingIn;
-use rehab_sim::{plot, report};
+use rehab_sim::{npy, plot, report};
 
 /// Digital force control for robot-assisted rehabilitation: analysis and simulation.
 #[derive(Parser, Debug)]
@@ -523,9 +523,21 @@ struct ChartArgs {
     /// How each cell is computed (default: closed form where it applies).
     #[arg(long, value_enum)]
     method: Option<MethodArg>,
-    /// Output directory for chart.csv and chart.png.
+    /// Output directory for chart.png and the data (chart.csv, or with `--format npy`
+    /// x.npy, y.npy, spectral_radius.npy and stable.npy, the 2-D ones indexed [y, x]).
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
+    /// Data format: a CSV of one row per cell, or NumPy arrays (`numpy.load`).
+    #[arg(long, value_enum, default_value_t = ChartFormat::Csv)]
+    format: ChartFormat,
+}
+
+#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
+enum ChartFormat {
+    /// chart.csv: `<x>,<y>,spectral_radius,stable`, one row per cell.
+    Csv,
+    /// x.npy, y.npy (1-D), spectral_radius.npy and stable.npy (ny × nx).
+    Npy,
 }
 
 fn analyze(a: &DeviceArgs) -> Result<()> {
@@ -581,9 +593,42 @@ fn chart(a: &ChartArgs) -> Result<()> {
     let chart = spec.compute(axes[0], axes[1], method)?;
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("cannot create output directory {}", a.out.display()))?;
-    let csv = a.out.join("chart.csv");
-    std::fs::write(&csv, chart.to_csv())
-        .with_context(|| format!("cannot write {}", csv.display()))?;
+    let data = match a.format {
+        ChartFormat::Csv => {
+            let csv = a.out.join("chart.csv");
+            let f = std::fs::File::create(&csv)
+                .with_context(|| format!("cannot write {}", csv.display()))?;
+            chart
+                .write_csv(std::io::BufWriter::with_capacity(1 << 20, f))
+                .with_context(|| format!("cannot write {}", csv.display()))?;
+            csv
+        }
+        ChartFormat::Npy => {
+            let (nx, ny) = (chart.x.n, chart.y.n);
+            let w = |name: &str, r: std::io::Result<()>| {
+                r.with_context(|| format!("cannot write {}", a.out.join(name).display()))
+            };
+            w(
+                "x.npy",
+                npy::write_f64(&a.out.join("x.npy"), &[nx], &chart.x.values()),
+            )?;
+            w(
+                "y.npy",
+                npy::write_f64(&a.out.join("y.npy"), &[ny], &chart.y.values()),
+            )?;
+            let rho = a.out.join("spectral_radius.npy");
+            w(
+                "spectral_radius.npy",
+                npy::write_f64(&rho, &[ny, nx], &chart.spectral_radius),
+            )?;
+            let stable = a.out.join("stable.npy");
+            w(
+                "stable.npy",
+                npy::write_bool(&stable, &[ny, nx], &chart.stable()),
+            )?;
+            rho
+        }
+    };
     let png = a.out.join("chart.png");
     let title = format!(
         "Teaching-in stability chart (Kovács & Stépán Fig. 7), d = {}",
@@ -593,7 +638,7 @@ fn chart(a: &ChartArgs) -> Result<()> {
     let stable = chart.stable().iter().filter(|s| **s).count();
     println!(
         "wrote {} and {} ({} of {} cells stable)",
-        csv.display(),
+        data.display(),
         png.display(),
         stable,
         chart.spectral_radius.len()

@@ -12,6 +12,7 @@ use rehab_core::control::settings::{
 use rehab_core::RehabError;
 
 use crate::patient::{default_force, PatientKind};
+use crate::world::OrthosisModel;
 
 /// The embedded default scenario (also `scenarios/spastic_circle_pid.toml`).
 pub const DEFAULT_SCENARIO: &str = include_str!("../../../scenarios/spastic_circle_pid.toml");
@@ -137,6 +138,10 @@ pub struct OrthosisCfg {
     pub m2_kg: f64,
     /// Relaxer damping [N·s/m] (default 20).
     pub d2_n_s_per_m: f64,
+    /// How the sensor and handle are simulated: `"rigid"` (the sensor welded to the flange,
+    /// the handle stepped exactly outside Rapier; s1 is then not used by the world) or
+    /// `"multibody"` (both compliant joints of the arm's multibody, the reference).
+    pub model: OrthosisModel,
 }
 
 impl Default for OrthosisCfg {
@@ -146,6 +151,7 @@ impl Default for OrthosisCfg {
             s2_n_per_m: 1200.0,
             m2_kg: 3.0,
             d2_n_s_per_m: 20.0,
+            model: OrthosisModel::default(),
         }
     }
 }

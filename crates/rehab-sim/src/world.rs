@@ -18,6 +18,7 @@ use rapier3d_f64::prelude::*;
 use rehab_core::robot::{Data, Model};
 
 use crate::error::SimError;
+use crate::handle::ExactHandle;
 
 /// The URDF every session uses (`urdf/ur5.urdf`: the UR5 with the F/T sensor and the
 /// orthosis as fixed frames tool0 → ft_sensor → orthosis).
@@ -105,6 +106,26 @@ pub struct OrthosisParams {
     pub sensor_height_m: f64,
     /// Attach the sensor and orthosis at all (false: the bare arm, for fidelity checks).
     pub attached: bool,
+    /// How the sensor and the handle are simulated.
+    pub model: OrthosisModel,
+}
+
+/// How the F/T sensor and the handle are simulated (`orthosis.model` of a scenario).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum OrthosisModel {
+    /// The sensor rigid on the flange (its mass part of wrist 3, as MuJoCo welds an F/T
+    /// sensor and Drake uses a weld joint), the handle m2 on s2, d2 outside Rapier,
+    /// integrated exactly over each step ([`crate::handle`]), its pull applied to wrist 3 at
+    /// the handle's centre of mass and its inertia about it carried by wrist 3 (the relaxer
+    /// frees translations only). The sensed force is the reaction at the measuring face, from
+    /// the simulated state: the relaxer's pull plus the sensor mass's m_s·(g − a). The
+    /// default: the arm is Rapier's only multibody (6 DOFs).
+    #[default]
+    Rigid,
+    /// The reference: the sensor body on s1 and the handle on s2 as compliant joints of the
+    /// arm's multibody (12 DOFs), the sensed force s1 times the sensor's deflection.
+    Multibody,
 }
 
 impl Default for OrthosisParams {
@@ -120,6 +141,7 @@ impl Default for OrthosisParams {
             m2_kg: 3.0,
             sensor_height_m: 0.0375,
             attached: true,
+            model: OrthosisModel::default(),
         }
     }
 }
@@ -162,6 +184,18 @@ fn mass_props(mass: f64, com: &Vector3<f64>, inertia: &Matrix3<f64>) -> MassProp
     )
 }
 
+/// The handle's centre of mass in its own frame (the relaxer's end) [m].
+const HANDLE_COM: Vector3<f64> = Vector3::new(0.0, 0.0, 0.1);
+
+/// The handle's inertia about its centre of mass [kg·m²]: a 0.2 m shell of radius 5 cm.
+fn handle_inertia(m2: f64) -> Matrix3<f64> {
+    Matrix3::from_diagonal(&Vector3::new(
+        m2 * (3.0 * 0.05f64.powi(2) + 0.04) / 12.0,
+        m2 * (3.0 * 0.05f64.powi(2) + 0.04) / 12.0,
+        m2 * 0.05f64.powi(2) / 2.0,
+    ))
+}
+
 /// The simulated world.
 pub struct Ur5World {
     /// Rapier's world.
@@ -178,6 +212,21 @@ pub struct Ur5World {
     mb_link_of_sensor: usize,
     joint_damping: f64,
     braked: bool,
+    /// The handle outside Rapier ([`OrthosisModel::Rigid`]).
+    exact: Option<ExactHandle>,
+    /// The measuring face and the handle's rest point (its centre of mass with the relaxer
+    /// undeflected) in wrist 3's frame [m].
+    face_in_link: Vector3<f64>,
+    rest_in_link: Vector3<f64>,
+    /// The rest point's velocity after the last step and its acceleration over it, and the
+    /// face's (the sensor's tool side), base frame.
+    face_v: Vector3<f64>,
+    face_a: Vector3<f64>,
+    sensor_v: Vector3<f64>,
+    sensor_a: Vector3<f64>,
+    dt_s: f64,
+    /// Wrist 3's centre of mass in its frame, sensor and handle inertia included.
+    wrist_com: Vector,
 }
 
 /// Viscous coefficient of an engaged brake [N·m·s/rad]: Rapier applies joint damping
@@ -222,11 +271,30 @@ impl Ur5World {
         let r_zx = Matrix3::new(0.0, 0.0, -1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0); // Ry(−π/2): maps x to z
         let mut links = [base; 6];
         let mut parent = base;
+        let mut wrist_com = Vector::ZERO;
+        let rigid = orthosis.attached && orthosis.model == OrthosisModel::Rigid;
+        let flange = model.last_from_tip();
+        let tip_r = *flange.rotation.to_rotation_matrix().matrix();
+        let tip_p = flange.translation.vector;
+        let small = Matrix3::identity() * 1e-4;
         for i in 0..6 {
             let b = &model.bodies()[i];
+            let mut mp = mass_props(b.mass_kg, &b.com_m, &b.inertia_com);
+            if rigid && i == 5 {
+                // the rigid sensor is part of wrist 3 (its mass at half its height), and so is
+                // the handle's rotation: the relaxer frees its translations only, so wrist 3
+                // carries the handle's inertia about its centre of mass (no mass: the handle's
+                // translation is the exact DOF of `ExactHandle`)
+                let com = tip_p + tip_r * Vector3::new(0.0, 0.0, orthosis.sensor_height_m / 2.0);
+                mp += mass_props(orthosis.sensor_mass_kg, &com, &small);
+                let at = tip_p + tip_r * (Vector3::z() * orthosis.sensor_height_m + HANDLE_COM);
+                let inertia = tip_r * handle_inertia(orthosis.m2_kg) * tip_r.transpose();
+                mp += mass_props(0.0, &at, &inertia);
+            }
+            wrist_com = mp.local_com;
             let rb = RigidBodyBuilder::dynamic()
                 .pose(pose(&data.rot[i], &data.pos[i]))
-                .additional_mass_properties(mass_props(b.mass_kg, &b.com_m, &b.inertia_com))
+                .additional_mass_properties(mp)
                 .build();
             let h = world.bodies.insert(rb);
             let j = &model.joints()[i];
@@ -249,12 +317,9 @@ impl Ur5World {
         // detached: the sensor and handle are fixed bodies outside the arm's multibody, so
         // the bare arm is the 6-DOF chain alone (the fidelity checks and Rapier's own cost)
         let anchor = links[5];
-        let flange = model.last_from_tip();
-        let tip_r = *flange.rotation.to_rotation_matrix().matrix();
-        let tip_p = flange.translation.vector;
-        let small = Matrix3::identity() * 1e-4;
+        let compliant = orthosis.attached && !rigid;
         let body_kind = || {
-            if orthosis.attached {
+            if compliant {
                 RigidBodyBuilder::dynamic()
             } else {
                 RigidBodyBuilder::fixed()
@@ -274,25 +339,16 @@ impl Ur5World {
             .local_frame1(pose(&tip_r, &tip_p))
             .local_frame2(Pose::IDENTITY)
             .build();
-        if orthosis.attached {
+        if compliant {
             world
                 .multibody_joints
                 .insert(anchor, sensor, j_sensor, true)
                 .ok_or(SimError::World("the sensor joint"))?;
         }
         let m2 = orthosis.m2_kg;
-        let handle_inertia = Matrix3::from_diagonal(&Vector3::new(
-            m2 * (3.0 * 0.05f64.powi(2) + 0.04) / 12.0,
-            m2 * (3.0 * 0.05f64.powi(2) + 0.04) / 12.0,
-            m2 * 0.05f64.powi(2) / 2.0,
-        ));
         let handle = world.bodies.insert(
             body_kind()
-                .additional_mass_properties(mass_props(
-                    m2,
-                    &Vector3::new(0.0, 0.0, 0.1),
-                    &handle_inertia,
-                ))
+                .additional_mass_properties(mass_props(m2, &HANDLE_COM, &handle_inertia(m2)))
                 .build(),
         );
         let j_handle = GenericJointBuilder::new(trans)
@@ -302,7 +358,7 @@ impl Ur5World {
             ))
             .local_frame2(Pose::IDENTITY)
             .build();
-        if orthosis.attached {
+        if compliant {
             world
                 .multibody_joints
                 .insert(sensor, handle, j_handle, true)
@@ -322,6 +378,23 @@ impl Ur5World {
             mb_link_of_sensor: 0,
             joint_damping,
             braked: false,
+            exact: rigid.then(|| {
+                ExactHandle::at_rest(
+                    orthosis.m2_kg,
+                    orthosis.s2_n_per_m,
+                    orthosis.d2_n_s_per_m,
+                    dt_s,
+                    &model.gravity_m_per_s2,
+                )
+            }),
+            face_in_link: tip_p + tip_r * Vector3::new(0.0, 0.0, orthosis.sensor_height_m),
+            rest_in_link: tip_p + tip_r * (Vector3::z() * orthosis.sensor_height_m + HANDLE_COM),
+            face_v: Vector3::zeros(),
+            face_a: Vector3::zeros(),
+            sensor_v: Vector3::zeros(),
+            sensor_a: Vector3::zeros(),
+            dt_s,
+            wrist_com,
         };
         me.configure(q0, joint_damping)?;
         Ok(me)
@@ -329,7 +402,7 @@ impl Ur5World {
 
     fn configure(&mut self, q0: &SVector<f64, 6>, joint_damping: f64) -> Result<(), SimError> {
         let o = self.orthosis;
-        if !o.attached {
+        if !o.attached || o.model == OrthosisModel::Rigid {
             // the detached payload is two fixed bodies outside the arm: the multibody is the arm
             let arm = *self
                 .world
@@ -471,7 +544,26 @@ impl Ur5World {
     /// joint deflection, in the flange (sensor) frame [N].
     #[must_use]
     pub fn sensor_force_in_sensor(&self) -> Vector3<f64> {
+        if let Some(h) = &self.exact {
+            // the reaction at the face: the relaxer's pull and the tool-side sensor mass's
+            // m_s·(g − a), from the simulated state
+            let inertial =
+                (self.model.gravity_m_per_s2 - self.sensor_a) * self.orthosis.sensor_mass_kg;
+            return self.flange_rotation().transpose() * (h.coupling_force() + inertial);
+        }
         self.translational_coords(self.sensor) * self.orthosis.s1_n_per_m
+    }
+
+    /// Position and velocity of a point fixed to wrist 3 (`in_link`, its frame), base frame
+    /// [m, m/s].
+    fn on_wrist(&self, in_link: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+        self.world
+            .bodies
+            .get(self.links[5])
+            .map_or((Vector3::zeros(), Vector3::zeros()), |b| {
+                let p = b.position().translation + b.position().rotation * v(in_link);
+                (nv(p), nv(b.velocity_at_point(p)))
+            })
     }
 
     /// Rotation base_from_flange (of Rapier's last arm body times the flange offset).
@@ -496,6 +588,9 @@ impl Ur5World {
     /// its joint coordinates rotated by the flange rotation (zero when detached).
     #[must_use]
     pub fn relaxer_deflection(&self) -> Vector3<f64> {
+        if let Some(h) = &self.exact {
+            return h.e_m;
+        }
         self.flange_rotation() * self.translational_coords(self.handle)
     }
 
@@ -515,6 +610,13 @@ impl Ur5World {
     /// Handle (orthosis) position [m] and velocity [m/s] in the base frame.
     #[must_use]
     pub fn handle_state(&self) -> (Vector3<f64>, Vector3<f64>) {
+        if let Some(h) = &self.exact {
+            // as the compliant model reports it: the relaxer's end (face + e) and the
+            // handle's centre-of-mass velocity
+            let (face, _) = self.on_wrist(&self.face_in_link);
+            let (_, v) = self.on_wrist(&self.rest_in_link);
+            return (face + h.e_m, v + h.ed_m_per_s);
+        }
         self.world
             .bodies
             .get(self.handle)
@@ -616,6 +718,33 @@ impl Ur5World {
             if let Some(b) = self.world.bodies.get_mut(parent) {
                 b.add_torque(v(&(-t)), true);
             }
+        }
+        if self.exact.is_some() {
+            // the handle over this step; its mean pull on wrist 3 at its centre of mass (the
+            // relaxer transmits the pull and, locked in rotation, its moment)
+            let (rest, _) = self.on_wrist(&self.rest_in_link);
+            let u =
+                self.f_patient / self.orthosis.m2_kg + self.model.gravity_m_per_s2 - self.face_a;
+            let Some(h) = self.exact.as_mut() else {
+                return;
+            };
+            let at = rest + h.e_m;
+            let pull = h.step(&u);
+            if let Some(b) = self.world.bodies.get_mut(self.links[5]) {
+                // the moment about wrist 3's centre of mass as built (Rapier's own centre is
+                // stale until its first step has taken the added masses in)
+                let com = b.position().translation + b.position().rotation * self.wrist_com;
+                b.add_force(v(&pull), true);
+                b.add_torque(v(&(at - nv(com)).cross(&pull)), true);
+            }
+            self.world.step();
+            let (_, vr) = self.on_wrist(&self.rest_in_link);
+            let (_, vs) = self.on_wrist(&self.face_in_link);
+            self.face_a = (vr - self.face_v) / self.dt_s;
+            self.face_v = vr;
+            self.sensor_a = (vs - self.sensor_v) / self.dt_s;
+            self.sensor_v = vs;
+            return;
         }
         if let Some(b) = self.world.bodies.get_mut(self.handle) {
             b.add_force(v(&self.f_patient), true);

@@ -347,3 +347,85 @@ fn certify_the_case_study_from_the_command_line() {
         );
     }
 }
+
+/// `--format npy` writes arrays that numpy reads as written: the header names the dtype and
+/// the shape [y, x], and the data are the chart's own values, bit for bit; the CSV carries the
+/// same values (shortest round-trip decimals).
+#[test]
+fn chart_writes_npy_arrays_equal_to_the_chart() {
+    use rehab_core::analysis::chart::{Axis, Method, Param, TeachingInChart};
+    let dir = std::env::temp_dir().join(format!("rehab-chart-npy-{}", std::process::id()));
+    for format in ["npy", "csv"] {
+        let out = bin()
+            .args([
+                "chart",
+                "teaching-in",
+                "--gamma",
+                "0.05:2.5:80",
+                "--p",
+                "-2:3:60",
+            ])
+            .args(["--format", format, "--out"])
+            .arg(&dir)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let chart = TeachingInChart {
+        base: rehab_core::analysis::TeachingIn::new(3.0, 1200.0, 0.03, None).unwrap(),
+        kp_s_per_kg: 0.01,
+        delay_samples: 1,
+        ms_kg: 0.0,
+    }
+    .compute(
+        Axis::new(Param::Gamma, 0.05, 2.5, 80).unwrap(),
+        Axis::new(Param::P, -2.0, 3.0, 60).unwrap(),
+        Method::ClosedForm,
+    )
+    .unwrap();
+    let read = |name: &str| {
+        let b = std::fs::read(dir.join(name)).unwrap();
+        assert_eq!(&b[..8], b"\x93NUMPY\x01\x00", "{name}");
+        let len = usize::from(u16::from_le_bytes([b[8], b[9]]));
+        assert_eq!((10 + len) % 64, 0);
+        (
+            String::from_utf8(b[10..10 + len].to_vec()).unwrap(),
+            b[10 + len..].to_vec(),
+        )
+    };
+    let (h, data) = read("spectral_radius.npy");
+    assert!(
+        h.contains("'descr': '<f8'") && h.contains("'shape': (60, 80)"),
+        "{h}"
+    );
+    let rho: Vec<f64> = data
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+        .collect();
+    assert_eq!(rho.len(), 80 * 60);
+    assert!(rho
+        .iter()
+        .zip(&chart.spectral_radius)
+        .all(|(a, b)| a.to_bits() == b.to_bits()));
+    let (h, stable) = read("stable.npy");
+    assert!(
+        h.contains("'descr': '|b1'") && h.contains("'shape': (60, 80)"),
+        "{h}"
+    );
+    assert!(stable
+        .iter()
+        .zip(&rho)
+        .all(|(&s, &r)| (s == 1) == (r < 1.0)));
+    let (h, x) = read("x.npy");
+    assert!(h.contains("'shape': (80,)") && x.len() == 80 * 8);
+    let csv = std::fs::read_to_string(dir.join("chart.csv")).unwrap();
+    for (k, line) in csv.lines().skip(1).enumerate() {
+        let v: f64 = line.split(',').nth(2).unwrap().parse().unwrap();
+        assert_eq!(v.to_bits(), rho[k].to_bits(), "row {k}: {line}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -57,10 +57,15 @@ fn self_excited_vibration_at_the_ns_frequency_within_3_percent() {
     let kc = ti().critical_gain().unwrap();
     let (g, t, f) = growth(1.08 * kc);
     assert!(g > 1.0, "above kp_crit the vibration grows: {g}");
-    // the period while the vibration is small (t < 3 s): once it has grown until the inner servo
-    // meets the UR5's torque limits, the commanded TCP speed is reached late and the
-    // vibration slows (a real limit the analysis' ideal velocity source does not have)
-    let n = t.iter().take_while(|x| **x < 3.0).count();
+    // the period while the vibration is small (below 10 N and t < 3 s, the window the growth is
+    // measured in): once it has grown until the inner servo meets the UR5's torque limits, the
+    // commanded TCP speed is reached late and the vibration slows (a real limit the analysis'
+    // ideal velocity source does not have)
+    let n = t
+        .iter()
+        .zip(&f)
+        .take_while(|(t, f)| **t < 3.0 && f.abs() <= 10.0)
+        .count();
     let period = measure_period(&t[..n], &f[..n], 1.0).unwrap();
     let f_meas = 1.0 / period;
     let f_ns = ti().ns_frequency_hz().unwrap();

@@ -206,8 +206,22 @@ pub struct Chart {
     pub y: Axis,
     /// Spectral radius per cell (free-translation multiplier left out).
     pub spectral_radius: Vec<f64>,
-    /// Argument ∈ [0, π] of the largest relevant multiplier per cell [rad].
-    pub dominant_arg: Vec<f64>,
+    /// The argument of each cell's largest multiplier, stored or recomputed
+    /// ([`Chart::dominant_arg`]).
+    args: Args,
+}
+
+/// Where [`Chart::dominant_arg`] comes from.
+#[derive(Debug, Clone, PartialEq)]
+enum Args {
+    /// Stored per cell, at `j·nx + i`.
+    Stored(Vec<f64>),
+    /// The closed form on the paper's (γ, p) axes: recomputed from eq. (23) when asked (only
+    /// the boundary cells are), so that the chart's kernel takes no `atan2`.
+    GammaP {
+        /// γ runs along x (else along y).
+        gamma_on_x: bool,
+    },
 }
 
 /// A teaching-in chart: the device of [`TeachingIn`], a base gain, a delay, and two axes.
@@ -326,37 +340,44 @@ impl TeachingInChart {
             });
         }
         let mut spectral_radius = vec![0.0; x.n * y.n];
-        let mut dominant_arg = vec![0.0; x.n * y.n];
+        let args;
         let dimensionless = |a: Param| matches!(a, Param::Gamma | Param::P);
         if method == Method::ClosedForm
             && dimensionless(x.param)
             && dimensionless(y.param)
             && x.param != y.param
         {
-            // Fast path on the paper's own axes: sin γ, cos γ once per γ value.
+            // Fast path on the paper's own axes (eq. (23)): b1 = 1 − 2cos γ, 1 − cos γ and
+            // sin γ once per γ value, then per cell b0 = 1 − cos γ + p·sin γ and the
+            // branch-free modulus of the larger root, which vectorises along a row.
             let gamma_on_x = x.param == Param::Gamma;
-            let g_axis = if gamma_on_x { &x } else { &y };
-            let sc: Vec<(f64, f64)> = (0..g_axis.n)
-                .map(|i| libm::sincos(g_axis.value(i)))
+            let (g_axis, p_axis) = if gamma_on_x { (&x, &y) } else { (&y, &x) };
+            let per_gamma: Vec<[f64; 3]> = (0..g_axis.n)
+                .map(|i| {
+                    let (s, c) = libm::sincos(g_axis.value(i));
+                    [1.0 - 2.0 * c, 1.0 - c, s]
+                })
                 .collect();
+            let ps = p_axis.values();
             spectral_radius
                 .par_chunks_mut(x.n)
-                .zip(dominant_arg.par_chunks_mut(x.n))
                 .enumerate()
-                .for_each(|(j, (rho_row, arg_row))| {
-                    for i in 0..x.n {
-                        let ((s, c), p) = if gamma_on_x {
-                            (sc[i], y.value(j))
-                        } else {
-                            (sc[j], x.value(i))
-                        };
-                        let (r, a) =
-                            teaching_in::dominant_multiplier(1.0 - 2.0 * c, 1.0 - c + p * s);
-                        rho_row[i] = r;
-                        arg_row[i] = a;
+                .for_each(|(j, row)| {
+                    if gamma_on_x {
+                        let p = ps[j];
+                        for (r, &[b1, omc, s]) in row.iter_mut().zip(&per_gamma) {
+                            *r = teaching_in::dominant_modulus(b1, omc + p * s);
+                        }
+                    } else {
+                        let [b1, omc, s] = per_gamma[j];
+                        for (r, &p) in row.iter_mut().zip(&ps) {
+                            *r = teaching_in::dominant_modulus(b1, omc + p * s);
+                        }
                     }
                 });
+            args = Args::GammaP { gamma_on_x };
         } else {
+            let mut dominant_arg = vec![0.0; x.n * y.n];
             spectral_radius
                 .par_chunks_mut(x.n)
                 .zip(dominant_arg.par_chunks_mut(x.n))
@@ -373,6 +394,7 @@ impl TeachingInChart {
                         arg_row[i] = a;
                     }
                 });
+            args = Args::Stored(dominant_arg);
         }
         if stop.load(Ordering::Relaxed) {
             return Err(RehabError::Numerical {
@@ -389,7 +411,7 @@ impl TeachingInChart {
             x,
             y,
             spectral_radius,
-            dominant_arg,
+            args,
         })
     }
 
@@ -444,6 +466,24 @@ impl Chart {
     #[must_use]
     pub fn stable(&self) -> Vec<bool> {
         self.spectral_radius.iter().map(|&r| r < 1.0).collect()
+    }
+
+    /// The argument ∈ [0, π] [rad] of the largest relevant multiplier at cell (i, j): 0 for a
+    /// fold-type real root, π for a flip, between them for a complex pair (Neimark–Sacker).
+    #[must_use]
+    pub fn dominant_arg(&self, i: usize, j: usize) -> f64 {
+        match &self.args {
+            Args::Stored(v) => v[j * self.x.n + i],
+            Args::GammaP { gamma_on_x } => {
+                let (g, p) = if *gamma_on_x {
+                    (self.x.value(i), self.y.value(j))
+                } else {
+                    (self.y.value(j), self.x.value(i))
+                };
+                let (s, c) = libm::sincos(g);
+                teaching_in::dominant_multiplier(1.0 - 2.0 * c, 1.0 - c + p * s).1
+            }
+        }
     }
 
     /// Value at cell (i, j).
@@ -530,37 +570,54 @@ impl Chart {
             let k = b * self.x.n + a;
             let r = self.spectral_radius[k];
             if r > best.0 {
-                best = (r, self.dominant_arg[k]);
+                best = (r, self.dominant_arg(a, b));
             }
         }
         best.1
     }
 
-    /// CSV with columns `<x>,<y>,spectral_radius,stable`, one row per cell.
+    /// CSV with columns `<x>,<y>,spectral_radius,stable`, one row per cell ([`Self::write_csv`]).
     #[must_use]
     pub fn to_csv(&self) -> String {
-        use core::fmt::Write;
-        let mut s = String::with_capacity(self.x.n * self.y.n * 48);
-        let _ = writeln!(
-            s,
+        let mut out = Vec::with_capacity(self.x.n * self.y.n * 40);
+        // writing to a Vec cannot fail, and zmij writes ASCII only
+        let _ = self.write_csv(&mut out);
+        String::from_utf8(out).unwrap_or_default()
+    }
+
+    /// Stream the CSV (`<x>,<y>,spectral_radius,stable`, one row per cell, x fastest) to
+    /// `w`. Numbers are the shortest decimal that reads back to the same f64 (zmij), so
+    /// nothing is lost and a 10⁶-cell chart takes a fraction of the time `{:e}` formatting
+    /// does.
+    ///
+    /// # Errors
+    /// `w`'s.
+    pub fn write_csv<W: std::io::Write>(&self, mut w: W) -> std::io::Result<()> {
+        writeln!(
+            w,
             "{},{},spectral_radius,stable",
             self.x.param.name(),
             self.y.param.name()
-        );
+        )?;
+        let mut buf = zmij::Buffer::new();
+        let xs: Vec<String> = (0..self.x.n)
+            .map(|i| buf.format(self.x.value(i)).to_owned())
+            .collect();
+        let mut line = Vec::with_capacity(96);
         for j in 0..self.y.n {
-            let yv = self.y.value(j);
-            for i in 0..self.x.n {
+            let yv = buf.format(self.y.value(j)).to_owned();
+            for (i, xv) in xs.iter().enumerate() {
                 let r = self.at(i, j);
-                let _ = writeln!(
-                    s,
-                    "{:.12e},{:.12e},{:.12e},{}",
-                    self.x.value(i),
-                    yv,
-                    r,
-                    u8::from(r < 1.0)
-                );
+                line.clear();
+                line.extend_from_slice(xv.as_bytes());
+                line.push(b',');
+                line.extend_from_slice(yv.as_bytes());
+                line.push(b',');
+                line.extend_from_slice(buf.format(r).as_bytes());
+                line.extend_from_slice(if r < 1.0 { b",1\n" } else { b",0\n" });
+                w.write_all(&line)?;
             }
         }
-        s
+        w.flush()
     }
 }

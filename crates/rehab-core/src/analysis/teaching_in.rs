@@ -114,6 +114,23 @@ pub fn dominant_multiplier(b1: f64, b0: f64) -> (f64, f64) {
     }
 }
 
+/// The modulus of the larger root of μ² + b1 μ + b0 (eq. (23)), bit for bit
+/// [`dominant_multiplier`]'s, without a branch: √b0 for a complex pair (b1² < 4b0), else
+/// (|b1| + √(b1² − 4b0))/2. Both roots are taken and one selected, so a row of chart cells
+/// vectorises; NaN in gives NaN out.
+#[must_use]
+#[inline]
+pub fn dominant_modulus(b1: f64, b0: f64) -> f64 {
+    let disc = b1 * b1 - 4.0 * b0;
+    let complex = b0.abs().sqrt();
+    let real = 0.5 * (b1.abs() + disc.abs().sqrt());
+    if disc < 0.0 {
+        complex
+    } else {
+        real
+    }
+}
+
 /// Stability in closed form: all of a0, a1, a2 > 0 (Kovács & Stépán eq. (27)).
 #[must_use]
 pub fn is_stable_closed_form(gamma: f64, p: f64) -> bool {

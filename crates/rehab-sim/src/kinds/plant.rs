@@ -187,6 +187,7 @@ pub fn orthosis(sc: &Scenario, base: OrthosisParams) -> OrthosisParams {
         s2_n_per_m: sc.orthosis.s2_n_per_m,
         m2_kg: sc.orthosis.m2_kg,
         d2_n_s_per_m: sc.orthosis.d2_n_s_per_m,
+        model: sc.orthosis.model,
         ..base
     }
 }
