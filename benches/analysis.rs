@@ -41,6 +41,25 @@ fn bench(c: &mut Criterion) {
     g.bench_function("closed_form_one_thread", |b| {
         b.iter(|| one.install(|| spec().compute(x, y, Method::ClosedForm).unwrap()));
     });
+    // the kernel alone, one core, into a buffer already touched: what a cell costs without
+    // the fresh 8 MB result's page faults (the row of b1, 1 − cos γ, sin γ precomputed)
+    let per_gamma: Vec<[f64; 3]> = x
+        .values()
+        .iter()
+        .map(|&g| [1.0 - 2.0 * g.cos(), 1.0 - g.cos(), g.sin()])
+        .collect();
+    let ps = y.values();
+    let mut buf = vec![1.0; 1_000_000];
+    g.bench_function("kernel_only_one_thread", |b| {
+        b.iter(|| {
+            for (row, &p) in buf.chunks_mut(1000).zip(&ps) {
+                for (r, &[b1, omc, s]) in row.iter_mut().zip(&per_gamma) {
+                    *r = rehab::core::analysis::teaching_in::dominant_modulus(b1, omc + p * s);
+                }
+            }
+            black_box(&buf);
+        });
+    });
     let chart = spec().compute(x, y, Method::ClosedForm).unwrap();
     g.bench_function("csv_to_memory", |b| {
         b.iter(|| {

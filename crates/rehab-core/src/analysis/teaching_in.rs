@@ -116,18 +116,18 @@ pub fn dominant_multiplier(b1: f64, b0: f64) -> (f64, f64) {
 
 /// The modulus of the larger root of μ² + b1 μ + b0 (eq. (23)), bit for bit
 /// [`dominant_multiplier`]'s, without a branch: √b0 for a complex pair (b1² < 4b0), else
-/// (|b1| + √(b1² − 4b0))/2. Both roots are taken and one selected, so a row of chart cells
-/// vectorises; NaN in gives NaN out.
+/// (|b1| + √(b1² − 4b0))/2. One square root of the selected radicand, then a select, so a
+/// row of chart cells vectorises; NaN in gives NaN out.
 #[must_use]
 #[inline]
 pub fn dominant_modulus(b1: f64, b0: f64) -> f64 {
     let disc = b1 * b1 - 4.0 * b0;
-    let complex = b0.abs().sqrt();
-    let real = 0.5 * (b1.abs() + disc.abs().sqrt());
-    if disc < 0.0 {
-        complex
+    let complex = disc < 0.0;
+    let root = if complex { b0 } else { disc }.abs().sqrt();
+    if complex {
+        root
     } else {
-        real
+        0.5 * (b1.abs() + root)
     }
 }
 
