@@ -42,6 +42,11 @@ fn bench(c: &mut Criterion) {
     g.bench_function("no_log_multibody_orthosis", |b| {
         b.iter(|| session::run(&multibody, None, &stop, &mut |_| {}).unwrap())
     });
+    // the model plant: rehab-core's own dynamics in place of Rapier, the same loop
+    let model = scenario_from(DEFAULT_SCENARIO, 10.0, 1, &["session.plant=\"model\""]);
+    g.bench_function("no_log_model_plant", |b| {
+        b.iter(|| session::run(&model, None, &stop, &mut |_| {}).unwrap())
+    });
     let sc4 = scenario(10.0, 4);
     g.bench_function("no_log_4_substeps", |b| {
         b.iter(|| session::run(&sc4, None, &stop, &mut |_| {}).unwrap())
@@ -126,6 +131,26 @@ fn bench(c: &mut Criterion) {
             );
         });
     }
+    // the model plant alone, the same 10 000 steps: FD (CRBA, RNEA, Cholesky), the implicit
+    // joint damping, the semi-implicit update, the exact handle and its Jacobians
+    g.bench_function("model_plant_step", |b| {
+        b.iter_batched(
+            || {
+                let o = rehab::sim::world::OrthosisParams::default();
+                let mut p =
+                    rehab::sim::model_plant::ModelPlant::new(&arm, o, &q0, 1e-3, 1, 0.0).unwrap();
+                rehab::sim::world::Plant::set_joint_torques(&mut p, &g0);
+                p
+            },
+            |mut p| {
+                for _ in 0..10_000 {
+                    rehab::sim::world::Plant::step(&mut p);
+                }
+                p
+            },
+            criterion::BatchSize::PerIteration,
+        );
+    });
     g.finish();
     let size = std::fs::metadata(&out).map(|m| m.len()).unwrap_or(0);
     #[allow(clippy::cast_precision_loss)]

@@ -348,3 +348,42 @@ fn the_session_loop_allocates_nothing() {
         assert_eq!(n, 0, "{file}: {n} allocations in the loop's share");
     }
 }
+
+/// The plants' own steps: the model plant allocates nothing (its FD, the exact handle, the
+/// Jacobians are fixed-size); the default Rapier world's step is counted and reported (Rapier
+/// is third party: its multibody solver allocates per step).
+#[test]
+fn the_model_plant_step_allocates_nothing_and_rapiers_is_counted() {
+    use rehab::sim::model_plant::ModelPlant;
+    use rehab::sim::world::{OrthosisParams, Plant, Ur5World};
+    let arm = rehab::core::robot::Model::<6>::from_urdf_str(
+        rehab::sim::session::UR5_URDF,
+        "base_link",
+        "tool0",
+    )
+    .unwrap();
+    let q0 = SVector::<f64, 6>::from([1.2, -1.6, 1.6, 0.0, 1.57, 0.0]);
+    let o = OrthosisParams::default();
+    let mut model = ModelPlant::new(&arm, o, &q0, 1e-3, 2, 0.5).unwrap();
+    let mut rapier = Ur5World::builder(&arm).orthosis(o).at(&q0).build().unwrap();
+    let tau = SVector::<f64, 6>::from([1.0, 30.0, 10.0, 1.0, 0.5, 0.1]);
+    for p in [&mut model as &mut dyn Plant, &mut rapier] {
+        p.set_joint_torques(&tau);
+        p.set_patient_force(&Vector3::new(2.0, 0.0, -1.0));
+        p.step(); // Rapier sizes its workspaces on its first step
+    }
+    let n_model = allocations(|| {
+        for k in 0..1000 {
+            model.set_brakes(k > 500);
+            model.step();
+        }
+    });
+    let n_rapier = allocations(|| {
+        for _ in 0..1000 {
+            rapier.step();
+        }
+    });
+    println!("allocations in 1000 steps: model plant {n_model}, Rapier world {n_rapier}");
+    assert_eq!(n_model, 0);
+    assert!(model.joint_state().1.iter().all(|x| x.is_finite()));
+}

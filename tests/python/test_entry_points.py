@@ -285,3 +285,18 @@ def test_cli_chart_npy_is_what_numpy_loads_and_what_python_computes(sim_bin, tmp
     csv = np.loadtxt(tmp_path / "chart.csv", delimiter=",", skiprows=1)
     np.testing.assert_array_equal(csv[:, 2], rho.ravel())
     np.testing.assert_array_equal(csv[:, 3].astype(bool), stable.ravel())
+
+
+def test_the_model_plant_from_python_matches_rapier_and_refuses_a_compliant_sensor():
+    """`session.plant = "model"` runs the same scenario on rehab-core's dynamics: the summary
+    figures agree with Rapier's (the default world), and a compliant sensor is refused by name."""
+    sc = teaching(3.0)
+    a = rehab.sim.summary(sc)
+    b = rehab.sim.summary(sc, overrides={"session.plant": "model"})
+    # (this 3 N push is stopped by the hand-guiding speed limit at 0.51 s on both plants)
+    for k in ["growth_per_sample", "peak_joint_speed_rad_per_s", "peak_tcp_speed_m_per_s", "stopped_at_s",
+              "force_error_peak_n"]:
+        assert a[k] is not None and b[k] == pytest.approx(a[k], rel=0.02), k
+    assert b["spectral_radius"] == a["spectral_radius"]
+    with pytest.raises(InvalidInputError, match="orthosis.model"):
+        rehab.sim.summary(sc, overrides={"session.plant": "model", "orthosis.model": "multibody"})

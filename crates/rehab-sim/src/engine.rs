@@ -32,7 +32,7 @@ use rehab_core::safety::supervisor::{
 use crate::error::SimError;
 use crate::sensor::{FtSample, FtSensor};
 use crate::summary::Summary;
-use crate::world::Ur5World;
+use crate::world::Plant;
 
 /// What the law sees at a sample t_k.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -259,8 +259,8 @@ pub struct Phase {
 
 /// Everything one session needs; built by a kind's builder, run by [`run`].
 pub struct Session {
-    /// The plant.
-    pub world: Ur5World,
+    /// The plant: the Rapier world or the model plant, behind one interface.
+    pub world: Box<dyn Plant>,
     /// The sample clock.
     pub clock: SampleClock,
     /// The sensor.

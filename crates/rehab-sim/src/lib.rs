@@ -12,6 +12,7 @@
 //! - [`observe`]: the observers (MCAP log, safety statistics, progress, stop flag);
 //! - [`summary`]: the end-of-session summary;
 //! - [`world`]: the Rapier multibody UR5 with the compliant orthosis;
+//! - [`model_plant`]: the UR5 on rehab-core's own dynamics (`session.plant = "model"`);
 //! - [`handle`]: the orthosis handle outside Rapier, stepped exactly (the rigid-sensor world);
 //! - [`patient`]: force-profile patients; [`human_arm`]: the articulated arm in the cuff;
 //! - [`scenario`]: TOML scenarios, validated;
@@ -33,6 +34,7 @@ pub mod handle;
 pub mod human_arm;
 pub mod kinds;
 pub mod log;
+pub mod model_plant;
 pub mod npy;
 pub mod observe;
 pub mod patient;

@@ -12,7 +12,7 @@ use rehab_core::control::settings::{
 use rehab_core::RehabError;
 
 use crate::patient::{default_force, PatientKind};
-use crate::world::OrthosisModel;
+use crate::world::{OrthosisModel, PlantKind};
 
 /// The embedded default scenario (also `scenarios/spastic_circle_pid.toml`).
 pub const DEFAULT_SCENARIO: &str = include_str!("../../../scenarios/spastic_circle_pid.toml");
@@ -115,12 +115,16 @@ pub struct SessionCfg {
     /// Samples of delay d (default 1).
     #[serde(default = "d_one")]
     pub delay_samples: usize,
-    /// Rapier solver iterations per step (default 1).
+    /// Rapier solver iterations per step, or the model plant's parts of a step (default 1).
     #[serde(default = "d_one")]
     pub substeps: usize,
     /// Seed (default 1).
     #[serde(default = "d_seed")]
     pub seed: u64,
+    /// Which plant: `"rapier"` (default, the Rapier multibody) or `"model"` (rehab-core's own
+    /// dynamics, semi-implicit Euler; `substeps` then splits each step; rigid sensor only).
+    #[serde(default)]
+    pub plant: PlantKind,
     /// Viscous damping of every arm joint [N·m·s/rad] (default 0).
     #[serde(default)]
     pub joint_damping_nm_s_per_rad: f64,
@@ -998,6 +1002,13 @@ impl Scenario {
         }
         if !(o.d2_n_s_per_m >= 0.0) {
             return bad("orthosis.d2_n_s_per_m", o.d2_n_s_per_m.to_string(), ">= 0");
+        }
+        if self.session.plant == PlantKind::Model && o.model == OrthosisModel::Multibody {
+            return bad(
+                "orthosis.model",
+                "\"multibody\"".to_string(),
+                "\"rigid\" with session.plant = \"model\" (the model plant has no compliant sensor)",
+            );
         }
         if !(self.sensor.range_n.is_finite() && self.sensor.range_n > 0.0) {
             return bad(

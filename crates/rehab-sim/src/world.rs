@@ -87,6 +87,107 @@ impl Ur5WorldBuilder<'_> {
     }
 }
 
+/// What the session loop needs of a plant, the UR5 with its orthosis: one interface for the
+/// Rapier world ([`Ur5World`]) and the model plant ([`crate::model_plant::ModelPlant`]).
+/// Frames: the base frame unless a name says otherwise.
+pub trait Plant: Send {
+    /// Joint positions [rad] and velocities [rad/s].
+    fn joint_state(&self) -> (SVector<f64, 6>, SVector<f64, 6>);
+    /// Handle position (the relaxer's end) [m] and velocity [m/s].
+    fn handle_state(&self) -> (Vector3<f64>, Vector3<f64>);
+    /// Rotation base_from_flange.
+    fn flange_rotation(&self) -> Matrix3<f64>;
+    /// The F/T sensor's force, sensor (flange) frame [N]: what the payload exerts on the flange.
+    fn sensor_force_in_sensor(&self) -> Vector3<f64>;
+    /// The same force in the base frame [N].
+    fn payload_force_on_flange(&self) -> Vector3<f64> {
+        self.flange_rotation() * self.sensor_force_in_sensor()
+    }
+    /// The relaxer's deflection, handle relative to the measuring face [m].
+    fn relaxer_deflection(&self) -> Vector3<f64>;
+    /// Engage or release the joint brakes.
+    fn set_brakes(&mut self, on: bool);
+    /// The joint torques for the next steps [N·m].
+    fn set_joint_torques(&mut self, tau: &SVector<f64, 6>);
+    /// The patient's force on the handle [N].
+    fn set_patient_force(&mut self, f: &Vector3<f64>);
+    /// One physics step.
+    fn step(&mut self);
+    /// The arm model (base_link → tool0) the plant was built from.
+    fn model(&self) -> &Model<6>;
+}
+
+/// Which plant a session runs on (`session.plant` of a scenario).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PlantKind {
+    /// The Rapier multibody UR5 ([`Ur5World`]): contacts, Rapier's implicit joint damping.
+    #[default]
+    Rapier,
+    /// `rehab-core`'s own forward dynamics stepped semi-implicitly, with the same handle,
+    /// sensor, supervisor and log ([`crate::model_plant::ModelPlant`]); for sweeps and fast
+    /// studies. Rigid sensor only.
+    Model,
+}
+
+/// The arm model with parts folded rigidly into wrist 3 (the last body): each (mass [kg],
+/// centre of mass in the flange frame [m], inertia about it in the flange frame [kg·m²]).
+///
+/// # Errors
+/// [`SimError::Rehab`] when the model cannot be rebuilt (never, for a valid arm).
+pub fn with_parts_on_wrist(
+    arm: &Model<6>,
+    parts: &[(f64, Vector3<f64>, Matrix3<f64>)],
+) -> Result<Model<6>, SimError> {
+    let mut bodies = *arm.bodies();
+    let tip = arm.last_from_tip();
+    let r = *tip.rotation.to_rotation_matrix().matrix();
+    let b = &mut bodies[5];
+    for (m, c_tip, i_tip) in parts {
+        let c = tip * nalgebra::Point3::from(*c_tip);
+        let total = b.mass_kg + m;
+        let com = if total > 0.0 {
+            (b.com_m * b.mass_kg + c.coords * *m) / total
+        } else {
+            b.com_m
+        };
+        let shift = |mass: f64, d: Vector3<f64>| {
+            (Matrix3::identity() * d.norm_squared() - d * d.transpose()) * mass
+        };
+        b.inertia_com = b.inertia_com
+            + shift(b.mass_kg, b.com_m - com)
+            + r * i_tip * r.transpose()
+            + shift(*m, c.coords - com);
+        b.com_m = com;
+        b.mass_kg = total;
+    }
+    let mut m = Model::new(*arm.joints(), bodies, *tip)?;
+    m.gravity_m_per_s2 = arm.gravity_m_per_s2;
+    Ok(m)
+}
+
+/// The orthosis parts on wrist 3: the sensor (mass at half its height) and the handle (mass
+/// `handle_mass_kg` and its inertia at its centre of mass), flange frame.
+#[must_use]
+pub fn orthosis_parts(
+    o: &OrthosisParams,
+    handle_mass_kg: f64,
+) -> [(f64, Vector3<f64>, Matrix3<f64>); 2] {
+    let h = o.sensor_height_m;
+    [
+        (
+            o.sensor_mass_kg,
+            Vector3::new(0.0, 0.0, h / 2.0),
+            Matrix3::identity() * 1e-4,
+        ),
+        (
+            handle_mass_kg,
+            Vector3::z() * h + HANDLE_COM,
+            handle_inertia(o.m2_kg),
+        ),
+    ]
+}
+
 /// Parameters of the compliant orthosis.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OrthosisParams {
@@ -185,10 +286,10 @@ fn mass_props(mass: f64, com: &Vector3<f64>, inertia: &Matrix3<f64>) -> MassProp
 }
 
 /// The handle's centre of mass in its own frame (the relaxer's end) [m].
-const HANDLE_COM: Vector3<f64> = Vector3::new(0.0, 0.0, 0.1);
+pub(crate) const HANDLE_COM: Vector3<f64> = Vector3::new(0.0, 0.0, 0.1);
 
 /// The handle's inertia about its centre of mass [kg·m²]: a 0.2 m shell of radius 5 cm.
-fn handle_inertia(m2: f64) -> Matrix3<f64> {
+pub(crate) fn handle_inertia(m2: f64) -> Matrix3<f64> {
     Matrix3::from_diagonal(&Vector3::new(
         m2 * (3.0 * 0.05f64.powi(2) + 0.04) / 12.0,
         m2 * (3.0 * 0.05f64.powi(2) + 0.04) / 12.0,
@@ -614,8 +715,7 @@ impl Ur5World {
             // as the compliant model reports it: the relaxer's end (face + e) and the
             // handle's centre-of-mass velocity
             let (face, _) = self.on_wrist(&self.face_in_link);
-            let (_, v) = self.on_wrist(&self.rest_in_link);
-            return (face + h.e_m, v + h.ed_m_per_s);
+            return (face + h.e_m, self.face_v + h.ed_m_per_s);
         }
         self.world
             .bodies
@@ -738,8 +838,16 @@ impl Ur5World {
                 b.add_torque(v(&(at - nv(com)).cross(&pull)), true);
             }
             self.world.step();
-            let (_, vr) = self.on_wrist(&self.rest_in_link);
-            let (_, vs) = self.on_wrist(&self.face_in_link);
+            // the points' velocities from the joint velocities (Rapier refreshes its bodies'
+            // velocities from the multibody only at its next step)
+            let (q, qd) = self.joint_state();
+            let mut jv = |p: &Vector3<f64>| {
+                self.model
+                    .point_jacobian(&mut self.data, &q, 5, p)
+                    .fixed_rows::<3>(0)
+                    * qd
+            };
+            let (vr, vs) = (jv(&self.rest_in_link), jv(&self.face_in_link));
             self.face_a = (vr - self.face_v) / self.dt_s;
             self.face_v = vr;
             self.sensor_a = (vs - self.sensor_v) / self.dt_s;
@@ -761,6 +869,39 @@ impl Ur5World {
     /// Scratch data for FK on the model.
     pub fn data_mut(&mut self) -> &mut Data<6> {
         &mut self.data
+    }
+}
+
+impl Plant for Ur5World {
+    fn joint_state(&self) -> (SVector<f64, 6>, SVector<f64, 6>) {
+        Self::joint_state(self)
+    }
+    fn handle_state(&self) -> (Vector3<f64>, Vector3<f64>) {
+        Self::handle_state(self)
+    }
+    fn flange_rotation(&self) -> Matrix3<f64> {
+        Self::flange_rotation(self)
+    }
+    fn sensor_force_in_sensor(&self) -> Vector3<f64> {
+        Self::sensor_force_in_sensor(self)
+    }
+    fn relaxer_deflection(&self) -> Vector3<f64> {
+        Self::relaxer_deflection(self)
+    }
+    fn set_brakes(&mut self, on: bool) {
+        Self::set_brakes(self, on);
+    }
+    fn set_joint_torques(&mut self, tau: &SVector<f64, 6>) {
+        Self::set_joint_torques(self, tau);
+    }
+    fn set_patient_force(&mut self, f: &Vector3<f64>) {
+        Self::set_patient_force(self, f);
+    }
+    fn step(&mut self) {
+        Self::step(self);
+    }
+    fn model(&self) -> &Model<6> {
+        Self::model(self)
     }
 }
 

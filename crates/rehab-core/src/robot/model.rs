@@ -575,6 +575,17 @@ impl<const N: usize> Model<N> {
         point_in_link_m: &Vector3<f64>,
     ) -> SMatrix<f64, 6, N> {
         self.forward_kinematics(data, q);
+        Self::point_jacobian_of_fk(data, link, point_in_link_m)
+    }
+
+    /// [`Model::point_jacobian`] on the kinematics already in `data` (a
+    /// [`Model::forward_kinematics`] at the q wanted): several points for one FK.
+    #[must_use]
+    pub fn point_jacobian_of_fk(
+        data: &Data<N>,
+        link: usize,
+        point_in_link_m: &Vector3<f64>,
+    ) -> SMatrix<f64, 6, N> {
         let link = link.min(N - 1);
         let r = data.pos[link] + data.rot[link] * point_in_link_m;
         let mut j = SMatrix::<f64, 6, N>::zeros();

@@ -11,10 +11,13 @@ use rehab_core::safety::supervisor::{LimitAction, StopCategory, SupervisorConfig
 
 use crate::engine::{Phase, Sensor, Session};
 use crate::error::SimError;
+use crate::model_plant::ModelPlant;
 use crate::scenario::ControllerCfg;
 use crate::scenario::{SafetyCfg, Scenario, SensorCfg};
 use crate::sensor::FtSensor;
-use crate::world::{OrthosisParams, Ur5World, UR5_URDF};
+use crate::world::{
+    orthosis_parts, with_parts_on_wrist, OrthosisParams, Plant, PlantKind, Ur5World, UR5_URDF,
+};
 
 /// The arm model (base_link → tool0), the plant's and the servo's.
 ///
@@ -46,47 +49,7 @@ pub fn tcp_model() -> Result<Model<6>, SimError> {
 /// # Errors
 /// [`SimError::Urdf`] or a refused model (never, for the embedded URDF).
 pub fn supervisor_model(orth: &OrthosisParams) -> Result<Model<6>, SimError> {
-    let arm = arm_model()?;
-    let mut bodies = *arm.bodies();
-    let tip = arm.last_from_tip();
-    let r = *tip.rotation.to_rotation_matrix().matrix();
-    let h = orth.sensor_height_m;
-    let m2 = orth.m2_kg;
-    let handle_i = Matrix3::from_diagonal(&Vector3::new(
-        m2 * (3.0 * 0.05f64.powi(2) + 0.04) / 12.0,
-        m2 * (3.0 * 0.05f64.powi(2) + 0.04) / 12.0,
-        m2 * 0.05f64.powi(2) / 2.0,
-    ));
-    let parts = [
-        (
-            orth.sensor_mass_kg,
-            tip * nalgebra::Point3::new(0.0, 0.0, h / 2.0),
-            Matrix3::identity() * 1e-4,
-        ),
-        (
-            m2,
-            tip * nalgebra::Point3::new(0.0, 0.0, h + 0.1),
-            r * handle_i * r.transpose(),
-        ),
-    ];
-    let b = &mut bodies[5];
-    for (m, c, i) in parts {
-        let total = b.mass_kg + m;
-        if !(total > 0.0) {
-            continue;
-        }
-        let com = (b.com_m * b.mass_kg + c.coords * m) / total;
-        let shift = |mass: f64, d: Vector3<f64>| {
-            (Matrix3::identity() * d.norm_squared() - d * d.transpose()) * mass
-        };
-        b.inertia_com =
-            b.inertia_com + shift(b.mass_kg, b.com_m - com) + i + shift(m, c.coords - com);
-        b.com_m = com;
-        b.mass_kg = total;
-    }
-    let mut m = Model::new(*arm.joints(), bodies, *tip)?;
-    m.gravity_m_per_s2 = arm.gravity_m_per_s2;
-    Ok(m)
+    with_parts_on_wrist(&arm_model()?, &orthosis_parts(orth, orth.m2_kg))
 }
 
 /// The flange pointing down (tool z along −z of the base), the teaching-in and flexion pose.
@@ -219,6 +182,8 @@ pub struct PlantSpec {
     pub sensor: Option<(SensorCfg, u64)>,
     /// The inner position servo's bandwidth [rad/s].
     pub servo_omega_rad_per_s: f64,
+    /// Which plant.
+    pub plant: PlantKind,
 }
 
 impl PlantSpec {
@@ -233,6 +198,7 @@ impl PlantSpec {
             substeps: s.substeps,
             joint_damping_nm_s_per_rad: s.joint_damping_nm_s_per_rad,
             sensor: Some((sc.sensor, s.seed)),
+            plant: s.plant,
             servo_omega_rad_per_s: match &sc.controller {
                 ControllerCfg::TeachReplay(c) => c.servo_omega_rad_per_s,
                 _ => TeachReplaySettings::default().servo_omega_rad_per_s,
@@ -253,13 +219,25 @@ pub fn session(
     phases: Vec<Phase>,
 ) -> Result<Session, SimError> {
     let arm = arm_model()?;
-    let world = Ur5World::builder(&arm)
-        .orthosis(orth)
-        .at(q0)
-        .dt_s(spec.dt_s)
-        .substeps(spec.substeps)
-        .joint_damping(spec.joint_damping_nm_s_per_rad)
-        .build()?;
+    let world: Box<dyn Plant> = match spec.plant {
+        PlantKind::Rapier => Box::new(
+            Ur5World::builder(&arm)
+                .orthosis(orth)
+                .at(q0)
+                .dt_s(spec.dt_s)
+                .substeps(spec.substeps)
+                .joint_damping(spec.joint_damping_nm_s_per_rad)
+                .build()?,
+        ),
+        PlantKind::Model => Box::new(ModelPlant::new(
+            &arm,
+            orth,
+            q0,
+            spec.dt_s,
+            spec.substeps,
+            spec.joint_damping_nm_s_per_rad,
+        )?),
+    };
     let clock = SampleClock::new(spec.dt_s, spec.tau_s, spec.delay_samples)?;
     let servo = InnerServo::new(
         arm,

@@ -30,7 +30,7 @@ use crate::human_arm::{ArmCfg, HumanArm};
 use crate::patient::{PatientKind, Profile};
 use crate::scenario::{SafetyCfg, Scenario, SensorCfg};
 use crate::summary::{GuardSummary, Summary, TeachingSummary};
-use crate::world::OrthosisParams;
+use crate::world::{OrthosisParams, PlantKind};
 
 /// Most force samples a teaching-in law keeps for its ratio and vibration (2^22: 35 h at
 /// τ = 30 ms); later samples are not kept.
@@ -68,6 +68,8 @@ pub struct TeachingInRun {
     pub safety: SafetyCfg,
     /// The sensor's range for the supervisor [N] (the sensor model's, or 50 N).
     pub sensor_range_n: f64,
+    /// Which plant (default Rapier).
+    pub plant: PlantKind,
 }
 
 /// A patient's articulated arm ([`HumanArm`]) strapped to the handle by the cuff, leading the
@@ -120,6 +122,7 @@ impl TeachingInRun {
             sensor: None,
             safety: SafetyCfg::default(),
             sensor_range_n: 50.0,
+            plant: PlantKind::Rapier,
         }
     }
 
@@ -163,6 +166,7 @@ impl TeachingInRun {
             sensor: Some((sc.sensor, s.seed)),
             safety: sc.safety,
             sensor_range_n: sc.sensor.range_n,
+            plant: sc.session.plant,
         }
     }
 
@@ -175,6 +179,7 @@ impl TeachingInRun {
             joint_damping_nm_s_per_rad: joint_damping,
             sensor: self.sensor,
             servo_omega_rad_per_s: servo_omega,
+            plant: self.plant,
         }
     }
 }

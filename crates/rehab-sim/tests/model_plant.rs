@@ -1,0 +1,191 @@
+//! The model plant (`session.plant = "model"`, rehab-core's own dynamics) against the Rapier
+//! world it stands in for, and both against the analysis (issue #14's fidelity list).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+use nalgebra::{SVector, Vector3};
+use rehab_core::robot::{Data, Model};
+use rehab_sim::model_plant::ModelPlant;
+use rehab_sim::scenario::{Scenario, DEFAULT_SCENARIO};
+use rehab_sim::world::{OrthosisModel, OrthosisParams, Plant, Ur5World};
+
+fn arm() -> Model<6> {
+    Model::from_urdf_str(include_str!("../../../urdf/ur5.urdf"), "base_link", "tool0").unwrap()
+}
+
+/// One step from the same state, the same torques and patient force: from rest the joint
+/// accelerations of the two plants agree to rounding; moving, they differ by O(dt), because
+/// Rapier's multibody takes the Coriolis terms semi-implicitly into its augmented mass matrix
+/// (`Multibody::update_acceleration`) where the model plant takes them explicitly.
+#[test]
+fn one_step_from_the_same_state_gives_the_same_accelerations() {
+    let m = arm();
+    let q0 = SVector::<f64, 6>::from([0.3, -1.1, 1.3, -0.8, 1.2, 0.4]);
+    let o = OrthosisParams::default();
+    assert_eq!(o.model, OrthosisModel::Rigid);
+    let dt = 1e-3;
+    let mut rapier = Ur5World::builder(&m)
+        .orthosis(o)
+        .at(&q0)
+        .dt_s(dt)
+        .build()
+        .unwrap();
+    let mut model = ModelPlant::new(&m, o, &q0, dt, 1, 0.0).unwrap();
+    let tau = SVector::<f64, 6>::from([5.0, 20.0, 8.0, 1.0, 0.5, 0.2]);
+    let f = Vector3::new(2.0, -1.0, 3.0);
+    let (mut first, mut worst) = (f64::NAN, 0.0f64);
+    for k in 0..3 {
+        let (_, v0r) = rapier.joint_state();
+        let (_, v0m) = model.joint_state();
+        for p in [&mut rapier as &mut dyn Plant, &mut model] {
+            p.set_joint_torques(&tau);
+            p.set_patient_force(&f);
+            p.step();
+        }
+        let ((qr, v1r), (qm, v1m)) = (rapier.joint_state(), model.joint_state());
+        let (ar, am) = ((v1r - v0r) / dt, (v1m - v0m) / dt);
+        let rel = (ar - am).norm() / am.norm();
+        println!(
+            "step {k}: |a_rapier − a_model|/|a_model| = {rel:.2e}, |Δq| = {:.2e} rad",
+            (qr - qm).norm()
+        );
+        if k == 0 {
+            first = rel;
+            // from rest the sensed force and the handle agree as well
+            let d = (rapier.sensor_force_in_sensor() - model.sensor_force_in_sensor()).norm();
+            let e = (rapier.relaxer_deflection() - model.relaxer_deflection()).norm();
+            assert!(d < 1e-6 && e < 1e-12, "sensor {d} N, relaxer {e} m");
+        }
+        worst = worst.max(rel);
+    }
+    assert!(first < 1e-10, "from rest: {first}");
+    assert!(worst < 1e-3, "moving: {worst}");
+}
+
+/// At rest under gravity compensation (the arm with the orthosis folded in), the model plant
+/// stays at rest: no start-up kick, the sensor reads the payload's weight.
+#[test]
+fn gravity_compensation_holds_the_model_plant() {
+    let m = arm();
+    let o = OrthosisParams::default();
+    let q0 = SVector::<f64, 6>::from([1.2, -1.6, 1.6, 0.0, 1.57, 0.0]);
+    let payload = rehab_sim::kinds::plant::supervisor_model(&o).unwrap();
+    let g = payload.gravity(&mut Data::new(&payload), &q0);
+    let mut p = ModelPlant::new(&m, o, &q0, 1e-3, 1, 0.0).unwrap();
+    p.set_joint_torques(&g);
+    for _ in 0..2000 {
+        p.step();
+    }
+    let (q, qd) = p.joint_state();
+    assert!((q - q0).norm() < 1e-6 && qd.norm() < 1e-6, "{q} {qd}");
+    let weight = (o.m2_kg + o.sensor_mass_kg) * 9.81;
+    assert!((p.sensor_force_in_sensor().norm() - weight).abs() < 1e-6);
+}
+
+fn session(plant: &str, duration: f64, out: Option<std::path::PathBuf>) -> serde_json::Value {
+    let sets = [
+        format!("session.duration_s={duration}"),
+        format!("session.plant=\"{plant}\""),
+    ];
+    let text = Scenario::apply_overrides(DEFAULT_SCENARIO, &sets, "t").unwrap();
+    let sc = Scenario::from_toml(&text, "t").unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = rehab_sim::session::run(&sc, out, &stop, &mut |_| {}).unwrap();
+    serde_json::to_value(&s).unwrap()
+}
+
+/// The first second of the default session: the joints of the two plants within 1e-4 rad at
+/// every logged sample.
+#[test]
+fn the_first_second_of_the_default_session_agrees_joint_by_joint() {
+    let dir = std::env::temp_dir().join(format!("rehab-model-plant-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let q = |plant: &str| {
+        let out = dir.join(format!("{plant}.mcap"));
+        session(plant, 1.0, Some(out.clone()));
+        let ch = rehab_sim::log::read_counts(&out).unwrap();
+        ch["/joint_states"]
+            .1
+            .iter()
+            .map(|r| r[..6].to_vec())
+            .collect::<Vec<_>>()
+    };
+    let (a, b) = (q("rapier"), q("model"));
+    assert_eq!(a.len(), b.len());
+    let worst = a
+        .iter()
+        .zip(&b)
+        .flat_map(|(x, y)| x.iter().zip(y).map(|(u, v)| (u - v).abs()))
+        .fold(0.0f64, f64::max);
+    println!("default session, first second: largest joint difference {worst:.2e} rad");
+    assert!(worst < 1e-4, "{worst}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Every summary figure of the default 10 s session within 2 %, a figure near zero within 2 %
+/// of a floor in its unit: for a force the session's total force (the spastic default
+/// patient's mean control force is the small difference of two 5 N forces), 1 mm for a length,
+/// 0.01 for the rest; and the teaching-in loop against the analysis on the model plant.
+#[test]
+fn summaries_agree_and_the_analysis_holds_on_the_model_plant() {
+    let (a, b) = (session("rapier", 10.0, None), session("model", 10.0, None));
+    let mut bad = Vec::new();
+    let total_n = a["total_force_mean_n"].as_f64().unwrap().abs();
+    for (k, va) in a.as_object().unwrap() {
+        let (Some(x), Some(y)) = (va.as_f64(), b[k].as_f64()) else {
+            continue;
+        };
+        if ["wall_s", "real_time_factor"].contains(&k.as_str()) {
+            continue;
+        }
+        let floor = if k.ends_with("_n") {
+            total_n
+        } else if k.ends_with("_n2") {
+            0.01 * total_n * total_n
+        } else if k.ends_with("_m") {
+            1e-3
+        } else {
+            0.01
+        };
+        let ok = (x - y).abs() <= 0.02 * x.abs().max(floor);
+        println!(
+            "{k}: Rapier {x:.6}, model {y:.6}{}",
+            if ok { "" } else { "  <-- beyond 2 %" }
+        );
+        if !ok {
+            bad.push(k.clone());
+        }
+    }
+    assert!(bad.is_empty(), "{bad:?}");
+    let text = include_str!("../../../scenarios/teaching_in_stable.toml");
+    let text = Scenario::apply_overrides(text, &["session.plant=\"model\"".into()], "t").unwrap();
+    let sc = Scenario::from_toml(&text, "t").unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = serde_json::to_value(rehab_sim::session::run(&sc, None, &stop, &mut |_| {}).unwrap())
+        .unwrap();
+    let (ratio, g, rho) = (
+        s["force_error_ratio"].as_f64().unwrap(),
+        s["growth_per_sample"].as_f64().unwrap(),
+        s["spectral_radius"].as_f64().unwrap(),
+    );
+    println!("model plant, teaching_in_stable: ratio {ratio:.4} (eq. 7: 0.6), growth {g:.4} vs ρ {rho:.4}");
+    assert!((ratio - 0.6).abs() / 0.6 < 0.02 && (g - rho).abs() / rho < 0.005);
+}
+
+/// A compliant-multibody orthosis has no model plant: refused, naming the field.
+#[test]
+fn the_model_plant_refuses_a_compliant_sensor() {
+    let text = Scenario::apply_overrides(
+        DEFAULT_SCENARIO,
+        &[
+            "session.plant=\"model\"".into(),
+            "orthosis.model=\"multibody\"".into(),
+        ],
+        "t",
+    )
+    .unwrap();
+    let e = Scenario::from_toml(&text, "t").unwrap_err().to_string();
+    assert!(e.contains("orthosis.model"), "{e}");
+}
