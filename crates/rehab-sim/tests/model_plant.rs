@@ -189,3 +189,74 @@ fn the_model_plant_refuses_a_compliant_sensor() {
     let e = Scenario::from_toml(&text, "t").unwrap_err().to_string();
     assert!(e.contains("orthosis.model"), "{e}");
 }
+
+/// The free swing's energy drift per plant (issue #14): the arm released from rest at a
+/// stretched pose with no torque and no damping for 2 s at 1 ms, E = T + V of the arm model
+/// (the orthosis reduced to 1 mg so that the arm's own energy is what is stepped). Semi-implicit
+/// Euler and Rapier's multibody both conserve a nearby energy: the drift stays bounded.
+#[test]
+fn free_swing_energy_drift_per_plant() {
+    let m = arm();
+    let q0 = SVector::<f64, 6>::from([0.3, -0.4, 0.9, -0.8, 1.2, 0.4]);
+    let light = OrthosisParams {
+        m2_kg: 1e-6,
+        sensor_mass_kg: 1e-6,
+        s2_n_per_m: 1.0,
+        d2_n_s_per_m: 0.0,
+        ..OrthosisParams::default()
+    };
+    let bare = OrthosisParams {
+        attached: false,
+        ..OrthosisParams::default()
+    };
+    let mut plants: Vec<(&str, Box<dyn Plant>)> = vec![
+        (
+            "Rapier, bare arm",
+            Box::new(
+                Ur5World::builder(&m)
+                    .orthosis(bare)
+                    .at(&q0)
+                    .build()
+                    .unwrap(),
+            ),
+        ),
+        (
+            "Rapier, default world",
+            Box::new(
+                Ur5World::builder(&m)
+                    .orthosis(light)
+                    .at(&q0)
+                    .build()
+                    .unwrap(),
+            ),
+        ),
+        (
+            "model plant, semi-implicit Euler",
+            Box::new(ModelPlant::new(&m, light, &q0, 1e-3, 1, 0.0).unwrap()),
+        ),
+        (
+            "model plant, 10 substeps",
+            Box::new(ModelPlant::new(&m, light, &q0, 1e-3, 10, 0.0).unwrap()),
+        ),
+    ];
+    let mut d = Data::new(&m);
+    for (name, p) in &mut plants {
+        let energy = |p: &dyn Plant, d: &mut Data<6>| {
+            let (q, qd) = p.joint_state();
+            m.kinetic_energy(d, &q, &qd) + m.potential_energy(d, &q)
+        };
+        let e0 = energy(p.as_ref(), &mut d);
+        let (mut drift, mut t_max) = (0.0f64, 0.0f64);
+        for _ in 0..2000 {
+            p.step();
+            let (q, qd) = p.joint_state();
+            drift = drift.max((energy(p.as_ref(), &mut d) - e0).abs());
+            t_max = t_max.max(m.kinetic_energy(&mut d, &q, &qd));
+        }
+        println!("{name}: free swing 2 s, largest |ΔE| {drift:.4} J against a largest kinetic energy {t_max:.2} J ({:.2} %)", 100.0 * drift / t_max);
+        assert!(
+            t_max > 1.0 && drift < 0.05 * t_max,
+            "{name}: {drift} J of {t_max} J"
+        );
+    }
+}
