@@ -273,7 +273,8 @@ def test_configs_patch_their_preset_through_serde():
     np.testing.assert_array_equal(rehab.control.ThesisHybrid.default_config(0.002)["rotation_ref"],
                                   [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
     s = rehab.control.Supervisor(dt_s=0.002, workspace={"kind": "sphere", "center_m": [0, 0.4, 0.3], "radius_m": 0.2})
-    assert s is not None and rehab.control.Supervisor.default_config(0.002)["taught_norm_n"] is None
+    assert isinstance(s, rehab.control.Supervisor)
+    assert rehab.control.Supervisor.default_config(0.002)["taught_norm_n"] is None
     for call, field in [
         (lambda: rehab.control.ThesisHybrid(dt_s=0.002, force_law={"tt_s": 0.4}), "tt_s"),
         (lambda: rehab.control.ThesisHybrid(dt_s=0.002, force_law={"kind": "lowpass", "gain": 2.0}), "tau_s"),

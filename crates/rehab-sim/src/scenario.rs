@@ -143,7 +143,7 @@ pub struct OrthosisCfg {
     /// Relaxer damping [N·s/m] (default 20).
     pub d2_n_s_per_m: f64,
     /// How the sensor and handle are simulated: `"rigid"` (the sensor welded to the flange,
-    /// the handle stepped exactly outside Rapier; s1 is then not used by the world) or
+    /// the handle stepped exactly outside Rapier; a scenario that sets s1 is then refused) or
     /// `"multibody"` (both compliant joints of the arm's multibody, the reference).
     pub model: OrthosisModel,
 }
@@ -686,6 +686,20 @@ fn refuse_unused(raw: &toml::Table, file: &str) -> Result<(), ScenarioError> {
             }
         }
     }
+    // s1 is the compliant sensor's: the rigid default welds the sensor and would ignore it
+    if let Some(toml::Value::Table(o)) = raw.get("orthosis") {
+        let model = o
+            .get("model")
+            .and_then(toml::Value::as_str)
+            .unwrap_or("rigid");
+        if o.contains_key("s1_n_per_m") && model != "multibody" {
+            return Err(not_for(
+                "orthosis.s1_n_per_m".into(),
+                format!("orthosis.model = {model:?} (the sensor welded to the flange)"),
+                "leave it out, or orthosis.model = \"multibody\"".into(),
+            ));
+        }
+    }
     // within [arm]: the circle's arm aims ahead on the path, teaching-in's reaches forward
     let not_for_arm = arm_fields_unused_by(kind);
     if let Some(toml::Value::Table(t)) = raw.get("arm") {
@@ -898,6 +912,12 @@ impl Scenario {
         let [_, patient, _] = fields_for(kind, self.patient.kind());
         if let Some(toml::Value::Table(sub)) = t.get_mut("patient") {
             sub.retain(|k, _| patient.contains(&k));
+        }
+        if self.orthosis.model != OrthosisModel::Multibody {
+            // the welded sensor has no s1: the resolved scenario shows only what applies
+            if let Some(toml::Value::Table(o)) = t.get_mut("orthosis") {
+                o.remove("s1_n_per_m");
+            }
         }
         if self.patient.kind() != PatientKind::Articulated {
             t.remove("arm");

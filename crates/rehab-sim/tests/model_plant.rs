@@ -190,6 +190,22 @@ fn the_model_plant_refuses_a_compliant_sensor() {
     assert!(e.contains("orthosis.model"), "{e}");
 }
 
+/// s1 belongs to the compliant sensor: set with the rigid default it is refused by name, with
+/// the multibody it is taken.
+#[test]
+fn s1_is_refused_where_the_sensor_is_rigid() {
+    let with = |extra: &str| {
+        let text = format!("{DEFAULT_SCENARIO}\n[orthosis]\ns1_n_per_m = 2.0e5\n{extra}");
+        Scenario::from_toml(&text, "t").map(|s| s.orthosis.s1_n_per_m)
+    };
+    let e = with("").unwrap_err().to_string();
+    assert!(
+        e.contains("orthosis.s1_n_per_m") && e.contains("multibody"),
+        "{e}"
+    );
+    assert_eq!(with("model = \"multibody\"").unwrap(), 2.0e5);
+}
+
 /// The free swing's energy drift per plant (issue #14): the arm released from rest at a
 /// stretched pose with no torque and no damping for 2 s at 1 ms, E = T + V of the arm model
 /// (the orthosis reduced to 1 mg so that the arm's own energy is what is stepped). Semi-implicit

@@ -504,7 +504,9 @@ fn phase_parts(
                 r.orthosis.m2_kg,
                 r.orthosis.s2_n_per_m,
                 r.tau_s,
-                Some(r.orthosis.s1_n_per_m),
+                // the analysis' sensor is the world's: in series only when it is compliant
+                (r.orthosis.model == crate::world::OrthosisModel::Multibody)
+                    .then_some(r.orthosis.s1_n_per_m),
             )
             .ok()
         })
