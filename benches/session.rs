@@ -171,5 +171,29 @@ fn loop_share(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench, loop_share);
+/// Sweep throughput (issue #14): the default 10 s session, four seeds, on a rayon pool of one
+/// thread and of two (`rehab_sim::sweep::run`, what `rehab-sim sweep --jobs` runs), with each
+/// plant. Criterion reports sessions per second; per core-second is that over the threads.
+fn sweep_throughput(c: &mut Criterion) {
+    let axes = [rehab::sim::sweep::Axis::parse("session.seed=1,2,3,4").unwrap()];
+    let mut g = c.benchmark_group("sweep_4_sessions");
+    g.sample_size(10);
+    g.throughput(criterion::Throughput::Elements(4));
+    for plant in ["rapier", "model"] {
+        let base = [format!("session.plant=\"{plant}\"")];
+        for jobs in [1, 2] {
+            g.bench_function(format!("{plant}_{jobs}_threads"), |b| {
+                b.iter(|| {
+                    let out = rehab::sim::sweep::run(DEFAULT_SCENARIO, "bench", &base, &axes, jobs)
+                        .unwrap();
+                    assert_eq!(out.len(), 4);
+                    out
+                });
+            });
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench, loop_share, sweep_throughput);
 criterion_main!(benches);

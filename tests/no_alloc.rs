@@ -365,9 +365,12 @@ fn the_model_plant_step_allocates_nothing_and_rapiers_is_counted() {
     let q0 = SVector::<f64, 6>::from([1.2, -1.6, 1.6, 0.0, 1.57, 0.0]);
     let o = OrthosisParams::default();
     let mut model = ModelPlant::new(&arm, o, &q0, 1e-3, 2, 0.5).unwrap();
+    let mut rk4 = ModelPlant::new(&arm, o, &q0, 1e-3, 2, 0.5)
+        .unwrap()
+        .with_integrator(rehab::sim::world::Integrator::Rk4);
     let mut rapier = Ur5World::builder(&arm).orthosis(o).at(&q0).build().unwrap();
     let tau = SVector::<f64, 6>::from([1.0, 30.0, 10.0, 1.0, 0.5, 0.1]);
-    for p in [&mut model as &mut dyn Plant, &mut rapier] {
+    for p in [&mut model as &mut dyn Plant, &mut rk4, &mut rapier] {
         p.set_joint_torques(&tau);
         p.set_patient_force(&Vector3::new(2.0, 0.0, -1.0));
         p.step(); // Rapier sizes its workspaces on its first step
@@ -378,12 +381,21 @@ fn the_model_plant_step_allocates_nothing_and_rapiers_is_counted() {
             model.step();
         }
     });
+    let n_rk4 = allocations(|| {
+        for k in 0..1000 {
+            rk4.set_brakes(k > 500);
+            rk4.step();
+        }
+    });
     let n_rapier = allocations(|| {
         for _ in 0..1000 {
             rapier.step();
         }
     });
-    println!("allocations in 1000 steps: model plant {n_model}, Rapier world {n_rapier}");
-    assert_eq!(n_model, 0);
+    println!(
+        "allocations in 1000 steps: model plant {n_model} (RK4 {n_rk4}), Rapier world {n_rapier}"
+    );
+    assert_eq!((n_model, n_rk4), (0, 0));
     assert!(model.joint_state().1.iter().all(|x| x.is_finite()));
+    assert!(rk4.joint_state().1.iter().all(|x| x.is_finite()));
 }

@@ -289,7 +289,8 @@ def test_cli_chart_npy_is_what_numpy_loads_and_what_python_computes(sim_bin, tmp
 
 def test_the_model_plant_from_python_matches_rapier_and_refuses_a_compliant_sensor():
     """`session.plant = "model"` runs the same scenario on rehab-core's dynamics: the summary
-    figures agree with Rapier's (the default world), and a compliant sensor is refused by name."""
+    figures agree with Rapier's (the default world), by semi-implicit Euler and by RK4, and a
+    compliant sensor (or RK4 on Rapier) is refused by name."""
     sc = teaching(3.0)
     a = rehab.sim.summary(sc)
     b = rehab.sim.summary(sc, overrides={"session.plant": "model"})
@@ -300,3 +301,9 @@ def test_the_model_plant_from_python_matches_rapier_and_refuses_a_compliant_sens
     assert b["spectral_radius"] == a["spectral_radius"]
     with pytest.raises(InvalidInputError, match="orthosis.model"):
         rehab.sim.summary(sc, overrides={"session.plant": "model", "orthosis.model": "multibody"})
+    # RK4 on the model plant: the same figures; on Rapier it is refused by name
+    c = rehab.sim.summary(sc, overrides={"session.plant": "model", "session.integrator": "rk4"})
+    assert c["stopped_at_s"] == pytest.approx(a["stopped_at_s"], rel=0.02)
+    assert c["growth_per_sample"] == pytest.approx(b["growth_per_sample"], rel=0.005)
+    with pytest.raises(InvalidInputError, match="session.integrator"):
+        rehab.sim.summary(sc, overrides={"session.integrator": "rk4"})

@@ -11,8 +11,23 @@
 //! [e, ė, u, ∫e, ∫ė]: it gives the state after the step and the step's mean coupling force
 //! s2·ē + d2·ē̇, which is what the face (wrist 3) receives. Exact in the state, so any s2 is
 //! stable at any step, stiff relaxers included.
+//!
+//! [`RigidOrthosis`] is that handle with the rigid F/T sensor on wrist 3: the one
+//! implementation of the default orthosis, shared by the Rapier world and the model plant.
 
-use nalgebra::{SMatrix, Vector3};
+use nalgebra::{Matrix3, SMatrix, Vector3};
+
+/// The handle's centre of mass in its own frame (the relaxer's end) [m].
+pub(crate) const HANDLE_COM: Vector3<f64> = Vector3::new(0.0, 0.0, 0.1);
+
+/// The handle's inertia about its centre of mass [kg·m²]: a 0.2 m shell of radius 5 cm.
+pub(crate) fn handle_inertia(m2: f64) -> Matrix3<f64> {
+    Matrix3::from_diagonal(&Vector3::new(
+        m2 * (3.0 * 0.05f64.powi(2) + 0.04) / 12.0,
+        m2 * (3.0 * 0.05f64.powi(2) + 0.04) / 12.0,
+        m2 * 0.05f64.powi(2) / 2.0,
+    ))
+}
 
 /// The handle's state and its exact one-step map.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -73,6 +88,106 @@ impl ExactHandle {
     #[must_use]
     pub fn coupling_force(&self) -> Vector3<f64> {
         self.e_m * self.s2 + self.ed_m_per_s * self.d2
+    }
+}
+
+/// The default orthosis (`orthosis.model = "rigid"`) as both plants carry it: the F/T sensor
+/// rigid on the flange (its mass part of wrist 3), the handle on its relaxer stepped exactly
+/// ([`ExactHandle`]) relative to its rest point, and the sensed force as the reaction at the
+/// measuring face, from the simulated state (Kovács & Stépán Fig. 3; MuJoCo's welded F/T
+/// sensor): s2·e + d2·ė + m_s·(g − a_face).
+///
+/// A plant calls, each step: [`RigidOrthosis::step_handle`] (the pull to put on wrist 3),
+/// steps its arm, then [`RigidOrthosis::track`] with the two points' velocities J(q)·q̇.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RigidOrthosis {
+    /// The handle on its relaxer.
+    pub handle: ExactHandle,
+    /// The measuring face, wrist 3's frame [m].
+    pub face_in_link: Vector3<f64>,
+    /// The handle's rest point (its centre of mass with the relaxer undeflected), wrist 3's
+    /// frame [m].
+    pub rest_in_link: Vector3<f64>,
+    /// After the last step: the rest point's and the face's velocities [m/s] and their mean
+    /// accelerations over it [m/s²], base frame.
+    rest_v: Vector3<f64>,
+    rest_a: Vector3<f64>,
+    face_v: Vector3<f64>,
+    face_a: Vector3<f64>,
+    m2_kg: f64,
+    sensor_mass_kg: f64,
+    g: Vector3<f64>,
+}
+
+impl RigidOrthosis {
+    /// The `handle` (mass `m2_kg` [kg]) at rest under gravity `g` [m/s²] (base frame), the
+    /// sensor's tool-side mass `sensor_mass_kg` [kg], the measuring face and the handle's rest
+    /// point in wrist 3's frame [m]; `crate::world::OrthosisParams::rigid` builds it.
+    #[must_use]
+    pub fn new(
+        handle: ExactHandle,
+        m2_kg: f64,
+        sensor_mass_kg: f64,
+        face_in_link: Vector3<f64>,
+        rest_in_link: Vector3<f64>,
+        g: &Vector3<f64>,
+    ) -> Self {
+        Self {
+            handle,
+            face_in_link,
+            rest_in_link,
+            rest_v: Vector3::zeros(),
+            rest_a: Vector3::zeros(),
+            face_v: Vector3::zeros(),
+            face_a: Vector3::zeros(),
+            m2_kg,
+            sensor_mass_kg,
+            g: *g,
+        }
+    }
+
+    /// The handle over one step under the patient's force `f_patient` [N] (base frame), with
+    /// wrist 3 at rotation `rot5` (base_from_link): its mean pull on wrist 3 [N] (base
+    /// frame) and the point it acts at, the handle's centre of mass at the step's start
+    /// (wrist 3's frame) [m]. The face's motion enters as the rest point's acceleration over
+    /// the last step (the input u of the module docs).
+    pub fn step_handle(
+        &mut self,
+        f_patient: &Vector3<f64>,
+        rot5: &Matrix3<f64>,
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        let u = f_patient / self.m2_kg + self.g - self.rest_a;
+        let at_in_link = self.rest_in_link + rot5.transpose() * self.handle.e_m;
+        (self.handle.step(&u), at_in_link)
+    }
+
+    /// After the arm's step of `h_s` [s]: the rest point's and the face's new velocities
+    /// [m/s] (base frame, from J(q)·q̇), their mean accelerations over it by difference (the
+    /// handle's next step takes the rest point's as its input: one physics step of lag).
+    pub fn track(&mut self, rest_v: &Vector3<f64>, face_v: &Vector3<f64>, h_s: f64) {
+        self.rest_a = (rest_v - self.rest_v) / h_s;
+        self.face_a = (face_v - self.face_v) / h_s;
+        self.rest_v = *rest_v;
+        self.face_v = *face_v;
+    }
+
+    /// The sensed force in the sensor (flange) frame [N], the flange at rotation
+    /// `base_from_flange`: the relaxer's pull and the tool-side sensor mass's m_s·(g − a).
+    #[must_use]
+    pub fn sensed_force_in_sensor(&self, base_from_flange: &Matrix3<f64>) -> Vector3<f64> {
+        let inertial = (self.g - self.face_a) * self.sensor_mass_kg;
+        base_from_flange.transpose() * (self.handle.coupling_force() + inertial)
+    }
+
+    /// The handle's position and velocity as the compliant model reports them, the face at
+    /// `face_m` (base frame): the relaxer's end (face + e) [m] and the handle's centre-of-mass
+    /// velocity [m/s].
+    #[must_use]
+    pub fn handle_state(&self, face_m: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+        (
+            face_m + self.handle.e_m,
+            self.rest_v + self.handle.ed_m_per_s,
+        )
     }
 }
 

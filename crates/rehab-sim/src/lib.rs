@@ -13,7 +13,8 @@
 //! - [`summary`]: the end-of-session summary;
 //! - [`world`]: the Rapier multibody UR5 with the compliant orthosis;
 //! - [`model_plant`]: the UR5 on rehab-core's own dynamics (`session.plant = "model"`);
-//! - [`handle`]: the orthosis handle outside Rapier, stepped exactly (the rigid-sensor world);
+//! - [`handle`]: the orthosis handle outside Rapier, stepped exactly, and the rigid orthosis
+//!   both plants carry by default;
 //! - [`patient`]: force-profile patients; [`human_arm`]: the articulated arm in the cuff;
 //! - [`scenario`]: TOML scenarios, validated;
 //! - [`sensor`]: the F/T sensor model (bias, noise, saturation, ZOH, dropouts);

@@ -4,25 +4,34 @@
 //! stepped exactly outside the arm ([`crate::handle`]), the same sensed force, and under the
 //! same session loop, supervisor and log.
 //!
-//! Each physics step (split in `substeps` equal parts) is semi-implicit Euler with the joint
-//! damping (and the brakes' [`BRAKE_DAMPING_NM_S_PER_RAD`]) taken implicitly, as Rapier takes
-//! its joint damping:
+//! Each physics step is split in `substeps` equal parts of length h, each integrated by the
+//! scenario's `session.integrator` ([`Integrator`]):
 //!
-//! (M(q) + c·h·I) q̇⁺ = M(q) q̇ + h (τ + Jₚᵀ F̄ − C(q, q̇) q̇ − g(q)),  q⁺ = q + h q̇⁺,
+//! - **semi-implicit Euler** (the default) with the joint damping c (and the brakes'
+//!   [`BRAKE_DAMPING_NM_S_PER_RAD`]) taken implicitly, as Rapier takes its joint damping:
 //!
-//! with Jₚ the Jacobian of the handle's centre of mass and F̄ its mean pull over the step.
-//! What it leaves out that Rapier has: contacts (there are none in the sessions) and Rapier's
-//! solver (its multibody integrates the same equations; `tests/model_plant.rs` compares one
-//! step and the first second of a session).
+//!   (M(q) + c·h·I) q̇⁺ = M(q) q̇ + h (τ + Jₚᵀ F̄ − C(q, q̇) q̇ − g(q)),  q⁺ = q + h q̇⁺;
+//!
+//! - **RK4**: the classical fourth-order Runge–Kutta method on M(q) q̈ = τ + Jₚᵀ F̄ − C q̇ − g,
+//!   between two implicit half steps of the damping, (M(q) + c·h/2·I) q̇⁺ = M(q) q̇ (Strang
+//!   splitting; Hairer, Lubich & Wanner (2006) §II.5). While the brakes are engaged a part
+//!   is the semi-implicit Euler one: they are a stiff hold (10⁵ N·m·s/rad), under which the
+//!   split would let the arm fall freely within each part.
+//!
+//! Jₚ is the Jacobian of the handle's centre of mass and F̄ its mean pull over the part
+//! ([`RigidOrthosis`]). What it leaves out that Rapier has: contacts (there are none in the
+//! sessions) and Rapier's solver (its multibody integrates the same equations, the Coriolis
+//! term semi-implicitly; `tests/model_plant.rs` compares one step and the first second of a
+//! session).
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 use rehab_core::robot::{Data, Model};
 
 use crate::error::SimError;
-use crate::handle::ExactHandle;
+use crate::handle::RigidOrthosis;
 use crate::world::{
-    orthosis_parts, with_parts_on_wrist, OrthosisParams, Plant, BRAKE_DAMPING_NM_S_PER_RAD,
-    HANDLE_COM,
+    orthosis_parts, with_parts_on_wrist, Integrator, OrthosisParams, Plant,
+    BRAKE_DAMPING_NM_S_PER_RAD,
 };
 
 /// The model plant.
@@ -36,30 +45,22 @@ pub struct ModelPlant {
     qd: SVector<f64, 6>,
     tau: SVector<f64, 6>,
     f_patient: Vector3<f64>,
-    handle: ExactHandle,
-    orthosis: OrthosisParams,
-    /// The measuring face and the handle's rest point in wrist 3's frame [m].
-    face_in_link: Vector3<f64>,
-    rest_in_link: Vector3<f64>,
-    /// After the last step: wrist 3's pose, the rest point's and the face's velocities and
-    /// their accelerations over the step (base frame).
+    orthosis: RigidOrthosis,
+    /// Wrist 3's pose after the last step (base frame).
     rot5: Matrix3<f64>,
     pos5: Vector3<f64>,
-    rest_v: Vector3<f64>,
-    rest_a: Vector3<f64>,
-    face_v: Vector3<f64>,
-    face_a: Vector3<f64>,
     tip_rot: Matrix3<f64>,
     joint_damping: f64,
     braked: bool,
     h: f64,
     substeps: usize,
+    integrator: Integrator,
 }
 
 impl ModelPlant {
     /// The UR5 `arm` (base_link → tool0) at rest at `q0` [rad] with the orthosis `o` (its
-    /// sensor rigid), stepped every `dt_s` [s] in `substeps` parts, joint damping
-    /// [N·m·s/rad].
+    /// sensor rigid), stepped every `dt_s` [s] in `substeps` parts by semi-implicit Euler,
+    /// joint damping [N·m·s/rad].
     ///
     /// # Errors
     /// [`SimError::World`] for a compliant-multibody orthosis (the model plant has the rigid
@@ -79,8 +80,6 @@ impl ModelPlant {
         }
         let dynamics = with_parts_on_wrist(arm, &orthosis_parts(&o, 0.0))?;
         let tip = arm.last_from_tip();
-        let tip_r = *tip.rotation.to_rotation_matrix().matrix();
-        let tip_p = tip.translation.vector;
         let substeps = substeps.max(1);
         #[allow(clippy::cast_precision_loss)]
         let h = dt_s / substeps as f64;
@@ -88,13 +87,7 @@ impl ModelPlant {
         dynamics.forward_kinematics(&mut data, q0);
         Ok(Self {
             arm: arm.clone(),
-            handle: ExactHandle::at_rest(
-                o.m2_kg,
-                o.s2_n_per_m,
-                o.d2_n_s_per_m,
-                h,
-                &arm.gravity_m_per_s2,
-            ),
+            orthosis: o.rigid(tip, h, &arm.gravity_m_per_s2),
             rot5: data.rot[5],
             pos5: data.pos[5],
             dynamics,
@@ -103,19 +96,20 @@ impl ModelPlant {
             qd: SVector::zeros(),
             tau: SVector::zeros(),
             f_patient: Vector3::zeros(),
-            orthosis: o,
-            face_in_link: tip_p + tip_r * Vector3::new(0.0, 0.0, o.sensor_height_m),
-            rest_in_link: tip_p + tip_r * (Vector3::z() * o.sensor_height_m + HANDLE_COM),
-            rest_v: Vector3::zeros(),
-            rest_a: Vector3::zeros(),
-            face_v: Vector3::zeros(),
-            face_a: Vector3::zeros(),
-            tip_rot: tip_r,
+            tip_rot: tip.rotation.to_rotation_matrix().into_inner(),
             joint_damping,
             braked: false,
             h,
             substeps,
+            integrator: Integrator::SemiImplicitEuler,
         })
+    }
+
+    /// The same plant integrated by `integrator` (module docs).
+    #[must_use]
+    pub const fn with_integrator(mut self, integrator: Integrator) -> Self {
+        self.integrator = integrator;
+        self
     }
 
     /// The linear Jacobian of a point of wrist 3 (its frame) on the kinematics in `data`.
@@ -125,26 +119,42 @@ impl ModelPlant {
             .into_owned()
     }
 
-    /// One semi-implicit Euler part of length h (module docs).
+    /// One part of length h (module docs).
     fn substep(&mut self) {
-        let g = self.dynamics.gravity_m_per_s2;
-        let u = self.f_patient / self.orthosis.m2_kg + g - self.rest_a;
-        // the pull acts at the handle's centre of mass: the rest point plus the deflection
-        // (the kinematics in `data` are those of the current q, from the last part)
-        let at_in_link = self.rest_in_link + self.rot5.transpose() * self.handle.e_m;
-        let pull = self.handle.step(&u);
-        let tau_ext = self.point_jacobian(&at_in_link).transpose() * pull;
+        // the pull acts at the handle's centre of mass (the kinematics in `data` are those of
+        // the current q, from the last part)
+        let (pull, at_in_link) = self.orthosis.step_handle(&self.f_patient, &self.rot5);
         let c = if self.braked {
             BRAKE_DAMPING_NM_S_PER_RAD
         } else {
             self.joint_damping
         };
-        let tau = self.tau + tau_ext;
+        if self.integrator == Integrator::Rk4 && !self.braked {
+            self.damp(c * 0.5);
+            self.rk4(&at_in_link, &pull);
+            self.damp(c * 0.5);
+        } else {
+            // (the brakes are a stiff hold: the split would let the arm fall freely inside
+            // each part, so a braked part is always the implicit Euler one)
+            let tau = self.tau + self.point_jacobian(&at_in_link).transpose() * pull;
+            self.euler(&tau, c);
+        }
+        // the kinematics of the new q, the points' velocities and accelerations
+        self.dynamics.forward_kinematics(&mut self.data, &self.q);
+        let vr = self.point_jacobian(&self.orthosis.rest_in_link) * self.qd;
+        let vf = self.point_jacobian(&self.orthosis.face_in_link) * self.qd;
+        self.orthosis.track(&vr, &vf, self.h);
+        self.rot5 = self.data.rot[5];
+        self.pos5 = self.data.pos[5];
+    }
+
+    /// Semi-implicit Euler under the joint torques `tau` with the damping c implicit.
+    fn euler(&mut self, tau: &SVector<f64, 6>, c: f64) {
         if c == 0.0 {
             // no damping: the forward dynamics' one pass (CRBA, bias, Cholesky)
             if let Ok(qdd) = self
                 .dynamics
-                .forward_dynamics(&mut self.data, &self.q, &self.qd, &tau)
+                .forward_dynamics(&mut self.data, &self.q, &self.qd, tau)
             {
                 self.qd += qdd * self.h;
             }
@@ -159,16 +169,55 @@ impl ModelPlant {
             }
         }
         self.q += self.qd * self.h;
-        // the kinematics of the new q, the points' velocities and accelerations
-        self.dynamics.forward_kinematics(&mut self.data, &self.q);
-        let vr = self.point_jacobian(&self.rest_in_link) * self.qd;
-        let vf = self.point_jacobian(&self.face_in_link) * self.qd;
-        self.rest_a = (vr - self.rest_v) / self.h;
-        self.face_a = (vf - self.face_v) / self.h;
-        self.rest_v = vr;
-        self.face_v = vf;
-        self.rot5 = self.data.rot[5];
-        self.pos5 = self.data.pos[5];
+    }
+
+    /// The damping flow M q̈ = −c_h/h·q̇ over h by implicit Euler: (M + c_h·h·I) q̇⁺ = M q̇.
+    fn damp(&mut self, c_h: f64) {
+        if c_h == 0.0 {
+            return;
+        }
+        let m = *self.dynamics.crba(&mut self.data, &self.q);
+        let a = m + SMatrix::<f64, 6, 6>::identity() * (c_h * self.h);
+        if let Some(chol) = a.cholesky() {
+            self.qd = chol.solve(&(m * self.qd));
+        }
+    }
+
+    /// q̈ at (q, q̇) under the joint torques and the pull at `at_in_link` (its Jacobian at q).
+    fn accel(
+        &mut self,
+        q: &SVector<f64, 6>,
+        qd: &SVector<f64, 6>,
+        at_in_link: &Vector3<f64>,
+        pull: &Vector3<f64>,
+    ) -> Option<SVector<f64, 6>> {
+        self.dynamics.forward_kinematics(&mut self.data, q);
+        let tau = self.tau + self.point_jacobian(at_in_link).transpose() * pull;
+        self.dynamics
+            .forward_dynamics(&mut self.data, q, qd, &tau)
+            .ok()
+    }
+
+    /// One classical RK4 step of the undamped dynamics (the pull held over the part).
+    fn rk4(&mut self, at_in_link: &Vector3<f64>, pull: &Vector3<f64>) {
+        let (q, qd, h) = (self.q, self.qd, self.h);
+        let step = |me: &mut Self| -> Option<(SVector<f64, 6>, SVector<f64, 6>)> {
+            let a1 = me.accel(&q, &qd, at_in_link, pull)?;
+            let (q2, v2) = (q + qd * (h / 2.0), qd + a1 * (h / 2.0));
+            let a2 = me.accel(&q2, &v2, at_in_link, pull)?;
+            let (q3, v3) = (q + v2 * (h / 2.0), qd + a2 * (h / 2.0));
+            let a3 = me.accel(&q3, &v3, at_in_link, pull)?;
+            let (q4, v4) = (q + v3 * h, qd + a3 * h);
+            let a4 = me.accel(&q4, &v4, at_in_link, pull)?;
+            Some((
+                q + (qd + (v2 + v3) * 2.0 + v4) * (h / 6.0),
+                qd + (a1 + (a2 + a3) * 2.0 + a4) * (h / 6.0),
+            ))
+        };
+        if let Some((q, qd)) = step(self) {
+            self.q = q;
+            self.qd = qd;
+        }
     }
 }
 
@@ -177,19 +226,18 @@ impl Plant for ModelPlant {
         (self.q, self.qd)
     }
     fn handle_state(&self) -> (Vector3<f64>, Vector3<f64>) {
-        let face = self.pos5 + self.rot5 * self.face_in_link;
-        (face + self.handle.e_m, self.rest_v + self.handle.ed_m_per_s)
+        self.orthosis
+            .handle_state(&(self.pos5 + self.rot5 * self.orthosis.face_in_link))
     }
     fn flange_rotation(&self) -> Matrix3<f64> {
         self.rot5 * self.tip_rot
     }
     fn sensor_force_in_sensor(&self) -> Vector3<f64> {
-        let inertial =
-            (self.dynamics.gravity_m_per_s2 - self.face_a) * self.orthosis.sensor_mass_kg;
-        self.flange_rotation().transpose() * (self.handle.coupling_force() + inertial)
+        self.orthosis
+            .sensed_force_in_sensor(&self.flange_rotation())
     }
     fn relaxer_deflection(&self) -> Vector3<f64> {
-        self.handle.e_m
+        self.orthosis.handle.e_m
     }
     fn set_brakes(&mut self, on: bool) {
         self.braked = on;

@@ -12,7 +12,7 @@ use rehab_core::control::settings::{
 use rehab_core::RehabError;
 
 use crate::patient::{default_force, PatientKind};
-use crate::world::{OrthosisModel, PlantKind};
+use crate::world::{Integrator, OrthosisModel, PlantKind};
 
 /// The embedded default scenario (also `scenarios/spastic_circle_pid.toml`).
 pub const DEFAULT_SCENARIO: &str = include_str!("../../../scenarios/spastic_circle_pid.toml");
@@ -125,6 +125,10 @@ pub struct SessionCfg {
     /// dynamics, semi-implicit Euler; `substeps` then splits each step; rigid sensor only).
     #[serde(default)]
     pub plant: PlantKind,
+    /// The model plant's integrator: `"semi_implicit_euler"` (default; Rapier's scheme) or
+    /// `"rk4"` (fourth order, damping split off implicitly; `session.plant = "model"` only).
+    #[serde(default)]
+    pub integrator: Integrator,
     /// Viscous damping of every arm joint [N·m·s/rad] (default 0).
     #[serde(default)]
     pub joint_damping_nm_s_per_rad: f64,
@@ -1028,6 +1032,13 @@ impl Scenario {
                 "orthosis.model",
                 "\"multibody\"".to_string(),
                 "\"rigid\" with session.plant = \"model\" (the model plant has no compliant sensor)",
+            );
+        }
+        if self.session.plant == PlantKind::Rapier && self.session.integrator == Integrator::Rk4 {
+            return bad(
+                "session.integrator",
+                "\"rk4\"".to_string(),
+                "\"semi_implicit_euler\" with session.plant = \"rapier\" (Rapier steps its multibody by semi-implicit Euler; \"rk4\" needs session.plant = \"model\")",
             );
         }
         if !(self.sensor.range_n.is_finite() && self.sensor.range_n > 0.0) {

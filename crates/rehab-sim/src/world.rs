@@ -18,7 +18,7 @@ use rapier3d_f64::prelude::*;
 use rehab_core::robot::{Data, Model};
 
 use crate::error::SimError;
-use crate::handle::ExactHandle;
+use crate::handle::{handle_inertia, ExactHandle, RigidOrthosis, HANDLE_COM};
 
 /// The URDF every session uses (`urdf/ur5.urdf`: the UR5 with the F/T sensor and the
 /// orthosis as fixed frames tool0 → ft_sensor → orthosis).
@@ -130,6 +130,22 @@ pub enum PlantKind {
     Model,
 }
 
+/// How the model plant integrates each part of a step (`session.integrator` of a scenario).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Integrator {
+    /// Semi-implicit (symplectic) Euler with the joint damping and brakes implicit, as Rapier
+    /// steps its multibody (the only scheme of `session.plant = "rapier"`).
+    #[default]
+    SemiImplicitEuler,
+    /// The classical fourth-order Runge–Kutta method on the undamped dynamics, with the joint
+    /// damping as an implicit half step before and after it (Strang splitting; Hairer,
+    /// Lubich & Wanner, *Geometric Numerical Integration* (2006) §II.5); braked parts are
+    /// semi-implicit Euler (the brakes' 10⁵ N·m·s/rad would make any explicit treatment of
+    /// the damping unstable). Model plant only; four forward dynamics per part.
+    Rk4,
+}
+
 /// The arm model with parts folded rigidly into wrist 3 (the last body): each (mass [kg],
 /// centre of mass in the flange frame [m], inertia about it in the flange frame [kg·m²]).
 ///
@@ -186,6 +202,31 @@ pub fn orthosis_parts(
             handle_inertia(o.m2_kg),
         ),
     ]
+}
+
+impl OrthosisParams {
+    /// The rigid orthosis ([`OrthosisModel::Rigid`]) on an arm whose flange is
+    /// `last_from_tip` in wrist 3's frame, at rest under gravity `g` [m/s²], its handle
+    /// stepped every `dt_s` [s]: the one construction of both plants.
+    #[must_use]
+    pub fn rigid(
+        &self,
+        last_from_tip: &nalgebra::Isometry3<f64>,
+        dt_s: f64,
+        g: &Vector3<f64>,
+    ) -> RigidOrthosis {
+        let tip_r = last_from_tip.rotation.to_rotation_matrix().into_inner();
+        let tip_p = last_from_tip.translation.vector;
+        let face = Vector3::z() * self.sensor_height_m;
+        RigidOrthosis::new(
+            ExactHandle::at_rest(self.m2_kg, self.s2_n_per_m, self.d2_n_s_per_m, dt_s, g),
+            self.m2_kg,
+            self.sensor_mass_kg,
+            tip_p + tip_r * face,
+            tip_p + tip_r * (face + HANDLE_COM),
+            g,
+        )
+    }
 }
 
 /// Parameters of the compliant orthosis.
@@ -285,18 +326,6 @@ fn mass_props(mass: f64, com: &Vector3<f64>, inertia: &Matrix3<f64>) -> MassProp
     )
 }
 
-/// The handle's centre of mass in its own frame (the relaxer's end) [m].
-pub(crate) const HANDLE_COM: Vector3<f64> = Vector3::new(0.0, 0.0, 0.1);
-
-/// The handle's inertia about its centre of mass [kg·m²]: a 0.2 m shell of radius 5 cm.
-pub(crate) fn handle_inertia(m2: f64) -> Matrix3<f64> {
-    Matrix3::from_diagonal(&Vector3::new(
-        m2 * (3.0 * 0.05f64.powi(2) + 0.04) / 12.0,
-        m2 * (3.0 * 0.05f64.powi(2) + 0.04) / 12.0,
-        m2 * 0.05f64.powi(2) / 2.0,
-    ))
-}
-
 /// The simulated world.
 pub struct Ur5World {
     /// Rapier's world.
@@ -313,18 +342,8 @@ pub struct Ur5World {
     mb_link_of_sensor: usize,
     joint_damping: f64,
     braked: bool,
-    /// The handle outside Rapier ([`OrthosisModel::Rigid`]).
-    exact: Option<ExactHandle>,
-    /// The measuring face and the handle's rest point (its centre of mass with the relaxer
-    /// undeflected) in wrist 3's frame [m].
-    face_in_link: Vector3<f64>,
-    rest_in_link: Vector3<f64>,
-    /// The rest point's velocity after the last step and its acceleration over it, and the
-    /// face's (the sensor's tool side), base frame.
-    face_v: Vector3<f64>,
-    face_a: Vector3<f64>,
-    sensor_v: Vector3<f64>,
-    sensor_a: Vector3<f64>,
+    /// The rigid sensor and the handle outside Rapier ([`OrthosisModel::Rigid`]).
+    exact: Option<RigidOrthosis>,
     dt_s: f64,
     /// Wrist 3's centre of mass in its frame, sensor and handle inertia included.
     wrist_com: Vector,
@@ -479,21 +498,8 @@ impl Ur5World {
             mb_link_of_sensor: 0,
             joint_damping,
             braked: false,
-            exact: rigid.then(|| {
-                ExactHandle::at_rest(
-                    orthosis.m2_kg,
-                    orthosis.s2_n_per_m,
-                    orthosis.d2_n_s_per_m,
-                    dt_s,
-                    &model.gravity_m_per_s2,
-                )
-            }),
-            face_in_link: tip_p + tip_r * Vector3::new(0.0, 0.0, orthosis.sensor_height_m),
-            rest_in_link: tip_p + tip_r * (Vector3::z() * orthosis.sensor_height_m + HANDLE_COM),
-            face_v: Vector3::zeros(),
-            face_a: Vector3::zeros(),
-            sensor_v: Vector3::zeros(),
-            sensor_a: Vector3::zeros(),
+            exact: rigid
+                .then(|| orthosis.rigid(model.last_from_tip(), dt_s, &model.gravity_m_per_s2)),
             dt_s,
             wrist_com,
         };
@@ -645,12 +651,8 @@ impl Ur5World {
     /// joint deflection, in the flange (sensor) frame [N].
     #[must_use]
     pub fn sensor_force_in_sensor(&self) -> Vector3<f64> {
-        if let Some(h) = &self.exact {
-            // the reaction at the face: the relaxer's pull and the tool-side sensor mass's
-            // m_s·(g − a), from the simulated state
-            let inertial =
-                (self.model.gravity_m_per_s2 - self.sensor_a) * self.orthosis.sensor_mass_kg;
-            return self.flange_rotation().transpose() * (h.coupling_force() + inertial);
+        if let Some(o) = &self.exact {
+            return o.sensed_force_in_sensor(&self.flange_rotation());
         }
         self.translational_coords(self.sensor) * self.orthosis.s1_n_per_m
     }
@@ -690,7 +692,7 @@ impl Ur5World {
     #[must_use]
     pub fn relaxer_deflection(&self) -> Vector3<f64> {
         if let Some(h) = &self.exact {
-            return h.e_m;
+            return h.handle.e_m;
         }
         self.flange_rotation() * self.translational_coords(self.handle)
     }
@@ -711,11 +713,8 @@ impl Ur5World {
     /// Handle (orthosis) position [m] and velocity [m/s] in the base frame.
     #[must_use]
     pub fn handle_state(&self) -> (Vector3<f64>, Vector3<f64>) {
-        if let Some(h) = &self.exact {
-            // as the compliant model reports it: the relaxer's end (face + e) and the
-            // handle's centre-of-mass velocity
-            let (face, _) = self.on_wrist(&self.face_in_link);
-            return (face + h.e_m, self.face_v + h.ed_m_per_s);
+        if let Some(o) = &self.exact {
+            return o.handle_state(&self.on_wrist(&o.face_in_link).0);
         }
         self.world
             .bodies
@@ -819,39 +818,34 @@ impl Ur5World {
                 b.add_torque(v(&(-t)), true);
             }
         }
-        if self.exact.is_some() {
+        if let Some(o) = self.exact.as_mut() {
             // the handle over this step; its mean pull on wrist 3 at its centre of mass (the
             // relaxer transmits the pull and, locked in rotation, its moment)
-            let (rest, _) = self.on_wrist(&self.rest_in_link);
-            let u =
-                self.f_patient / self.orthosis.m2_kg + self.model.gravity_m_per_s2 - self.face_a;
-            let Some(h) = self.exact.as_mut() else {
+            let Some(b) = self.world.bodies.get_mut(self.links[5]) else {
                 return;
             };
-            let at = rest + h.e_m;
-            let pull = h.step(&u);
-            if let Some(b) = self.world.bodies.get_mut(self.links[5]) {
-                // the moment about wrist 3's centre of mass as built (Rapier's own centre is
-                // stale until its first step has taken the added masses in)
-                let com = b.position().translation + b.position().rotation * self.wrist_com;
-                b.add_force(v(&pull), true);
-                b.add_torque(v(&(at - nv(com)).cross(&pull)), true);
-            }
+            let rot5 = matrix_from_rot(&b.position().rotation);
+            let (pull, at_in_link) = o.step_handle(&self.f_patient, &rot5);
+            // the moment about wrist 3's centre of mass as built (Rapier's own centre is
+            // stale until its first step has taken the added masses in)
+            let arm = rot5 * (at_in_link - nv(self.wrist_com));
+            b.add_force(v(&pull), true);
+            b.add_torque(v(&arm.cross(&pull)), true);
             self.world.step();
             // the points' velocities from the joint velocities (Rapier refreshes its bodies'
             // velocities from the multibody only at its next step)
             let (q, qd) = self.joint_state();
+            let Some(o) = self.exact.as_mut() else {
+                return;
+            };
             let mut jv = |p: &Vector3<f64>| {
                 self.model
                     .point_jacobian(&mut self.data, &q, 5, p)
                     .fixed_rows::<3>(0)
                     * qd
             };
-            let (vr, vs) = (jv(&self.rest_in_link), jv(&self.face_in_link));
-            self.face_a = (vr - self.face_v) / self.dt_s;
-            self.face_v = vr;
-            self.sensor_a = (vs - self.sensor_v) / self.dt_s;
-            self.sensor_v = vs;
+            let (vr, vf) = (jv(&o.rest_in_link), jv(&o.face_in_link));
+            o.track(&vr, &vf, self.dt_s);
             return;
         }
         if let Some(b) = self.world.bodies.get_mut(self.handle) {

@@ -9,7 +9,9 @@ use nalgebra::{SVector, Vector3};
 use rehab_core::robot::{Data, Model};
 use rehab_sim::model_plant::ModelPlant;
 use rehab_sim::scenario::{Scenario, DEFAULT_SCENARIO};
-use rehab_sim::world::{OrthosisModel, OrthosisParams, Plant, Ur5World};
+use rehab_sim::world::{
+    orthosis_parts, with_parts_on_wrist, Integrator, OrthosisModel, OrthosisParams, Plant, Ur5World,
+};
 
 fn arm() -> Model<6> {
     Model::from_urdf_str(include_str!("../../../urdf/ur5.urdf"), "base_link", "tool0").unwrap()
@@ -84,11 +86,15 @@ fn gravity_compensation_holds_the_model_plant() {
     assert!((p.sensor_force_in_sensor().norm() - weight).abs() < 1e-6);
 }
 
+/// The default session on `plant` ("rapier", "model", or "rk4": the model plant by RK4).
 fn session(plant: &str, duration: f64, out: Option<std::path::PathBuf>) -> serde_json::Value {
-    let sets = [
-        format!("session.duration_s={duration}"),
-        format!("session.plant=\"{plant}\""),
-    ];
+    let mut sets = vec![format!("session.duration_s={duration}")];
+    if plant == "rk4" {
+        sets.push("session.plant=\"model\"".into());
+        sets.push("session.integrator=\"rk4\"".into());
+    } else {
+        sets.push(format!("session.plant=\"{plant}\""));
+    }
     let text = Scenario::apply_overrides(DEFAULT_SCENARIO, &sets, "t").unwrap();
     let sc = Scenario::from_toml(&text, "t").unwrap();
     let stop = Arc::new(AtomicBool::new(false));
@@ -130,48 +136,74 @@ fn the_first_second_of_the_default_session_agrees_joint_by_joint() {
 /// 0.01 for the rest; and the teaching-in loop against the analysis on the model plant.
 #[test]
 fn summaries_agree_and_the_analysis_holds_on_the_model_plant() {
-    let (a, b) = (session("rapier", 10.0, None), session("model", 10.0, None));
+    let a = session("rapier", 10.0, None);
     let mut bad = Vec::new();
-    let total_n = a["total_force_mean_n"].as_f64().unwrap().abs();
-    for (k, va) in a.as_object().unwrap() {
-        let (Some(x), Some(y)) = (va.as_f64(), b[k].as_f64()) else {
-            continue;
-        };
-        if ["wall_s", "real_time_factor"].contains(&k.as_str()) {
-            continue;
-        }
-        let floor = if k.ends_with("_n") {
-            total_n
-        } else if k.ends_with("_n2") {
-            0.01 * total_n * total_n
-        } else if k.ends_with("_m") {
-            1e-3
-        } else {
-            0.01
-        };
-        let ok = (x - y).abs() <= 0.02 * x.abs().max(floor);
-        println!(
-            "{k}: Rapier {x:.6}, model {y:.6}{}",
-            if ok { "" } else { "  <-- beyond 2 %" }
-        );
-        if !ok {
-            bad.push(k.clone());
+    for plant in ["model", "rk4"] {
+        let b = session(plant, 10.0, None);
+        let total_n = a["total_force_mean_n"].as_f64().unwrap().abs();
+        for (k, va) in a.as_object().unwrap() {
+            let (Some(x), Some(y)) = (va.as_f64(), b[k].as_f64()) else {
+                continue;
+            };
+            if ["wall_s", "real_time_factor"].contains(&k.as_str()) {
+                continue;
+            }
+            let floor = if k.ends_with("_n") {
+                total_n
+            } else if k.ends_with("_n2") {
+                0.01 * total_n * total_n
+            } else if k.ends_with("_m") {
+                1e-3
+            } else {
+                0.01
+            };
+            let ok = (x - y).abs() <= 0.02 * x.abs().max(floor);
+            println!(
+                "{k}: Rapier {x:.6}, {plant} {y:.6}{}",
+                if ok { "" } else { "  <-- beyond 2 %" }
+            );
+            if !ok {
+                bad.push(format!("{plant}: {k}"));
+            }
         }
     }
     assert!(bad.is_empty(), "{bad:?}");
-    let text = include_str!("../../../scenarios/teaching_in_stable.toml");
-    let text = Scenario::apply_overrides(text, &["session.plant=\"model\"".into()], "t").unwrap();
-    let sc = Scenario::from_toml(&text, "t").unwrap();
-    let stop = Arc::new(AtomicBool::new(false));
-    let s = serde_json::to_value(rehab_sim::session::run(&sc, None, &stop, &mut |_| {}).unwrap())
-        .unwrap();
-    let (ratio, g, rho) = (
-        s["force_error_ratio"].as_f64().unwrap(),
-        s["growth_per_sample"].as_f64().unwrap(),
-        s["spectral_radius"].as_f64().unwrap(),
+    for integrator in ["semi_implicit_euler", "rk4"] {
+        let text = include_str!("../../../scenarios/teaching_in_stable.toml");
+        let sets = [
+            "session.plant=\"model\"".into(),
+            format!("session.integrator=\"{integrator}\""),
+        ];
+        let text = Scenario::apply_overrides(text, &sets, "t").unwrap();
+        let sc = Scenario::from_toml(&text, "t").unwrap();
+        let stop = Arc::new(AtomicBool::new(false));
+        let s =
+            serde_json::to_value(rehab_sim::session::run(&sc, None, &stop, &mut |_| {}).unwrap())
+                .unwrap();
+        let (ratio, g, rho) = (
+            s["force_error_ratio"].as_f64().unwrap(),
+            s["growth_per_sample"].as_f64().unwrap(),
+            s["spectral_radius"].as_f64().unwrap(),
+        );
+        println!("model plant ({integrator}), teaching_in_stable: ratio {ratio:.4} (eq. 7: 0.6), growth {g:.4} vs ρ {rho:.4}");
+        assert!((ratio - 0.6).abs() / 0.6 < 0.02 && (g - rho).abs() / rho < 0.005);
+    }
+}
+
+/// RK4 is the model plant's: with Rapier it is refused, naming the field.
+#[test]
+fn rk4_is_refused_on_rapier() {
+    let text = Scenario::apply_overrides(
+        DEFAULT_SCENARIO,
+        &["session.integrator=\"rk4\"".into()],
+        "t",
+    )
+    .unwrap();
+    let e = Scenario::from_toml(&text, "t").unwrap_err().to_string();
+    assert!(
+        e.contains("session.integrator") && e.contains("model"),
+        "{e}"
     );
-    println!("model plant, teaching_in_stable: ratio {ratio:.4} (eq. 7: 0.6), growth {g:.4} vs ρ {rho:.4}");
-    assert!((ratio - 0.6).abs() / 0.6 < 0.02 && (g - rho).abs() / rho < 0.005);
 }
 
 /// A compliant-multibody orthosis has no model plant: refused, naming the field.
@@ -254,9 +286,22 @@ fn free_swing_energy_drift_per_plant() {
             "model plant, 10 substeps",
             Box::new(ModelPlant::new(&m, light, &q0, 1e-3, 10, 0.0).unwrap()),
         ),
+        (
+            "model plant, RK4",
+            Box::new(
+                ModelPlant::new(&m, light, &q0, 1e-3, 1, 0.0)
+                    .unwrap()
+                    .with_integrator(Integrator::Rk4),
+            ),
+        ),
     ];
+    let mut drifts = Vec::new();
+    // the energy of what each plant steps: the bare arm, or the arm with the (light) sensor
+    // and the handle's inertia folded into wrist 3
+    let folded = with_parts_on_wrist(&m, &orthosis_parts(&light, 0.0)).unwrap();
     let mut d = Data::new(&m);
     for (name, p) in &mut plants {
+        let m = if name.contains("bare") { &m } else { &folded };
         let energy = |p: &dyn Plant, d: &mut Data<6>| {
             let (q, qd) = p.joint_state();
             m.kinetic_energy(d, &q, &qd) + m.potential_energy(d, &q)
@@ -274,5 +319,57 @@ fn free_swing_energy_drift_per_plant() {
             t_max > 1.0 && drift < 0.05 * t_max,
             "{name}: {drift} J of {t_max} J"
         );
+        drifts.push(drift / t_max);
     }
+    // first order: ten parts drift about a tenth; fourth order: RK4 at 1 ms drifts under
+    // 1e-4 of the kinetic energy (measured 1.7e-5, against 1.3e-3 for Euler in ten parts)
+    assert!(drifts[3] < 0.2 * drifts[2], "{drifts:?}");
+    assert!(
+        drifts[4] < 1e-4 && drifts[4] < 0.05 * drifts[3],
+        "{drifts:?}"
+    );
+}
+
+/// RK4 holds the arm under the brakes (10⁵ N·m·s/rad, far past any explicit scheme's limit at
+/// 1 ms) as semi-implicit Euler does, and its damping split damps a joint-damped swing.
+#[test]
+fn rk4_is_stable_under_the_brakes_and_damping() {
+    let m = arm();
+    let q0 = SVector::<f64, 6>::from([0.3, -0.4, 0.9, -0.8, 1.2, 0.4]);
+    let o = OrthosisParams::default();
+    let mut peaks = Vec::new();
+    for integrator in [Integrator::SemiImplicitEuler, Integrator::Rk4] {
+        let mut p = ModelPlant::new(&m, o, &q0, 1e-3, 1, 0.0)
+            .unwrap()
+            .with_integrator(integrator);
+        p.set_brakes(true);
+        for _ in 0..1000 {
+            p.step();
+        }
+        let (q, qd) = p.joint_state();
+        assert!(
+            (q - q0).amax() < 1e-2 && qd.amax() < 1e-2,
+            "{integrator:?} braked: moved {} rad, {} rad/s",
+            (q - q0).amax(),
+            qd.amax()
+        );
+        let mut p = ModelPlant::new(&m, o, &q0, 1e-3, 1, 5.0)
+            .unwrap()
+            .with_integrator(integrator);
+        let mut peak = 0.0f64;
+        for k in 0..3000 {
+            p.step();
+            if k > 2500 {
+                peak = peak.max(p.joint_state().1.amax());
+            }
+        }
+        println!("{integrator:?}: damped swing, last 0.5 s peak {peak} rad/s");
+        peaks.push(peak);
+    }
+    // c = 5 N·m·s/rad: the largest joint speed of the last half second, the same in both
+    // (1.1746 and 1.1753 rad/s)
+    assert!(
+        peaks[0] < 2.0 && (peaks[1] - peaks[0]).abs() < 0.01 * peaks[0],
+        "{peaks:?}"
+    );
 }

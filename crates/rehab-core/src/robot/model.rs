@@ -126,6 +126,11 @@ pub struct Data<const N: usize> {
     pub jacobian: SMatrix<f64, 6, N>,
     /// Its time derivative.
     pub jacobian_dot: SMatrix<f64, 6, N>,
+    /// The joint angles [rad] whose (sin, cos) are in `trig`: every algorithm on the same q
+    /// (the servo's Jacobian, mass matrix and bias; the supervisor's kinematics) takes the
+    /// sines and cosines once (bitwise-equal angles only; NaN until the first call).
+    trig_q: [f64; N],
+    trig: [(f64, f64); N],
 }
 
 impl<const N: usize> Data<N> {
@@ -163,7 +168,19 @@ impl<const N: usize> Data<N> {
             coriolis: SMatrix::zeros(),
             jacobian: SMatrix::zeros(),
             jacobian_dot: SMatrix::zeros(),
+            trig_q: [f64::NAN; N],
+            trig: [(f64::NAN, f64::NAN); N],
         }
+    }
+
+    /// (sin q, cos q) of joint i, from the cache when q is bitwise the last angle seen.
+    #[inline]
+    fn sincos(&mut self, i: usize, q: f64) -> (f64, f64) {
+        if self.trig_q[i].to_bits() != q.to_bits() {
+            self.trig[i] = libm::sincos(q);
+            self.trig_q[i] = q;
+        }
+        self.trig[i]
     }
 }
 
@@ -497,7 +514,7 @@ impl<const N: usize> Model<N> {
             let j = &self.joints[i];
             // joint frame in the base: (R_parent·R_placement, p_parent + R_parent·p_placement)
             let pj = p + r * self.placement_pos[i];
-            let (sn, cs) = libm::sincos(q[i]);
+            let (sn, cs) = data.sincos(i, q[i]);
             let z;
             match (self.perm[i], self.axis_is_z[i]) {
                 (Some(pm), true) => {
@@ -697,7 +714,7 @@ impl<const N: usize> Model<N> {
                 &self.placement_rot[i],
                 &j.axis,
                 self.axis_is_z[i],
-                libm::sincos(q[i]),
+                data.sincos(i, q[i]),
             );
             data.rel_rot[i] = e;
             let r = self.placement_pos[i];
@@ -759,7 +776,7 @@ impl<const N: usize> Model<N> {
         qd: &SVector<f64, N>,
         qdd: &SVector<f64, N>,
     ) -> SVector<f64, N> {
-        let rel: [PermZ; N] = core::array::from_fn(|i| self.perm_z(i, q[i]));
+        let rel: [PermZ; N] = core::array::from_fn(|i| self.perm_z(data, i, q[i]));
         self.rnea_perm_z_rel(data, &rel, qd, qdd)
     }
 
@@ -860,9 +877,9 @@ impl<const N: usize> Model<N> {
 
     /// The relative transform of body i (rotation E = P·Rz(q_i) and placement offset r).
     #[inline]
-    fn perm_z(&self, i: usize, q: f64) -> PermZ {
-        // one call for both (libm's sincos shares the argument reduction)
-        let (s, c) = libm::sincos(q);
+    fn perm_z(&self, data: &mut Data<N>, i: usize, q: f64) -> PermZ {
+        // one call for both (libm's sincos shares the argument reduction), cached per q
+        let (s, c) = data.sincos(i, q);
         PermZ {
             perm: self.perm_kind[i],
             s,
@@ -872,7 +889,7 @@ impl<const N: usize> Model<N> {
 
     /// Body-frame CRBA for [`Model::all_perm_z`] chains.
     fn crba_perm_z(&self, data: &mut Data<N>, q: &SVector<f64, N>) {
-        let rel: [PermZ; N] = core::array::from_fn(|i| self.perm_z(i, q[i]));
+        let rel: [PermZ; N] = core::array::from_fn(|i| self.perm_z(data, i, q[i]));
         self.crba_perm_z_rel(data, &rel);
     }
 
@@ -923,7 +940,7 @@ impl<const N: usize> Model<N> {
     /// travels out and the static forces back, no base-frame kinematics.
     pub fn gravity(&self, data: &mut Data<N>, q: &SVector<f64, N>) -> SVector<f64, N> {
         if self.all_perm_z() {
-            return self.gravity_perm_z(q);
+            return self.gravity_perm_z(data, q);
         }
         self.forward_kinematics(data, q);
         let a = -self.gravity_m_per_s2;
@@ -947,8 +964,8 @@ impl<const N: usize> Model<N> {
     /// g(q) for [`Model::all_perm_z`] chains: a_0 = −g, a_i = E_iᵀ a_{i−1} (no rotation
     /// rates, so no transport terms), f_i = (h_i × a_i, m_i a_i), then f_{i−1} += X_iᵀ f_i and
     /// τ_i = n_i·e_z.
-    fn gravity_perm_z(&self, q: &SVector<f64, N>) -> SVector<f64, N> {
-        let rel: [PermZ; N] = core::array::from_fn(|i| self.perm_z(i, q[i]));
+    fn gravity_perm_z(&self, data: &mut Data<N>, q: &SVector<f64, N>) -> SVector<f64, N> {
+        let rel: [PermZ; N] = core::array::from_fn(|i| self.perm_z(data, i, q[i]));
         let mut acc = [Vector3::zeros(); N];
         let mut a = -self.gravity_m_per_s2;
         for i in 0..N {
@@ -1086,7 +1103,7 @@ impl<const N: usize> Model<N> {
     ) -> Result<SVector<f64, N>, RehabError> {
         let bias = if self.all_perm_z() {
             // body frames: one set of relative transforms for the CRBA and the bias RNEA
-            let rel: [PermZ; N] = core::array::from_fn(|i| self.perm_z(i, q[i]));
+            let rel: [PermZ; N] = core::array::from_fn(|i| self.perm_z(data, i, q[i]));
             self.crba_perm_z_rel(data, &rel);
             self.rnea_perm_z_rel(data, &rel, qd, &SVector::zeros())
         } else {

@@ -1080,17 +1080,18 @@ impl Supervisor {
             }
         }
         // --- the command for the state
-        let g = self.model.gravity(&mut self.data, &q);
+        // (gravity only where the state's command holds the arm: none in Normal or Braked)
         let (mut out, brake) = match self.state {
             SafetyState::Normal => (tau, false),
             SafetyState::ProtectiveStop(_) | SafetyState::Hold => {
+                let g = self.model.gravity(&mut self.data, &q);
                 let m = *self.model.crba(&mut self.data, &q);
                 let (kp, kd) = hold_gains_for(&c, &m);
                 let acc = kp.component_mul(&(self.q_hold - q)) - kd.component_mul(&qd);
                 (g + m * acc, false)
             }
             SafetyState::Braked => (SVector::zeros(), true),
-            SafetyState::Passive => (g, false),
+            SafetyState::Passive => (self.model.gravity(&mut self.data, &q), false),
         };
         // torque limits: always enforced at the very end
         for i in 0..6 {

@@ -16,15 +16,27 @@ use crate::scenario::ControllerCfg;
 use crate::scenario::{SafetyCfg, Scenario, SensorCfg};
 use crate::sensor::FtSensor;
 use crate::world::{
-    orthosis_parts, with_parts_on_wrist, OrthosisParams, Plant, PlantKind, Ur5World, UR5_URDF,
+    orthosis_parts, with_parts_on_wrist, Integrator, OrthosisParams, Plant, PlantKind, Ur5World,
+    UR5_URDF,
 };
+
+/// The embedded URDF's chain base_link → `tip`, parsed once per process (a session builds
+/// several models; parsing the XML was 7 % of a model-plant session).
+fn embedded(cell: &'static std::sync::OnceLock<Model<6>>, tip: &str) -> Result<Model<6>, SimError> {
+    if let Some(m) = cell.get() {
+        return Ok(m.clone());
+    }
+    let m = Model::<6>::from_urdf_str(UR5_URDF, "base_link", tip)?;
+    Ok(cell.get_or_init(|| m).clone())
+}
 
 /// The arm model (base_link → tool0), the plant's and the servo's.
 ///
 /// # Errors
 /// [`SimError::Urdf`] (never, for the embedded URDF).
 pub fn arm_model() -> Result<Model<6>, SimError> {
-    Ok(Model::<6>::from_urdf_str(UR5_URDF, "base_link", "tool0")?)
+    static ARM: std::sync::OnceLock<Model<6>> = std::sync::OnceLock::new();
+    embedded(&ARM, "tool0")
 }
 
 /// The model with the orthosis frame as tip: the TCP the limits and the therapy laws use.
@@ -32,11 +44,8 @@ pub fn arm_model() -> Result<Model<6>, SimError> {
 /// # Errors
 /// [`SimError::Urdf`] (never, for the embedded URDF).
 pub fn tcp_model() -> Result<Model<6>, SimError> {
-    Ok(Model::<6>::from_urdf_str(
-        UR5_URDF,
-        "base_link",
-        "orthosis",
-    )?)
+    static TCP: std::sync::OnceLock<Model<6>> = std::sync::OnceLock::new();
+    embedded(&TCP, "orthosis")
 }
 
 /// The supervisor's model: the bare arm with the world's payload (sensor body and handle)
@@ -184,6 +193,8 @@ pub struct PlantSpec {
     pub servo_omega_rad_per_s: f64,
     /// Which plant.
     pub plant: PlantKind,
+    /// The model plant's integrator (Rapier: semi-implicit Euler only).
+    pub integrator: Integrator,
 }
 
 impl PlantSpec {
@@ -199,6 +210,7 @@ impl PlantSpec {
             joint_damping_nm_s_per_rad: s.joint_damping_nm_s_per_rad,
             sensor: Some((sc.sensor, s.seed)),
             plant: s.plant,
+            integrator: s.integrator,
             servo_omega_rad_per_s: match &sc.controller {
                 ControllerCfg::TeachReplay(c) => c.servo_omega_rad_per_s,
                 _ => TeachReplaySettings::default().servo_omega_rad_per_s,
@@ -229,14 +241,17 @@ pub fn session(
                 .joint_damping(spec.joint_damping_nm_s_per_rad)
                 .build()?,
         ),
-        PlantKind::Model => Box::new(ModelPlant::new(
-            &arm,
-            orth,
-            q0,
-            spec.dt_s,
-            spec.substeps,
-            spec.joint_damping_nm_s_per_rad,
-        )?),
+        PlantKind::Model => Box::new(
+            ModelPlant::new(
+                &arm,
+                orth,
+                q0,
+                spec.dt_s,
+                spec.substeps,
+                spec.joint_damping_nm_s_per_rad,
+            )?
+            .with_integrator(spec.integrator),
+        ),
     };
     let clock = SampleClock::new(spec.dt_s, spec.tau_s, spec.delay_samples)?;
     let servo = InnerServo::new(

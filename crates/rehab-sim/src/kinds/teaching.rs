@@ -30,7 +30,7 @@ use crate::human_arm::{ArmCfg, HumanArm};
 use crate::patient::{PatientKind, Profile};
 use crate::scenario::{SafetyCfg, Scenario, SensorCfg};
 use crate::summary::{GuardSummary, Summary, TeachingSummary};
-use crate::world::{OrthosisParams, PlantKind};
+use crate::world::{Integrator, OrthosisParams, PlantKind};
 
 /// Most force samples a teaching-in law keeps for its ratio and vibration (2^22: 35 h at
 /// τ = 30 ms); later samples are not kept.
@@ -70,6 +70,8 @@ pub struct TeachingInRun {
     pub sensor_range_n: f64,
     /// Which plant (default Rapier).
     pub plant: PlantKind,
+    /// The model plant's integrator (default semi-implicit Euler).
+    pub integrator: Integrator,
 }
 
 /// A patient's articulated arm ([`HumanArm`]) strapped to the handle by the cuff, leading the
@@ -123,6 +125,7 @@ impl TeachingInRun {
             safety: SafetyCfg::default(),
             sensor_range_n: 50.0,
             plant: PlantKind::Rapier,
+            integrator: Integrator::SemiImplicitEuler,
         }
     }
 
@@ -167,6 +170,7 @@ impl TeachingInRun {
             safety: sc.safety,
             sensor_range_n: sc.sensor.range_n,
             plant: sc.session.plant,
+            integrator: sc.session.integrator,
         }
     }
 
@@ -180,6 +184,7 @@ impl TeachingInRun {
             sensor: self.sensor,
             servo_omega_rad_per_s: servo_omega,
             plant: self.plant,
+            integrator: self.integrator,
         }
     }
 }
