@@ -43,7 +43,9 @@ def _backends(workers: int):
         n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
     )
     client = distributed.Client(cluster)
-    yield "dask", client.get_executor(), (client, cluster)
+    # pure=False: Dask would otherwise key each task by its arguments and hand a repeated
+    # sweep its cached results
+    yield "dask", client.get_executor(pure=False), (client, cluster)
 
 
 def main() -> None:
