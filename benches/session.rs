@@ -93,6 +93,13 @@ fn bench(c: &mut Criterion) {
     let q0 = nalgebra::SVector::<f64, 6>::from([1.2, -1.6, 1.6, 0.0, 1.57, 0.0]);
     let mut d = rehab::core::robot::Data::new(&arm);
     let g0 = arm.gravity(&mut d, &q0);
+    // with the orthosis attached, its weight held too (the supervisor's model: sensor and
+    // handle carried by wrist 3), so that every world holds still as the bare arm does: a
+    // falling arm would cost Rapier its energy guard (`dt·|q̇| ≥ 1e-3`) and compare unlike
+    // with like
+    let o = rehab::sim::world::OrthosisParams::default();
+    let carried = rehab::sim::kinds::plant::supervisor_model(&o).unwrap();
+    let g_payload = carried.gravity(&mut d, &q0);
     let mut g = c.benchmark_group("rapier_only_10s");
     g.sample_size(10);
     // and the bare 6-DOF arm (the orthosis detached), the arm the Rapier figures are for
@@ -118,7 +125,7 @@ fn bench(c: &mut Criterion) {
                         .substeps(substeps)
                         .build()
                         .unwrap();
-                    w.set_joint_torques(&g0);
+                    w.set_joint_torques(if attached { &g_payload } else { &g0 });
                     w
                 },
                 |mut w| {
@@ -139,7 +146,7 @@ fn bench(c: &mut Criterion) {
                 let o = rehab::sim::world::OrthosisParams::default();
                 let mut p =
                     rehab::sim::model_plant::ModelPlant::new(&arm, o, &q0, 1e-3, 1, 0.0).unwrap();
-                rehab::sim::world::Plant::set_joint_torques(&mut p, &g0);
+                rehab::sim::world::Plant::set_joint_torques(&mut p, &g_payload);
                 p
             },
             |mut p| {

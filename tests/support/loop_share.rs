@@ -22,6 +22,7 @@ pub struct LoopShare {
     handle: (Vector3<f64>, Vector3<f64>),
     rotation: Matrix3<f64>,
     payload_n: Vector3<f64>,
+    payload_wrench: SVector<f64, 6>,
     held: Setpoint,
     k: u64,
 }
@@ -36,6 +37,7 @@ impl LoopShare {
             handle: session.world.handle_state(),
             rotation: session.world.flange_rotation(),
             payload_n: session.world.payload_force_on_flange(),
+            payload_wrench: session.world.payload_wrench_on_flange(),
             session,
             sup,
             stats: SafetyStats::default(),
@@ -86,7 +88,10 @@ impl LoopShare {
                 safety: self.sup.state(),
             });
         }
-        let so = self.session.servo.torque(&self.held, &q, &qd, &f);
+        let so = self
+            .session
+            .servo
+            .torque(&self.held, &q, &qd, &self.payload_wrench);
         let wrench = SVector::from([wrench_x_n, 0.0, 0.0, 0.0, 0.0, 0.0]);
         let out = self.sup.step(&SafetyInput {
             path_point_m: law.path_point(),

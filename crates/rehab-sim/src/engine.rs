@@ -415,7 +415,7 @@ pub fn run(session: &mut Session, observer: &mut dyn Observer) -> Result<Outcome
         for j in 0..n {
             let t_phase = clock.time_s(j);
             let (q, qd) = session.world.joint_state();
-            let f_payload = session.world.payload_force_on_flange();
+            let payload = session.world.payload_wrench_on_flange();
             let mut sample = None;
             if clock.is_sample(j) {
                 let ft = session
@@ -447,7 +447,7 @@ pub fn run(session: &mut Session, observer: &mut dyn Observer) -> Result<Outcome
                 saturated = ft.saturated;
                 sample = Some(ft.force_n);
             }
-            let so = session.servo.torque(&held, &q, &qd, &f_payload);
+            let so = session.servo.torque(&held, &q, &qd, &payload);
             let out = sup.step(&SafetyInput {
                 path_point_m: law.path_point(),
                 sensor_saturated: saturated,

@@ -15,7 +15,7 @@
 //! [`RigidOrthosis`] is that handle with the rigid F/T sensor on wrist 3: the one
 //! implementation of the default orthosis, shared by the Rapier world and the model plant.
 
-use nalgebra::{Matrix3, SMatrix, Vector3};
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 /// The handle's centre of mass in its own frame (the relaxer's end) [m].
 pub(crate) const HANDLE_COM: Vector3<f64> = Vector3::new(0.0, 0.0, 0.1);
@@ -103,11 +103,18 @@ impl ExactHandle {
 pub struct RigidOrthosis {
     /// The handle on its relaxer.
     pub handle: ExactHandle,
+    /// The handle at the start of the step, and the step's input without the face's motion,
+    /// (F_p + m2·g)/m2 [m/s²].
+    before: ExactHandle,
+    u_applied: Vector3<f64>,
     /// The measuring face, wrist 3's frame [m].
     pub face_in_link: Vector3<f64>,
     /// The handle's rest point (its centre of mass with the relaxer undeflected), wrist 3's
     /// frame [m].
     pub rest_in_link: Vector3<f64>,
+    /// The flange origin and the sensor's centre of mass (half its height), wrist 3's frame [m].
+    flange_in_link: Vector3<f64>,
+    sensor_com_in_link: Vector3<f64>,
     /// After the last step: the rest point's and the face's velocities [m/s] and their mean
     /// accelerations over it [m/s²], base frame.
     rest_v: Vector3<f64>,
@@ -121,21 +128,25 @@ pub struct RigidOrthosis {
 
 impl RigidOrthosis {
     /// The `handle` (mass `m2_kg` [kg]) at rest under gravity `g` [m/s²] (base frame), the
-    /// sensor's tool-side mass `sensor_mass_kg` [kg], the measuring face and the handle's rest
-    /// point in wrist 3's frame [m]; `crate::world::OrthosisParams::rigid` builds it.
+    /// sensor's tool-side mass `sensor_mass_kg` [kg], and in wrist 3's frame [m] the flange
+    /// origin, the measuring face and the handle's rest point (`[flange, face, rest]`);
+    /// `crate::world::OrthosisParams::rigid` builds it.
     #[must_use]
     pub fn new(
         handle: ExactHandle,
         m2_kg: f64,
         sensor_mass_kg: f64,
-        face_in_link: Vector3<f64>,
-        rest_in_link: Vector3<f64>,
+        [flange, face, rest]: [Vector3<f64>; 3],
         g: &Vector3<f64>,
     ) -> Self {
         Self {
+            before: handle,
+            u_applied: Vector3::zeros(),
             handle,
-            face_in_link,
-            rest_in_link,
+            face_in_link: face,
+            rest_in_link: rest,
+            flange_in_link: flange,
+            sensor_com_in_link: (flange + face) / 2.0,
             rest_v: Vector3::zeros(),
             rest_a: Vector3::zeros(),
             face_v: Vector3::zeros(),
@@ -156,19 +167,25 @@ impl RigidOrthosis {
         f_patient: &Vector3<f64>,
         rot5: &Matrix3<f64>,
     ) -> (Vector3<f64>, Vector3<f64>) {
-        let u = f_patient / self.m2_kg + self.g - self.rest_a;
+        self.before = self.handle;
+        self.u_applied = f_patient / self.m2_kg + self.g;
+        let u = self.u_applied - self.rest_a;
         let at_in_link = self.rest_in_link + rot5.transpose() * self.handle.e_m;
         (self.handle.step(&u), at_in_link)
     }
 
     /// After the arm's step of `h_s` [s]: the rest point's and the face's new velocities
-    /// [m/s] (base frame, from J(q)·q̇), their mean accelerations over it by difference (the
-    /// handle's next step takes the rest point's as its input: one physics step of lag).
+    /// [m/s] (base frame, from J(q)·q̇), their mean accelerations over it by difference. The
+    /// handle's step is then taken again from where it began with this step's own rest-point
+    /// acceleration (the pull the arm received was predicted with the last step's), so the
+    /// handle moves relative to the face as the face moved, with no step of lag.
     pub fn track(&mut self, rest_v: &Vector3<f64>, face_v: &Vector3<f64>, h_s: f64) {
         self.rest_a = (rest_v - self.rest_v) / h_s;
         self.face_a = (face_v - self.face_v) / h_s;
         self.rest_v = *rest_v;
         self.face_v = *face_v;
+        self.handle = self.before;
+        self.handle.step(&(self.u_applied - self.rest_a));
     }
 
     /// The sensed force in the sensor (flange) frame [N], the flange at rotation
@@ -177,6 +194,20 @@ impl RigidOrthosis {
     pub fn sensed_force_in_sensor(&self, base_from_flange: &Matrix3<f64>) -> Vector3<f64> {
         let inertial = (self.g - self.face_a) * self.sensor_mass_kg;
         base_from_flange.transpose() * (self.handle.coupling_force() + inertial)
+    }
+
+    /// The payload's wrench on the flange with wrist 3 at rotation `rot5`, base frame:
+    /// [force [N]; moment about the flange origin [N·m]]: the relaxer's pull at the handle's
+    /// centre of mass (rest point + e) and the sensor mass's m_s·(g − a) at its centre.
+    #[must_use]
+    pub fn wrench_on_flange(&self, rot5: &Matrix3<f64>) -> SVector<f64, 6> {
+        let pull = self.handle.coupling_force();
+        let inertial = (self.g - self.face_a) * self.sensor_mass_kg;
+        let to_handle = rot5 * (self.rest_in_link - self.flange_in_link) + self.handle.e_m;
+        let to_sensor = rot5 * (self.sensor_com_in_link - self.flange_in_link);
+        let f = pull + inertial;
+        let m = to_handle.cross(&pull) + to_sensor.cross(&inertial);
+        SVector::from([f.x, f.y, f.z, m.x, m.y, m.z])
     }
 
     /// The handle's position and velocity as the compliant model reports them, the face at

@@ -236,6 +236,9 @@ impl Plant for ModelPlant {
         self.orthosis
             .sensed_force_in_sensor(&self.flange_rotation())
     }
+    fn payload_wrench_on_flange(&self) -> SVector<f64, 6> {
+        self.orthosis.wrench_on_flange(&self.rot5)
+    }
     fn relaxer_deflection(&self) -> Vector3<f64> {
         self.orthosis.handle.e_m
     }

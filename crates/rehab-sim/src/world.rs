@@ -103,6 +103,10 @@ pub trait Plant: Send {
     fn payload_force_on_flange(&self) -> Vector3<f64> {
         self.flange_rotation() * self.sensor_force_in_sensor()
     }
+    /// The payload's whole wrench on the flange, base frame: [that force [N]; its moment
+    /// about the flange origin [N·m]], what a 6-axis F/T sensor measures (the inner servo
+    /// holds it).
+    fn payload_wrench_on_flange(&self) -> SVector<f64, 6>;
     /// The relaxer's deflection, handle relative to the measuring face [m].
     fn relaxer_deflection(&self) -> Vector3<f64>;
     /// Engage or release the joint brakes.
@@ -222,8 +226,11 @@ impl OrthosisParams {
             ExactHandle::at_rest(self.m2_kg, self.s2_n_per_m, self.d2_n_s_per_m, dt_s, g),
             self.m2_kg,
             self.sensor_mass_kg,
-            tip_p + tip_r * face,
-            tip_p + tip_r * (face + HANDLE_COM),
+            [
+                tip_p,
+                tip_p + tip_r * face,
+                tip_p + tip_r * (face + HANDLE_COM),
+            ],
             g,
         )
     }
@@ -657,6 +664,30 @@ impl Ur5World {
         self.translational_coords(self.sensor) * self.orthosis.s1_n_per_m
     }
 
+    /// The payload's wrench on the flange, base frame: [force [N]; moment about the flange
+    /// origin [N·m]]. Rigid: the relaxer's pull at the handle's centre of mass and the sensor
+    /// mass's m_s·(g − a) at its own; compliant: the sensed force at the handle's centre of
+    /// mass (the sensor and relaxer joints lock rotations, so they carry its moment).
+    #[must_use]
+    pub fn payload_wrench_on_flange(&self) -> SVector<f64, 6> {
+        let Some(wrist) = self.world.bodies.get(self.links[5]) else {
+            return SVector::zeros();
+        };
+        let rot5 = matrix_from_rot(&wrist.position().rotation);
+        if let Some(o) = &self.exact {
+            return o.wrench_on_flange(&rot5);
+        }
+        let f = self.payload_force_on_flange();
+        let (flange, _) = self.on_wrist(&self.model.last_from_tip().translation.vector);
+        let com = self
+            .world
+            .bodies
+            .get(self.handle)
+            .map_or(flange, |b| nv(b.center_of_mass()));
+        let m = (com - flange).cross(&f);
+        SVector::from([f.x, f.y, f.z, m.x, m.y, m.z])
+    }
+
     /// Position and velocity of a point fixed to wrist 3 (`in_link`, its frame), base frame
     /// [m, m/s].
     fn on_wrist(&self, in_link: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
@@ -838,11 +869,9 @@ impl Ur5World {
             let Some(o) = self.exact.as_mut() else {
                 return;
             };
-            let mut jv = |p: &Vector3<f64>| {
-                self.model
-                    .point_jacobian(&mut self.data, &q, 5, p)
-                    .fixed_rows::<3>(0)
-                    * qd
+            self.model.forward_kinematics(&mut self.data, &q);
+            let jv = |p: &Vector3<f64>| {
+                Model::point_jacobian_of_fk(&self.data, 5, p).fixed_rows::<3>(0) * qd
             };
             let (vr, vf) = (jv(&o.rest_in_link), jv(&o.face_in_link));
             o.track(&vr, &vf, self.dt_s);
@@ -878,6 +907,9 @@ impl Plant for Ur5World {
     }
     fn sensor_force_in_sensor(&self) -> Vector3<f64> {
         Self::sensor_force_in_sensor(self)
+    }
+    fn payload_wrench_on_flange(&self) -> SVector<f64, 6> {
+        Self::payload_wrench_on_flange(self)
     }
     fn relaxer_deflection(&self) -> Vector3<f64> {
         Self::relaxer_deflection(self)

@@ -10,22 +10,33 @@ fn ti() -> TeachingIn {
     TeachingIn::case_study(true)
 }
 
+/// The steady force error at the samples against the exact sampled map's (the sensed force
+/// is sampled, so the reference is the map's fixed point, 0.6073 here, not eq. (7)'s
+/// mean-delay 0.6000): within 0.5 % at the physics steps of 0.1 ms and of 1 ms (the inner
+/// servo holds the payload's whole wrench and the handle follows the face's own motion, so
+/// the coarse step adds no parallel admittance and no step of lag).
 #[test]
-fn steady_force_error_ratio_within_2_percent_of_eq7() {
-    let mut r = TeachingInRun::case_study(0.01);
-    r.duration_s = 1.6;
-    let (t, f) = run(&r).unwrap();
-    let late: Vec<f64> = t
-        .iter()
-        .zip(&f)
-        .filter(|(t, _)| **t > 1.0)
-        .map(|(_, f)| *f)
-        .collect();
-    let ratio = -late.iter().sum::<f64>() / late.len() as f64 / r.force_n;
+fn steady_force_error_ratio_within_half_a_percent_of_the_exact_map() {
     let eq7 = ti().force_error_ratio(0.01);
     let exact = -steady_force_error_ratio_exact(&ti(), 0.01).unwrap();
-    println!("UR5 teaching-in, kp = 0.01: force error ratio {ratio:.4} (eq. 7: {eq7:.4}, exact sampled map: {exact:.4})");
-    assert!((ratio - eq7).abs() / eq7 < 0.02, "{ratio} vs {eq7}");
+    for dt in [1e-4, 1e-3] {
+        let mut r = TeachingInRun::case_study(0.01);
+        r.duration_s = 1.6;
+        r.dt_s = dt;
+        let (t, f) = run(&r).unwrap();
+        let late: Vec<f64> = t
+            .iter()
+            .zip(&f)
+            .filter(|(t, _)| **t > 1.0)
+            .map(|(_, f)| *f)
+            .collect();
+        let ratio = -late.iter().sum::<f64>() / late.len() as f64 / r.force_n;
+        println!("UR5 teaching-in, kp = 0.01, dt = {dt} s: force error ratio {ratio:.4} (exact sampled map: {exact:.4}, eq. 7: {eq7:.4})");
+        assert!(
+            (ratio - exact).abs() / exact < 0.005,
+            "dt {dt}: {ratio} vs {exact}"
+        );
+    }
 }
 
 fn growth(kp: f64) -> (f64, Vec<f64>, Vec<f64>) {

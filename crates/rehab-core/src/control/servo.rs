@@ -26,7 +26,7 @@
 //!
 //! `torque` allocates nothing: fixed-size matrices and the preallocated [`Data`].
 
-use nalgebra::{SMatrix, SVector, Vector3};
+use nalgebra::{SMatrix, SVector};
 
 use super::{all_finite, Status};
 use crate::error::{positive, RehabError};
@@ -195,13 +195,17 @@ impl InnerServo {
     }
 
     /// The torque for setpoint `sp` at the state (q [rad], q̇ [rad/s]) with the payload's
-    /// force `f_payload_n` on the flange (base frame [N]).
+    /// wrench on the flange, `payload` = [force [N]; moment about the flange origin [N·m]]
+    /// (base frame), as the F/T sensor measures it: held through Jᵀ so that the velocity and
+    /// position servos act as the velocity source of the analysis, the payload's force and
+    /// moment rejected at every step (a moment left out would leave a parallel admittance
+    /// dt·M⁻¹ from the handle's force to the joint velocities, undelayed).
     pub fn torque(
         &mut self,
         sp: &Setpoint,
         q: &SVector<f64, 6>,
         qd: &SVector<f64, 6>,
-        f_payload_n: &Vector3<f64>,
+        payload: &SVector<f64, 6>,
     ) -> ServoOutput {
         let sp_ok = match sp {
             Setpoint::Torque(v)
@@ -213,9 +217,8 @@ impl InnerServo {
                 qd_rad_per_s,
             } => all_finite(q_rad.as_slice()) && all_finite(qd_rad_per_s.as_slice()),
         };
-        let state_ok = all_finite(q.as_slice())
-            && all_finite(qd.as_slice())
-            && all_finite(f_payload_n.as_slice());
+        let state_ok =
+            all_finite(q.as_slice()) && all_finite(qd.as_slice()) && all_finite(payload.as_slice());
         let gamma = Ur5Singularity::at(&self.dh, q).normalized_min(&self.cfg.regions.eps);
         if !state_ok {
             return ServoOutput {
@@ -284,8 +287,7 @@ impl InnerServo {
         };
         let m = *self.model.crba(&mut self.data, q);
         let bias = self.model.rnea(&mut self.data, q, qd, &SVector::zeros());
-        let f =
-            SVector::<f64, 6>::from([f_payload_n.x, f_payload_n.y, f_payload_n.z, 0.0, 0.0, 0.0]);
+        let f = *payload;
         let hold = bias - j.transpose() * f;
         let mut acc = m * qdd;
         // the whole acceleration demand scaled to the torque limits (direction kept)
