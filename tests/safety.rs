@@ -656,3 +656,42 @@ fn the_hold_is_stable_at_any_sampling_rate() {
         assert!(rho(mi[5], cfg.hold_kp[5], cfg.hold_kd[5], tau) > 1.0);
     }
 }
+
+/// A torque that would carry the TCP past its speed limit within the step is stopped before
+/// the step (a deadbeat velocity servo reaches each sampled velocity in one physics step, so
+/// a check of the state alone saw it only afterwards: 0.258 m/s against 0.25 at 1 ms);
+/// holding the current motion passes.
+#[test]
+fn a_torque_that_would_pass_the_tcp_speed_limit_within_the_step_is_stopped_before() {
+    let model = ur5();
+    let mut d = Data::new(&model);
+    let q = q0();
+    let j = *model.jacobian(&mut d, &q);
+    let ji = j.try_inverse().unwrap();
+    let qd = ji * SVector::from([0.2, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    let bias = model.rnea(&mut d, &q, &qd, &SVector::zeros());
+    let m = *model.crba(&mut d, &q);
+    let mut cfg = SupervisorConfig::ur5(DT);
+    cfg.tcp_speed_limit_m_per_s = 0.25;
+    cfg.tcp_speed_action = LimitAction::Stop;
+    let at = |tau: SVector<f64, 6>| {
+        let mut s = sup(cfg);
+        let o = s.step(&SafetyInput::nominal(0.0, q, qd, tau, SVector::zeros(), 0));
+        (o, s.events().last().map(|e| (e.kind, e.reason)))
+    };
+    // 0.2 m/s held: no event
+    let (o, ev) = at(bias);
+    assert_eq!((o.state, ev), (SafetyState::Normal, None));
+    // 50 m/s² along the motion: 0.3 m/s after one 2 ms step
+    let push = bias + m * (ji * SVector::from([50.0, 0.0, 0.0, 0.0, 0.0, 0.0]));
+    let (o, ev) = at(push);
+    assert!(matches!(o.state, SafetyState::ProtectiveStop(_)), "{o:?}");
+    assert_eq!(
+        ev,
+        Some((
+            EventKind::TcpSpeed,
+            "TCP speed would pass its limit within the step"
+        ))
+    );
+    assert_ne!(o.tau_nm, push);
+}

@@ -185,8 +185,13 @@ fn summaries_agree_and_the_analysis_holds_on_the_model_plant() {
             s["growth_per_sample"].as_f64().unwrap(),
             s["spectral_radius"].as_f64().unwrap(),
         );
-        println!("model plant ({integrator}), teaching_in_stable: ratio {ratio:.4} (eq. 7: 0.6), growth {g:.4} vs ρ {rho:.4}");
-        assert!((ratio - 0.6).abs() / 0.6 < 0.02 && (g - rho).abs() / rho < 0.005);
+        let exact = -rehab_core::analysis::sim::steady_force_error_ratio_exact(
+            &rehab_core::analysis::TeachingIn::case_study(true),
+            0.01,
+        )
+        .unwrap();
+        println!("model plant ({integrator}), teaching_in_stable: ratio {ratio:.4} (exact map {exact:.4}), growth {g:.4} vs ρ {rho:.4}");
+        assert!((ratio - exact).abs() / exact < 0.005 && (g - rho).abs() / rho < 0.01);
     }
 }
 

@@ -182,11 +182,11 @@ fn teaching_in_scenarios_confirm_the_analysis() {
         &mut |_| {},
     )
     .unwrap();
+    // the sensed force is sampled: its steady error is the exact map's fixed point (0.6073),
+    // eq. (7)'s 0.6 the mean-delay approximation of it; within 0.5 % at the scenario's 1 ms
     let ratio = stable.teaching.unwrap().force_error_ratio.unwrap();
-    assert!(
-        (ratio - ti.force_error_ratio(0.01)).abs() / 0.6 < 0.02,
-        "{ratio}"
-    );
+    let exact = -rehab_core::analysis::sim::steady_force_error_ratio_exact(&ti, 0.01).unwrap();
+    assert!((ratio - exact).abs() / exact < 0.005, "{ratio} vs {exact}");
     let osc = session::run(
         &scenario("teaching_in_oscillating.toml", &[]),
         None,
@@ -196,7 +196,7 @@ fn teaching_in_scenarios_confirm_the_analysis() {
     .unwrap();
     let f = osc.teaching.unwrap().vibration_hz.unwrap();
     let f_ns = ti.ns_frequency_hz().unwrap();
-    println!("teaching-in scenarios: ratio {ratio:.4} (eq. 7: 0.6), vibration {f:.3} Hz (NS {f_ns:.3} Hz)");
+    println!("teaching-in scenarios: ratio {ratio:.4} (exact map {exact:.4}, eq. 7: 0.6), vibration {f:.3} Hz (NS {f_ns:.3} Hz)");
     assert!((f - f_ns).abs() / f_ns < 0.03, "{f}");
     // the growth per sample, measured from the envelope of the sensed force, against the
     // spectral radius of the exact map for the same loop (issue #13: within 1 %)

@@ -1,5 +1,5 @@
 //! Teaching-in, then therapy replay, on the Rapier UR5 from the shipped scenario: the
-//! teaching-in phase gives eq. (7)'s force-error ratio, the replay follows the recorded path
+//! teaching-in phase gives the exact sampled map's force-error ratio, the replay follows the recorded path
 //! under the position servo, and a push beyond the taught threshold stops the robot, which
 //! then holds and brakes.
 #![allow(clippy::unwrap_used, missing_docs)]
@@ -20,16 +20,15 @@ fn teaching_in_then_replay() {
         calm.replay.unwrap().radial_error_peak_m,
     );
     println!(
-        "teach-replay: teaching-in ratio {ratio:.4} (eq. 7: 0.6); replay tracking mean {:.2} mm, peak {:.2} mm over {:.2} s, {} safety events",
+        "teach-replay: teaching-in ratio {ratio:.4} (exact map 0.6073, eq. 7: 0.6); replay tracking mean {:.2} mm, peak {:.2} mm over {:.2} s, {} safety events",
         mean * 1e3,
         peak * 1e3,
         calm.simulated_s,
         calm.safety_events
     );
-    assert!(
-        (ratio - ti.force_error_ratio(0.01)).abs() / 0.6 < 0.02,
-        "{ratio}"
-    );
+    // against the exact sampled map's fixed point (eq. (7) is its mean-delay approximation)
+    let exact = -rehab_core::analysis::sim::steady_force_error_ratio_exact(&ti, 0.01).unwrap();
+    assert!((ratio - exact).abs() / exact < 0.005, "{ratio} vs {exact}");
     assert!(mean < 0.002 && peak < 0.005, "{mean} {peak}");
     assert!(
         calm.replay.unwrap().completed_s.is_some() && calm.safety_events == 0,

@@ -981,6 +981,32 @@ impl Supervisor {
                     )
                 }
             }
+        } else if c.tcp_speed_action == LimitAction::Stop
+            && self.state == SafetyState::Normal
+            && v.norm() > 0.5 * c.tcp_speed_limit_m_per_s
+        {
+            // the torque passed now would carry the TCP past its limit within this step (a
+            // deadbeat velocity servo reaches each sampled velocity in one physics step, so
+            // a check on the state alone would let it through): stop before it. Predicted on
+            // the supervisor's model, payload carried: v⁺ = J (q̇ + dt·M⁻¹(τ − b(q, q̇)))
+            let m = *self.model.crba(&mut self.data, &q);
+            let b = self.model.rnea(&mut self.data, &q, &qd, &SVector::zeros());
+            if let Some(ch) = m.cholesky() {
+                let qd1 = qd + ch.solve(&(tau - b)) * c.dt_s;
+                let v1 = (j * qd1).fixed_rows::<3>(0).norm();
+                if v1 > c.tcp_speed_limit_m_per_s {
+                    new_events += self.stop(
+                        t,
+                        EventKind::TcpSpeed,
+                        "TCP speed would pass its limit within the step",
+                        v1,
+                        c.tcp_speed_limit_m_per_s,
+                        -1,
+                        c.limit_stop,
+                        &q,
+                    );
+                }
+            }
         }
         let outside = match c.workspace {
             Workspace::None => None,

@@ -76,7 +76,7 @@ pub struct ReplayLaw {
 }
 
 /// The lead-in before the first leg [s]: the arm, still moving as teaching-in left it,
-/// decelerates to rest (joint rates falling linearly to zero); the point where it stops
+/// decelerates to rest (joint rates falling to zero as a half cosine); the point where it stops
 /// ends the path, so the first leg starts there at rest. A servo that stopped it at once
 /// would shake the handle past the taught thresholds.
 pub const LEAD_IN_S: f64 = 0.5;
@@ -119,9 +119,12 @@ impl Law for ReplayLaw {
         // a command computed now is released `lead_s` later (the clock's d samples)
         let t_cmd = m.t_s + self.lead_s;
         if !self.frozen && t_cmd < LEAD_IN_S {
-            let t = t_cmd;
-            self.q_c = q_s + qd_s * (t - t * t / (2.0 * LEAD_IN_S));
-            self.qd_c = qd_s * (1.0 - t / LEAD_IN_S);
+            // q̇ falls as a half cosine, q̇_s·(1 + cos(πt/T))/2: no step of acceleration at
+            // either end to ring the handle on its relaxer (the same stopping distance,
+            // q̇_s·T/2, as a linear ramp)
+            let (t, w) = (t_cmd, std::f64::consts::PI / LEAD_IN_S);
+            self.q_c = q_s + qd_s * (0.5 * t + (w * t).sin() / (2.0 * w));
+            self.qd_c = qd_s * (0.5 * (1.0 + (w * t).cos()));
             self.target = self
                 .model
                 .tip_pose(&mut self.data, &self.q_c)
