@@ -62,3 +62,10 @@ t_py = best("rehab.control.JointId(omega_rad_per_s=[20.0] * 6).run(qs, zs, q0, z
 rs = rust_ns("controller_batch", "joint_id_1e4")
 ratio = f"  Rust {rs / k:.0f} ns/sample, Python/Rust = {t_py / (rs * 1e-9):.3f}" if rs else ""
 print(f"  JointId.run over 1e4 samples: {t_py / k * 1e9:.0f} ns/sample{ratio}")
+
+# the 10⁶-cell closed-form chart from Python (issue #14: numpy's closed form took 10.5 ms on one
+# core), against criterion's Rust figure for the same chart (`cargo bench --bench analysis`)
+t_py = best('rehab.analysis.chart(("gamma", 0.05, 2.2, 1000), ("p", -2.0, 3.0, 1000))', 5, rehab=rehab)
+rs = rust_ns("chart_1000x1000", "closed_form")
+ratio = f"  Rust {rs / 1e6:.2f} ms, Python/Rust = {t_py / (rs * 1e-9):.2f}" if rs else ""
+print(f"rehab.analysis.chart 1000×1000 (closed form): {t_py * 1e3:.2f} ms{ratio}")

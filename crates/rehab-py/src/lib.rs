@@ -415,25 +415,26 @@ pub(crate) fn interruptible<T: Send + 'static>(
 ) -> PyResult<T> {
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
-    let handle = std::thread::spawn(move || work(&flag));
+    // back as soon as done (a sleep-then-poll loop added up to 20 ms to every call)
+    let (tx, mut rx) = std::sync::mpsc::sync_channel(1);
+    let handle = std::thread::spawn(move || tx.send(work(&flag)).ok());
     loop {
-        if handle.is_finished() {
-            break;
+        let wait = std::time::Duration::from_millis(20);
+        let (got, back) = py.detach(move || (rx.recv_timeout(wait), rx));
+        rx = back;
+        match got {
+            Ok(v) => return Ok(v),
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                return Err(err(py, "SimulationError", "the worker panicked".into()));
+            }
         }
-        py.detach(|| std::thread::sleep(std::time::Duration::from_millis(20)));
         if let Err(e) = py.check_signals() {
             stop.store(true, std::sync::atomic::Ordering::Relaxed);
             py.detach(|| handle.join()).ok();
             return Err(e);
         }
     }
-    py.detach(|| handle.join()).map_err(|_| {
-        err(
-            py,
-            "SimulationError",
-            "the worker thread panicked".to_string(),
-        )
-    })
 }
 
 /// Run a session from a scenario (TOML text, or a dict read by serde as the typed scenario)
