@@ -100,7 +100,7 @@ impl ArmLoad {
 
 impl TeachingInRun {
     /// The case study (Kovács & Stépán eq. (37)) at gain `kp`: τ = 30 ms, d = 1, undamped
-    /// relaxer, the ideal sensor, physics at 0.1 ms.
+    /// relaxer, the ideal sensor, physics at 1 ms (as the teaching scenarios).
     #[must_use]
     pub fn case_study(kp_s_per_kg: f64) -> Self {
         Self {
@@ -111,7 +111,7 @@ impl TeachingInRun {
             force_until_s: f64::INFINITY,
             profile: None,
             duration_s: 2.0,
-            dt_s: 0.0001,
+            dt_s: 0.001,
             // the analysis' device: a massless node between sensor and relaxer (0.01 kg here)
             orthosis: OrthosisParams {
                 d1_n_s_per_m: 0.0,
