@@ -7,6 +7,7 @@ use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use rehab::core::analysis::chart::{Axis, Method, Param, TeachingInChart};
 use rehab::core::analysis::plants::{human_machine_chain, ChainParams};
 use rehab::core::analysis::sampled::{ControlLaw, SampledLoop};
+use rehab::core::analysis::teaching_in::dominant_modulus_row_gamma;
 use rehab::core::analysis::TeachingIn;
 
 fn spec() -> TeachingInChart {
@@ -42,20 +43,18 @@ fn bench(c: &mut Criterion) {
         b.iter(|| one.install(|| spec().compute(x, y, Method::ClosedForm).unwrap()));
     });
     // the kernel alone, one core, into a buffer already touched: what a cell costs without
-    // the fresh 8 MB result's page faults (the row of b1, 1 − cos γ, sin γ precomputed)
-    let per_gamma: Vec<[f64; 3]> = x
-        .values()
-        .iter()
-        .map(|&g| [1.0 - 2.0 * g.cos(), 1.0 - g.cos(), g.sin()])
-        .collect();
+    // the fresh 8 MB result's page faults (b1, 1 − cos γ and sin γ precomputed per γ, as the
+    // chart does)
+    let gammas = x.values();
+    let b1: Vec<f64> = gammas.iter().map(|g| 1.0 - 2.0 * g.cos()).collect();
+    let omc: Vec<f64> = gammas.iter().map(|g| 1.0 - g.cos()).collect();
+    let sin: Vec<f64> = gammas.iter().map(|g| g.sin()).collect();
     let ps = y.values();
     let mut buf = vec![1.0; 1_000_000];
     g.bench_function("kernel_only_one_thread", |b| {
         b.iter(|| {
             for (row, &p) in buf.chunks_mut(1000).zip(&ps) {
-                for (r, &[b1, omc, s]) in row.iter_mut().zip(&per_gamma) {
-                    *r = rehab::core::analysis::teaching_in::dominant_modulus(b1, omc + p * s);
-                }
+                dominant_modulus_row_gamma(&b1, &omc, &sin, p, row);
             }
             black_box(&buf);
         });

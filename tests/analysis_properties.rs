@@ -104,6 +104,38 @@ proptest! {
         }
     }
 
+    /// The chart's packed rows (four cells per square root) are the scalar kernel's cells
+    /// bit for bit, along γ and along p, any row length (the tail past a multiple of four
+    /// included), NaN in giving NaN out.
+    #[test]
+    fn packed_chart_rows_are_the_scalar_kernel_bit_for_bit(
+        gammas in proptest::collection::vec(0.001f64..3.1, 0..23),
+        ps in proptest::collection::vec(-6.0f64..6.0, 0..23),
+        p in -6.0f64..6.0,
+        nan_at in 0usize..23,
+    ) {
+        let mut b1: Vec<f64> = gammas.iter().map(|g| 1.0 - 2.0 * g.cos()).collect();
+        let omc: Vec<f64> = gammas.iter().map(|g| 1.0 - g.cos()).collect();
+        let sin: Vec<f64> = gammas.iter().map(|g| g.sin()).collect();
+        if let Some(x) = b1.get_mut(nan_at) {
+            *x = f64::NAN;
+        }
+        let mut row = vec![-1.0; gammas.len()];
+        teaching_in::dominant_modulus_row_gamma(&b1, &omc, &sin, p, &mut row);
+        for i in 0..gammas.len() {
+            let want = teaching_in::dominant_modulus(b1[i], omc[i] + p * sin[i]);
+            prop_assert!(row[i].to_bits() == want.to_bits() || (row[i].is_nan() && want.is_nan()));
+        }
+        if let Some(&g) = gammas.first() {
+            let (b1, omc, sin) = (1.0 - 2.0 * g.cos(), 1.0 - g.cos(), g.sin());
+            let mut row = vec![-1.0; ps.len()];
+            teaching_in::dominant_modulus_row_p(b1, omc, sin, &ps, &mut row);
+            for (r, &p) in row.iter().zip(&ps) {
+                prop_assert_eq!(r.to_bits(), teaching_in::dominant_modulus(b1, omc + p * sin).to_bits());
+            }
+        }
+    }
+
     /// The general Van Loan map on the teaching-in plant reproduces eq. (17) to 1e-9.
     #[test]
     fn general_map_equals_closed_form(

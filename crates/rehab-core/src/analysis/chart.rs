@@ -348,31 +348,30 @@ impl TeachingInChart {
             && x.param != y.param
         {
             // Fast path on the paper's own axes (eq. (23)): b1 = 1 − 2cos γ, 1 − cos γ and
-            // sin γ once per γ value, then per cell b0 = 1 − cos γ + p·sin γ and the
-            // branch-free modulus of the larger root, which vectorises along a row.
+            // sin γ once per γ value (three arrays), then per cell b0 = 1 − cos γ + p·sin γ
+            // and the branch-free modulus of the larger root, which vectorises along a row.
             let gamma_on_x = x.param == Param::Gamma;
             let (g_axis, p_axis) = if gamma_on_x { (&x, &y) } else { (&y, &x) };
-            let per_gamma: Vec<[f64; 3]> = (0..g_axis.n)
-                .map(|i| {
-                    let (s, c) = libm::sincos(g_axis.value(i));
-                    [1.0 - 2.0 * c, 1.0 - c, s]
-                })
-                .collect();
+            let (mut b1, mut omc, mut sin) = (
+                Vec::with_capacity(g_axis.n),
+                Vec::with_capacity(g_axis.n),
+                Vec::with_capacity(g_axis.n),
+            );
+            for i in 0..g_axis.n {
+                let (s, c) = libm::sincos(g_axis.value(i));
+                b1.push(1.0 - 2.0 * c);
+                omc.push(1.0 - c);
+                sin.push(s);
+            }
             let ps = p_axis.values();
             spectral_radius
                 .par_chunks_mut(x.n)
                 .enumerate()
                 .for_each(|(j, row)| {
                     if gamma_on_x {
-                        let p = ps[j];
-                        for (r, &[b1, omc, s]) in row.iter_mut().zip(&per_gamma) {
-                            *r = teaching_in::dominant_modulus(b1, omc + p * s);
-                        }
+                        teaching_in::dominant_modulus_row_gamma(&b1, &omc, &sin, ps[j], row);
                     } else {
-                        let [b1, omc, s] = per_gamma[j];
-                        for (r, &p) in row.iter_mut().zip(&ps) {
-                            *r = teaching_in::dominant_modulus(b1, omc + p * s);
-                        }
+                        teaching_in::dominant_modulus_row_p(b1[j], omc[j], sin[j], &ps, row);
                     }
                 });
             args = Args::GammaP { gamma_on_x };

@@ -131,6 +131,72 @@ pub fn dominant_modulus(b1: f64, b0: f64) -> f64 {
     }
 }
 
+/// [`dominant_modulus`] on four cells at once: the same operations in the same order, so
+/// each lane is bit for bit the scalar's (packed square roots: SSE2 on any x86-64, AVX
+/// where the build targets it).
+#[inline]
+fn dominant_modulus_x4(b1: wide::f64x4, b0: wide::f64x4) -> wide::f64x4 {
+    use wide::f64x4;
+    let disc = b1 * b1 - f64x4::splat(4.0) * b0;
+    let complex = disc.simd_lt(f64x4::ZERO);
+    let root = complex.select(b0, disc).abs().sqrt();
+    complex.select(root, f64x4::splat(0.5) * (b1.abs() + root))
+}
+
+#[inline]
+fn lanes(x: &[f64]) -> wide::f64x4 {
+    wide::f64x4::new([x[0], x[1], x[2], x[3]])
+}
+
+/// One row of the closed-form chart at a fixed p along γ (Kovács & Stépán eq. (23)):
+/// `out[i]` = [`dominant_modulus`]`(b1[i], one_minus_cos[i] + p·sin[i])`, bit for bit, with
+/// b1 = 1 − 2cos γᵢ, 1 − cos γᵢ and sin γᵢ precomputed per γ (structure of arrays), four
+/// cells per packed square root. Slices of unequal length are cut to the shortest.
+pub fn dominant_modulus_row_gamma(
+    b1: &[f64],
+    one_minus_cos: &[f64],
+    sin: &[f64],
+    p: f64,
+    out: &mut [f64],
+) {
+    let n = out
+        .len()
+        .min(b1.len())
+        .min(one_minus_cos.len())
+        .min(sin.len());
+    let pv = wide::f64x4::splat(p);
+    let mut o = out[..n].chunks_exact_mut(4);
+    let mut b = b1[..n].chunks_exact(4);
+    let mut c = one_minus_cos[..n].chunks_exact(4);
+    let mut s = sin[..n].chunks_exact(4);
+    for (((o, b), c), s) in (&mut o).zip(&mut b).zip(&mut c).zip(&mut s) {
+        let r = dominant_modulus_x4(lanes(b), lanes(c) + pv * lanes(s));
+        o.copy_from_slice(r.as_array());
+    }
+    let rest = o.into_remainder().iter_mut().zip(b.remainder());
+    for ((o, b), (c, s)) in rest.zip(c.remainder().iter().zip(s.remainder())) {
+        *o = dominant_modulus(*b, c + p * s);
+    }
+}
+
+/// One row of the closed-form chart at a fixed γ along p (eq. (23)): `out[i]` =
+/// [`dominant_modulus`]`(b1, one_minus_cos + p[i]·sin)`, bit for bit, four cells per packed
+/// square root. Slices of unequal length are cut to the shorter.
+pub fn dominant_modulus_row_p(b1: f64, one_minus_cos: f64, sin: f64, p: &[f64], out: &mut [f64]) {
+    use wide::f64x4;
+    let n = out.len().min(p.len());
+    let (b1v, cv, sv) = (f64x4::splat(b1), f64x4::splat(one_minus_cos), f64x4::splat(sin));
+    let mut o = out[..n].chunks_exact_mut(4);
+    let mut pc = p[..n].chunks_exact(4);
+    for (o, pc) in (&mut o).zip(&mut pc) {
+        let r = dominant_modulus_x4(b1v, cv + lanes(pc) * sv);
+        o.copy_from_slice(r.as_array());
+    }
+    for (o, p) in o.into_remainder().iter_mut().zip(pc.remainder()) {
+        *o = dominant_modulus(b1, one_minus_cos + p * sin);
+    }
+}
+
 /// Stability in closed form: all of a0, a1, a2 > 0 (Kovács & Stépán eq. (27)).
 #[must_use]
 pub fn is_stable_closed_form(gamma: f64, p: f64) -> bool {

@@ -53,6 +53,7 @@ impl TriggerConfig {
                 "1..=256 samples",
             ));
         }
+        non_negative("threshold_n", self.threshold_n)?;
         non_negative("dwell_s", self.dwell_s)?;
         non_negative("hysteresis_n", self.hysteresis_n)?;
         if self.hysteresis_n > self.threshold_n {
@@ -126,7 +127,7 @@ impl Trigger {
     ///
     /// # Errors
     /// [`RehabError::OutOfRange`] naming the field: `threshold_n` (< 0), `reference_n`
-    /// (not finite), `mean_window` (0 or > 64), `dwell_s` (< 0), `hysteresis_n` (< 0 or
+    /// (not finite), `mean_window` (0 or > 256), `dwell_s` (< 0), `hysteresis_n` (< 0 or
     /// > threshold), `adapt_fraction` (< 0), `adapt_max_n` (< threshold), `dt_s` (≤ 0).
     pub fn new(cfg: TriggerConfig) -> Result<Self, RehabError> {
         cfg.validate()?;
@@ -433,6 +434,19 @@ mod tests {
             assert!(!o.active && o.reference_n == 0.0);
         }
         assert!(t.step(0.6).active);
+    }
+
+    #[test]
+    fn a_negative_or_non_finite_threshold_is_refused_by_its_own_name() {
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            let cfg = TriggerConfig {
+                threshold_n: bad,
+                ..TriggerConfig::thesis(0.01)
+            };
+            let e = Trigger::new(cfg).unwrap_err();
+            assert!(e.to_string().contains("threshold_n"), "{e}");
+            assert!(!e.to_string().contains("hysteresis_n"), "{e}");
+        }
     }
 
     #[test]
