@@ -162,7 +162,14 @@ impl Logger {
             } else {
                 None
             })
-            .chunk_size(Some(opts.chunk_size));
+            .chunk_size(Some(opts.chunk_size))
+            // zstd level 1, as docs/logging.md says (0 would be zstd's default, level 3:
+            // `ZSTD_compressBlock_doubleFast` was 14 % of a logged session's samples)
+            .compression_level(1)
+            // compress on the writer thread itself: mcap's default starts zstd workers, one
+            // per physical core, which took the core the session steps on (+34 % to a 10 s
+            // session on 2 cores, against the writer thread alone)
+            .compression_threads(0);
         let mut w = wopts.create(BufWriter::new(file))?;
         let mut ids = BTreeMap::new();
         for (name, text) in schemas() {

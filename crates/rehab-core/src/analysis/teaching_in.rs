@@ -185,7 +185,11 @@ pub fn dominant_modulus_row_gamma(
 pub fn dominant_modulus_row_p(b1: f64, one_minus_cos: f64, sin: f64, p: &[f64], out: &mut [f64]) {
     use wide::f64x4;
     let n = out.len().min(p.len());
-    let (b1v, cv, sv) = (f64x4::splat(b1), f64x4::splat(one_minus_cos), f64x4::splat(sin));
+    let (b1v, cv, sv) = (
+        f64x4::splat(b1),
+        f64x4::splat(one_minus_cos),
+        f64x4::splat(sin),
+    );
     let mut o = out[..n].chunks_exact_mut(4);
     let mut pc = p[..n].chunks_exact(4);
     for (o, pc) in (&mut o).zip(&mut pc) {

@@ -177,7 +177,9 @@ impl<const N: usize> Data<N> {
     #[inline]
     fn sincos(&mut self, i: usize, q: f64) -> (f64, f64) {
         if self.trig_q[i].to_bits() != q.to_bits() {
-            self.trig[i] = libm::sincos(q);
+            // libm's sin and cos apart: bit for bit its sincos (checked over 5.8·10⁶ angles
+            // in [−40, 40] rad), and a quarter faster on x86-64 (16 against 21 ns a pair)
+            self.trig[i] = (libm::sin(q), libm::cos(q));
             self.trig_q[i] = q;
         }
         self.trig[i]

@@ -1,6 +1,7 @@
 """Parameter sweeps that scale out over any ``concurrent.futures.Executor``.
 
-``sweep(fn_or_scenario, params, executor=None)`` evaluates one job per parameter set:
+``sweep(fn_or_scenario, params, executor=None, chunksize=1)`` evaluates one job per parameter
+set:
 
 - ``fn_or_scenario`` is a picklable callable ``fn(**p) -> result``, or a scenario (a path,
   TOML text or a dict, as for :func:`rehab.sim.run`), in which case each parameter set is a
@@ -10,7 +11,11 @@
   product, in key order);
 - ``executor``: None runs on local processes (``ProcessPoolExecutor``, one per core);
   anything with ``submit`` works: ``dask.distributed.Client(...).get_executor()``, a
-  ``ThreadPoolExecutor``, or Ray through :class:`RayExecutor`.
+  ``ThreadPoolExecutor``, or Ray through :class:`RayExecutor`;
+- ``chunksize``: how many jobs go to the executor as one task (default 1). A task carries its
+  scheduling, pickling and result transfer once for the whole chunk, which counts when a job
+  is short (a model-plant session is a few tens of ms) and the executor's per-task cost is
+  not (Dask's scheduler shares the cores with its workers).
 
 The result is a list of ``(params, result)`` in the order of ``params``, whatever order the
 jobs finish in. Sessions are deterministic for a given seed, so a sweep gives the same
@@ -51,12 +56,21 @@ class _Session:
         return summary(self.source, overrides=overrides)
 
 
-def _call(fn: Callable[..., Any], p: dict[str, Any]) -> Any:
-    return fn(**p)
+def _call_chunk(fn: Callable[..., Any], chunk: list[dict[str, Any]]) -> list[Any]:
+    return [fn(**p) for p in chunk]
 
 
-def sweep(fn_or_scenario, params, *, executor: cf.Executor | None = None) -> list[tuple[dict[str, Any], Any]]:
-    """Run one job per parameter set and return ``[(params, result), ...]`` in input order."""
+def sweep(
+    fn_or_scenario, params, *, executor: cf.Executor | None = None, chunksize: int = 1
+) -> list[tuple[dict[str, Any], Any]]:
+    """Run one job per parameter set and return ``[(params, result), ...]`` in input order.
+
+    ``chunksize`` (an int ≥ 1) jobs travel to the executor as one task; anything else raises
+    :class:`rehab.InvalidInputError` naming ``chunksize`` before any job runs."""
+    from .errors import InvalidInputError
+
+    if isinstance(chunksize, bool) or not isinstance(chunksize, int) or chunksize < 1:
+        raise InvalidInputError(f"chunksize: {chunksize!r} is out of range (accepted: an int >= 1)")
     jobs = _expand(params)
     fn = fn_or_scenario if callable(fn_or_scenario) else _Session(fn_or_scenario)
     own = executor is None
@@ -64,8 +78,9 @@ def sweep(fn_or_scenario, params, *, executor: cf.Executor | None = None) -> lis
         executor if executor is not None else cf.ProcessPoolExecutor(max_workers=os.cpu_count() or 1)
     )
     try:
-        futures = [ex.submit(_call, fn, p) for p in jobs]
-        results = [f.result() for f in futures]
+        chunks = [jobs[i : i + chunksize] for i in range(0, len(jobs), chunksize)]
+        futures = [ex.submit(_call_chunk, fn, c) for c in chunks]
+        results = [r for f in futures for r in f.result()]
     finally:
         if own:
             ex.shutdown()
