@@ -177,12 +177,49 @@ impl<const N: usize> Data<N> {
     #[inline]
     fn sincos(&mut self, i: usize, q: f64) -> (f64, f64) {
         if self.trig_q[i].to_bits() != q.to_bits() {
-            // libm's sin and cos apart: bit for bit its sincos (checked over 5.8·10⁶ angles
-            // in [−40, 40] rad), and a quarter faster on x86-64 (16 against 21 ns a pair)
-            self.trig[i] = (libm::sin(q), libm::cos(q));
+            self.trig[i] = joint_trig(q);
             self.trig_q[i] = q;
         }
         self.trig[i]
+    }
+}
+
+/// (sin q, cos q) by libm's sin and cos apart: bit for bit its `sincos` (checked over
+/// 5.8·10⁶ angles in [−40, 40] rad), and a quarter faster on x86-64 (16 against 21 ns a pair).
+///
+/// With `std`, memoised per thread in a 64-entry table keyed by the angle's bits: the plant,
+/// the supervisor and the law of one session each keep their own [`Data`] and take the same
+/// joint angles within a step, so only the first pays. The values are a pure function of
+/// the bits, so a hit is the computation's own result; a collision only recomputes. The
+/// table is a fixed array initialised at compile time: no allocation, no lock.
+#[inline]
+pub(crate) fn joint_trig(q: f64) -> (f64, f64) {
+    #[cfg(feature = "std")]
+    {
+        use core::cell::Cell;
+        std::thread_local! {
+            // every entry starts as the angle +0.0 (bits 0) with its own sin 0 and cos 1
+            static MEMO: [Cell<(u64, f64, f64)>; 64] =
+                const { [const { Cell::new((0, 0.0, 1.0)) }; 64] };
+        }
+        let bits = q.to_bits();
+        // Fibonacci hashing: the top six bits of the product spread nearby angles apart
+        #[allow(clippy::cast_possible_truncation)]
+        let slot = (bits.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 58) as usize;
+        MEMO.with(|m| {
+            let (k, s, c) = m[slot].get();
+            if k == bits {
+                (s, c)
+            } else {
+                let (s, c) = (libm::sin(q), libm::cos(q));
+                m[slot].set((bits, s, c));
+                (s, c)
+            }
+        })
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        (libm::sin(q), libm::cos(q))
     }
 }
 
@@ -1132,5 +1169,31 @@ impl<const N: usize> Model<N> {
         wrench_in_base: &SVector<f64, 6>,
     ) -> SVector<f64, N> {
         self.jacobian(data, q).transpose() * wrench_in_base
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::joint_trig;
+
+    /// The memoised joint trig is libm's sin and cos bit for bit: first calls, hits, angles
+    /// that share a slot (more angles than slots, in any order), ±0, NaN and huge angles.
+    #[test]
+    fn memoised_joint_trig_is_libm_bit_for_bit() {
+        let mut angles: Vec<f64> = (0..500).map(|i| -3.2 + 0.0129 * f64::from(i)).collect();
+        angles.extend([0.0, -0.0, 1e-300, 1e300, f64::NAN, f64::INFINITY, -7.5e5]);
+        for round in 0..3 {
+            for &q in angles.iter().rev().skip(round).step_by(1 + round) {
+                let (s, c) = joint_trig(q);
+                let (s0, c0) = (libm::sin(q), libm::cos(q));
+                let (ls, lc) = libm::sincos(q);
+                for (a, b) in [(s, s0), (c, c0), (s0, ls), (c0, lc)] {
+                    assert!(
+                        a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
+                        "q = {q}"
+                    );
+                }
+            }
+        }
     }
 }

@@ -180,12 +180,21 @@ pub struct Ur5Singularity {
 impl Ur5Singularity {
     /// The measures at q.
     #[must_use]
+    ///
+    /// From the joints' own sines and cosines by the angle-sum identities (c23 = c2c3 − s2s3,
+    /// s234 = s23c4 + c23s4): the same memoised values the model's kinematics of this q
+    /// take ([`super::model`]), so a step that has already run them pays no trigonometry here.
     pub fn at(dh: &Ur5Dh, q: &SVector<f64, 6>) -> Self {
-        let s234 = (q[1] + q[2] + q[3]).sin();
+        let (s2, c2) = super::model::joint_trig(q[1]);
+        let (s3, c3) = super::model::joint_trig(q[2]);
+        let (s4, c4) = super::model::joint_trig(q[3]);
+        let (s5, _) = super::model::joint_trig(q[4]);
+        let (s23, c23) = (s2 * c3 + c2 * s3, c2 * c3 - s2 * s3);
+        let s234 = s23 * c4 + c23 * s4;
         Self {
-            shoulder_m: dh.a[1] * q[1].cos() + dh.a[2] * (q[1] + q[2]).cos() + dh.d[4] * s234,
-            elbow: q[2].sin(),
-            wrist: q[4].sin(),
+            shoulder_m: dh.a[1] * c2 + dh.a[2] * c23 + dh.d[4] * s234,
+            elbow: s3,
+            wrist: s5,
         }
     }
 
