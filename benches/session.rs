@@ -6,7 +6,7 @@
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use rehab::sim::scenario::{Scenario, DEFAULT_SCENARIO};
 use rehab::sim::session;
 
@@ -33,8 +33,20 @@ fn bench(c: &mut Criterion) {
     g.bench_function("no_log", |b| {
         b.iter(|| session::run(&sc, None, &stop, &mut |_| {}).unwrap())
     });
+    // to a new file each time, as a run with its own log name writes: overwriting the last
+    // iteration's 2.9 MB log made `File::create` truncate it first, which ext4 took 3-4 ms
+    // for here (the filesystem's cost, not the log's; the next row measures it)
     let out = dir.join("rehab-bench.mcap");
     g.bench_function("mcap_log_1khz", |b| {
+        b.iter_batched(
+            || {
+                let _ = std::fs::remove_file(&out);
+            },
+            |()| session::run(&sc, Some(out.clone()), &stop, &mut |_| {}).unwrap(),
+            BatchSize::PerIteration,
+        )
+    });
+    g.bench_function("mcap_log_1khz_overwriting_the_last_log", |b| {
         b.iter(|| session::run(&sc, Some(out.clone()), &stop, &mut |_| {}).unwrap())
     });
     // the compliant multibody orthosis (12 DOFs): the reference the rigid default is checked by

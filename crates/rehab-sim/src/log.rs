@@ -98,6 +98,9 @@ pub enum LogRecord {
 /// A fixed frame for /tf_static: (parent, child, translation [m], rotation xyzw).
 pub type StaticFrame = (String, String, [f64; 3], [f64; 4]);
 
+/// The records the queue between the session and the writer holds.
+pub const QUEUE_RECORDS: usize = 2048;
+
 /// Options of the log.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LogOptions {
@@ -253,7 +256,10 @@ impl Logger {
             name: "rehab.run".to_string(),
             metadata: md,
         })?;
-        let (tx, rx) = sync_channel::<LogRecord>(1 << 14);
+        // 2048 records (about 330 kB): some 60 ms of the fastest session's output, against
+        // a writer that drains the queue every 2 ms. 16384 records cost 2.7 MB that the
+        // channel initialises slot by slot at every start (4 ms of a 120 ms session).
+        let (tx, rx) = sync_channel::<LogRecord>(QUEUE_RECORDS);
         let (stx, srx) = std::sync::mpsc::channel::<String>();
         let handle = std::thread::Builder::new()
             .name("mcap-writer".into())
@@ -275,7 +281,7 @@ impl Logger {
         })
     }
 
-    /// Hand a record to the writer. Blocks only if the queue (16384 records) is full; returns
+    /// Hand a record to the writer. Blocks only if the queue ([`QUEUE_RECORDS`]) is full; returns
     /// false once the writer has failed (the session must stop).
     pub fn log(&mut self, r: LogRecord) -> bool {
         let Some(tx) = &self.tx else { return false };
@@ -299,6 +305,9 @@ impl Logger {
         }
         if let Some(tx) = self.tx.take() {
             let _ = tx.send(LogRecord::Finish);
+        }
+        if let Some(h) = &self.handle {
+            h.thread().unpark();
         }
         match self.handle.take().map(JoinHandle::join) {
             Some(Ok(Ok(stats))) => Ok(stats),
@@ -409,7 +418,9 @@ fn writer_thread(
         let r = match rx.try_recv() {
             Ok(r) => r,
             Err(std::sync::mpsc::TryRecvError::Empty) => {
-                std::thread::sleep(std::time::Duration::from_millis(2));
+                // parked, not asleep: `Logger::finish` unparks it after its last record, so
+                // the session does not wait out the rest of a 2 ms nap at its end
+                std::thread::park_timeout(std::time::Duration::from_millis(2));
                 continue;
             }
             Err(std::sync::mpsc::TryRecvError::Disconnected) => break,
