@@ -257,8 +257,8 @@ impl Logger {
             metadata: md,
         })?;
         // 2048 records (about 330 kB): some 60 ms of the fastest session's output, against
-        // a writer that drains the queue every 2 ms. 16384 records cost 2.7 MB that the
-        // channel initialises slot by slot at every start (4 ms of a 120 ms session).
+        // a writer that drains the queue every 2 ms (16384 records were 2.7 MB, for nothing
+        // the session could fill).
         let (tx, rx) = sync_channel::<LogRecord>(QUEUE_RECORDS);
         let (stx, srx) = std::sync::mpsc::channel::<String>();
         let handle = std::thread::Builder::new()
