@@ -256,9 +256,10 @@ impl Logger {
             name: "rehab.run".to_string(),
             metadata: md,
         })?;
-        // 2048 records (about 330 kB): some 60 ms of the fastest session's output, against
-        // a writer that drains the queue every 2 ms (16384 records were 2.7 MB, for nothing
-        // the session could fill).
+        // 2048 records (about 330 kB): some 7 ms of the default Rapier session's output
+        // (280 records per ms), against a writer that drains the queue at least every 2 ms.
+        // A faster session than the writer can encode (the model plant at 500×) waits for it
+        // whatever the queue; 16384 records (2.7 MB) only put that off by 10 ms.
         let (tx, rx) = sync_channel::<LogRecord>(QUEUE_RECORDS);
         let (stx, srx) = std::sync::mpsc::channel::<String>();
         let handle = std::thread::Builder::new()

@@ -179,11 +179,11 @@ pub struct Ur5Singularity {
 
 impl Ur5Singularity {
     /// The measures at q.
-    #[must_use]
     ///
     /// From the joints' own sines and cosines by the angle-sum identities (c23 = c2c3 − s2s3,
     /// s234 = s23c4 + c23s4): the same memoised values the model's kinematics of this q
     /// take ([`super::model`]), so a step that has already run them pays no trigonometry here.
+    #[must_use]
     pub fn at(dh: &Ur5Dh, q: &SVector<f64, 6>) -> Self {
         let (s2, c2) = super::model::joint_trig(q[1]);
         let (s3, c3) = super::model::joint_trig(q[2]);
