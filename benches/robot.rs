@@ -40,5 +40,29 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+/// The joint trig of `Data`'s cache (`robot/model.rs`, `joint_trig`): libm's `sincos` against
+/// its `sin` and `cos` apart (the same bits), 1000 angles in [−3, 3] rad.
+fn joint_trig(c: &mut Criterion) {
+    let xs: Vec<f64> = (0..1000)
+        .map(|i| -3.0 + 6.0 * f64::from(i) / 999.0)
+        .collect();
+    let mut g = c.benchmark_group("joint_trig_1000_angles");
+    g.bench_function("libm_sincos", |b| {
+        b.iter(|| {
+            xs.iter()
+                .map(|&x| libm::sincos(black_box(x)))
+                .fold(0.0, |a, (s, c)| a + s + c)
+        })
+    });
+    g.bench_function("libm_sin_and_cos_apart", |b| {
+        b.iter(|| {
+            xs.iter()
+                .map(|&x| (libm::sin(black_box(x)), libm::cos(black_box(x))))
+                .fold(0.0, |a, (s, c)| a + s + c)
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench, joint_trig);
 criterion_main!(benches);

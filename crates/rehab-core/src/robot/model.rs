@@ -184,8 +184,8 @@ impl<const N: usize> Data<N> {
     }
 }
 
-/// (sin q, cos q) by libm's sin and cos apart: bit for bit its `sincos` (checked over
-/// 5.8·10⁶ angles in [−40, 40] rad), and a quarter faster on x86-64 (16 against 21 ns a pair).
+/// (sin q, cos q) by libm's `sincos` (`cargo bench --bench robot -- joint_trig`: 10 ns a
+/// pair, against 15 ns for its `sin` and `cos` apart, which give the same bits).
 ///
 /// With `std`, memoised per thread in a 64-entry table keyed by the angle's bits: the plant,
 /// the supervisor and the law of one session each keep their own [`Data`] and take the same
@@ -211,7 +211,7 @@ pub(crate) fn joint_trig(q: f64) -> (f64, f64) {
             if k == bits {
                 (s, c)
             } else {
-                let (s, c) = (libm::sin(q), libm::cos(q));
+                let (s, c) = libm::sincos(q);
                 m[slot].set((bits, s, c));
                 (s, c)
             }
@@ -219,7 +219,7 @@ pub(crate) fn joint_trig(q: f64) -> (f64, f64) {
     }
     #[cfg(not(feature = "std"))]
     {
-        (libm::sin(q), libm::cos(q))
+        libm::sincos(q)
     }
 }
 
@@ -1176,8 +1176,8 @@ impl<const N: usize> Model<N> {
 mod tests {
     use super::joint_trig;
 
-    /// The memoised joint trig is libm's sin and cos bit for bit: first calls, hits, angles
-    /// that share a slot (more angles than slots, in any order), ±0, NaN and huge angles.
+    /// The memoised joint trig is libm's sincos bit for bit: first calls, hits, angles that
+    /// share a slot (more angles than slots, in any order), ±0, NaN and huge angles.
     #[test]
     fn memoised_joint_trig_is_libm_bit_for_bit() {
         let mut angles: Vec<f64> = (0..500).map(|i| -3.2 + 0.0129 * f64::from(i)).collect();

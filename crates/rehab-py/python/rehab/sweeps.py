@@ -28,6 +28,8 @@ import itertools
 import os
 from typing import Any, Callable, Iterable, Mapping
 
+from .errors import InvalidInputError
+
 
 def grid(**axes: Iterable[Any]) -> list[dict[str, Any]]:
     """The cartesian product of named axes: ``grid(a=[1, 2], b=[3])`` → ``[{a:1,b:3}, {a:2,b:3}]``."""
@@ -67,8 +69,6 @@ def sweep(
 
     ``chunksize`` (an int ≥ 1) jobs travel to the executor as one task; anything else raises
     :class:`rehab.InvalidInputError` naming ``chunksize`` before any job runs."""
-    from .errors import InvalidInputError
-
     if isinstance(chunksize, bool) or not isinstance(chunksize, int) or chunksize < 1:
         raise InvalidInputError(f"chunksize: {chunksize!r} is out of range (accepted: an int >= 1)")
     jobs = _expand(params)
