@@ -61,7 +61,11 @@ fn a_300_n_spike_on_the_forearm_is_a_protective_stop() {
     i.q[0] += 0.01;
     let o = s.step(&i);
     assert_eq!(o.state, SafetyState::ProtectiveStop(StopCategory::Cat1));
-    let ev = s.events().last().unwrap();
+    let ev = s
+        .events()
+        .filter(|e| e.kind != EventKind::AtRest)
+        .last()
+        .unwrap();
     // 300 N > 2 × 160 N is not above the transient limit, but the sensor saturates first
     assert!(
         matches!(
@@ -112,7 +116,11 @@ fn taught_thresholds_with_margin() {
     let mut i = input(1);
     i.wrench = SVector::from([6.1, 0.0, 0.0, 0.0, 0.0, 0.0]);
     assert_ne!(s.step(&i).state, SafetyState::Normal);
-    let ev = s.events().last().unwrap();
+    let ev = s
+        .events()
+        .filter(|e| e.kind != EventKind::AtRest)
+        .last()
+        .unwrap();
     assert_eq!(ev.kind, EventKind::TaughtForce);
     assert_eq!(ev.index, 0);
     assert!((ev.limit - 6.0).abs() < 1e-12);
@@ -218,7 +226,12 @@ fn estop_power_loss_and_recovery() {
     let kinds: Vec<_> = s.events().map(|e| e.kind).collect();
     assert_eq!(
         kinds,
-        vec![EventKind::EStop, EventKind::Reset, EventKind::EnterPassive]
+        vec![
+            EventKind::EStop,
+            EventKind::AtRest,
+            EventKind::Reset,
+            EventKind::EnterPassive
+        ]
     );
     // never back to normal without a new session: passive gives gravity compensation only
     let mut s = sup(SupervisorConfig::ur5(DT));
@@ -633,7 +646,12 @@ fn the_hold_is_stable_at_any_sampling_rate() {
     let mut d = Data::new(&m);
     let mi = m.crba(&mut d, &q0()).diagonal();
     for tau in [0.002, 0.03] {
-        let cfg = SupervisorConfig::ur5(tau);
+        // the hold's own stability: no escalation to the brakes on its stopping limits
+        let cfg = SupervisorConfig {
+            max_stopping_time_s: 1e3,
+            max_stopping_distance_m: 1e3,
+            ..SupervisorConfig::ur5(tau)
+        };
         let mut s = sup(cfg);
         let (kp, kd) = s.hold_gains(&q0());
         for i in 0..6 {

@@ -117,6 +117,7 @@ impl LoopShare {
             arm: phase.load.arm(),
             sample: None,
             safety: out,
+            limited: false,
             supervisor: &self.sup,
         });
         out.tau_nm[0] + load.x

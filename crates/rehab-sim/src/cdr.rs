@@ -147,4 +147,6 @@ float64 limit               # the limit it broke, same unit
 int32 index                 # axis or joint, -1 if none
 string from_state
 string to_state
+float64 stopping_time_s     # s, on an at-rest event: from the stop's first event to rest (NaN otherwise)
+float64 stopping_distance_m # m, on an at-rest event: the TCP's travel in that time (NaN otherwise)
 ";

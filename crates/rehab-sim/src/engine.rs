@@ -25,6 +25,7 @@ use nalgebra::{Matrix3, SVector, Vector3};
 use rehab_core::control::clock::SampleClock;
 use rehab_core::control::servo::{InnerServo, Setpoint};
 use rehab_core::robot::{Data, Model};
+use rehab_core::safety::limiter::{LimiterConfig, SpeedLimiter};
 use rehab_core::safety::supervisor::{
     SafetyInput, SafetyOutput, SafetyState, Supervisor, SupervisorConfig,
 };
@@ -269,6 +270,9 @@ pub struct Session {
     pub servo: InnerServo,
     /// The supervisor's model (its tip is the TCP the limits refer to: the flange).
     pub tcp_model: Model<6>,
+    /// The inertia the supervisor's hold drives: the arm's rigid part, without the payload
+    /// that hangs on a spring.
+    pub hold_model: Model<6>,
     /// Payload below the sensor [kg] (its weight is not the patient's force).
     pub payload_kg: f64,
     /// The phases, in order.
@@ -312,6 +316,8 @@ pub struct StepRecord<'a> {
     pub sample: Option<SampleRecord>,
     /// The supervisor's output at this step.
     pub safety: SafetyOutput,
+    /// The limiter scaled the command at this step (before the supervisor).
+    pub limited: bool,
     /// The supervisor (its events; the last `safety.new_events` are new at this step).
     pub supervisor: &'a Supervisor,
 }
@@ -350,6 +356,9 @@ pub struct Outcome {
     pub safety_events: usize,
     /// The final supervisor state.
     pub safety_state: SafetyState,
+    /// The offset the sensor's tare took off every sample, sensor frame [N] (None: the
+    /// ideal sensor, nothing to tare).
+    pub tare_n: Option<Vector3<f64>>,
 }
 
 /// Run `session` to its end (every phase, unless a stop or an observer ends it), telling
@@ -362,9 +371,12 @@ pub fn run(session: &mut Session, observer: &mut dyn Observer) -> Result<Outcome
     let Some(first) = session.phases.first() else {
         return Err(SimError::World("a session needs at least one phase"));
     };
-    let mut sup = Supervisor::new(
-        session.tcp_model.clone(),
-        at_physics_rate(&first.safety, &clock),
+    let first_cfg = at_physics_rate(&first.safety, &clock);
+    let mut sup = Supervisor::new(session.tcp_model.clone(), first_cfg)?;
+    sup.set_hold_inertia(session.hold_model.clone());
+    let mut limiter = SpeedLimiter::new(
+        session.world.model().clone(),
+        LimiterConfig::for_supervisor(&first_cfg),
     )?;
     // gravity with the payload carried (the supervisor's model): what holds the arm at
     // rest before the first command
@@ -376,6 +388,15 @@ pub fn run(session: &mut Session, observer: &mut dyn Observer) -> Result<Outcome
     let mut started = 0usize;
     let mut prev: Option<Box<dyn Law>> = None;
     let mut planned: f64 = session.phases.iter().map(|p| p.duration_s).sum();
+    // tare the sensor at rest before the patient's force, the payload's weight known
+    let tare_n = match &mut session.sensor {
+        Sensor::Model(s) => {
+            let r = session.world.flange_rotation();
+            let expected = r.transpose() * (g * session.payload_kg);
+            Some(s.tare(&session.world.sensor_force_in_sensor(), &expected))
+        }
+        Sensor::Ideal { .. } => None,
+    };
     for pi in 0..session.phases.len() {
         if sup.state() != SafetyState::Normal || interrupted {
             break;
@@ -394,7 +415,9 @@ pub fn run(session: &mut Session, observer: &mut dyn Observer) -> Result<Outcome
         }
         started += 1;
         let phase = &mut session.phases[pi];
-        sup.reconfigure(at_physics_rate(&law.safety(phase.safety), &clock))?;
+        let cfg = at_physics_rate(&law.safety(phase.safety), &clock);
+        sup.reconfigure(cfg)?;
+        limiter.reconfigure(LimiterConfig::for_supervisor(&cfg))?;
         let duration = law
             .duration_s()
             .map_or(phase.duration_s, |d| d.min(phase.duration_s));
@@ -408,6 +431,9 @@ pub fn run(session: &mut Session, observer: &mut dyn Observer) -> Result<Outcome
         });
         let mut delay = clock.delay_line(initial)?;
         let mut held = initial;
+        // the law's last command: a dropped or stale sample holds it (the law is not run on
+        // a sample that is not fresh)
+        let mut last_cmd = initial;
         // before the first sample: the sensor's reading at rest
         let mut wrench = SVector::<f64, 6>::zeros();
         let (mut seq, mut saturated) = (0u64, false);
@@ -438,9 +464,14 @@ pub fn run(session: &mut Session, observer: &mut dyn Observer) -> Result<Outcome
                     flange_rotation: r,
                     safety: sup.state(),
                 };
-                held = delay.step(law.sample(&m));
+                if !ft.stale || j == 0 {
+                    last_cmd = law.sample(&m);
+                }
+                held = delay.step(last_cmd);
                 if let Some(c) = law.safety_update(&phase.safety) {
-                    sup.reconfigure(at_physics_rate(&c, &clock))?;
+                    let c = at_physics_rate(&c, &clock);
+                    sup.reconfigure(c)?;
+                    limiter.reconfigure(LimiterConfig::for_supervisor(&c))?;
                 }
                 wrench = SVector::from([est.x, est.y, est.z, 0.0, 0.0, 0.0]);
                 seq = ft.seq;
@@ -448,11 +479,27 @@ pub fn run(session: &mut Session, observer: &mut dyn Observer) -> Result<Outcome
                 sample = Some(ft.force_n);
             }
             let so = session.servo.torque(&held, &q, &qd, &payload);
+            // limiting before stopping: only while the supervisor lets commands through
+            let lim = if sup.state() == SafetyState::Normal {
+                limiter.limit(
+                    &q,
+                    &qd,
+                    &so.tau_nm,
+                    &payload,
+                    wrench.fixed_rows::<3>(0).norm(),
+                )
+            } else {
+                rehab_core::safety::limiter::Limited {
+                    tau_nm: so.tau_nm,
+                    active: false,
+                    tcp_speed_m_per_s: f64::NAN,
+                }
+            };
             let out = sup.step(&SafetyInput {
                 path_point_m: law.path_point(),
                 sensor_saturated: saturated,
                 singularity_measure: so.gamma,
-                ..SafetyInput::nominal(clock.time_s(k), q, qd, so.tau_nm, wrench, seq)
+                ..SafetyInput::nominal(clock.time_s(k), q, qd, lim.tau_nm, wrench, seq)
             });
             session.world.set_brakes(out.brake);
             session.world.set_joint_torques(&out.tau_nm);
@@ -485,6 +532,7 @@ pub fn run(session: &mut Session, observer: &mut dyn Observer) -> Result<Outcome
                     law: law.report(),
                 }),
                 safety: out,
+                limited: lim.active,
                 supervisor: &sup,
             };
             if !observer.step(&rec) {
@@ -514,6 +562,7 @@ pub fn run(session: &mut Session, observer: &mut dyn Observer) -> Result<Outcome
         phases_started: started,
         safety_events: sup.event_count(),
         safety_state: sup.state(),
+        tare_n,
     })
 }
 

@@ -77,6 +77,10 @@ pub enum LogRecord {
         index: i32,
         from: &'static str,
         to: &'static str,
+        /// The stop's stopping time [s] on an `at-rest` event, NaN otherwise.
+        stopping_time_s: f64,
+        /// The stop's stopping distance [m] on an `at-rest` event, NaN otherwise.
+        stopping_distance_m: f64,
     },
     /// /tf: every moving link at configuration q [rad], computed by the writer.
     Tf { t_ns: u64, q: [f64; 6] },
@@ -112,6 +116,9 @@ pub struct LogOptions {
     pub chunk_size: u64,
     /// The URDF text for /robot_description.
     pub urdf: String,
+    /// The resolved safety limits as JSON, for the `rehab.run` metadata record
+    /// (`safety_limits`).
+    pub limits_json: String,
     /// The resolved scenario, TOML text, for the `rehab.run` metadata record.
     pub scenario_toml: String,
     /// The seed.
@@ -252,6 +259,7 @@ impl Logger {
         md.insert("scenario".to_string(), opts.scenario_toml.clone());
         md.insert("version".to_string(), env!("CARGO_PKG_VERSION").to_string());
         md.insert("seed".to_string(), opts.seed.to_string());
+        md.insert("safety_limits".to_string(), opts.limits_json.clone());
         w.write_metadata(&mcap::records::Metadata {
             name: "rehab.run".to_string(),
             metadata: md,
@@ -516,6 +524,8 @@ fn writer_thread(
                 index,
                 from,
                 to,
+                stopping_time_s,
+                stopping_distance_m,
             } => {
                 let mut e = Cdr::new(&mut buf);
                 e.header(t_ns, "base_link")
@@ -525,7 +535,9 @@ fn writer_thread(
                     .f64(limit)
                     .i32(index)
                     .string(from)
-                    .string(to);
+                    .string(to)
+                    .f64(stopping_time_s)
+                    .f64(stopping_distance_m);
                 put(&mut w, c.events, "/safety/events", t_ns, &buf, &mut stats)?;
             }
             LogRecord::Tf { t_ns, q } => {

@@ -31,10 +31,11 @@ enum Cmd {
     },
     /// Run a therapy session headless and write its MCAP log.
     Run(RunArgs),
-    /// Print the resolved scenario.
+    /// Print the resolved scenario, every safety limit in `[safety]` (no file: the embedded
+    /// default, as `run`).
     ShowConfig {
-        /// Scenario file.
-        scenario: PathBuf,
+        /// Scenario file (default: the embedded one).
+        scenario: Option<PathBuf>,
         /// Overrides path.to.field=value.
         #[arg(long = "set", value_name = "PATH=VALUE")]
         set: Vec<String>,
@@ -661,9 +662,11 @@ fn main() -> ExitCode {
             what: ChartWhat::TeachingIn(a),
         } => chart(a),
         Cmd::Run(a) => run(a),
-        Cmd::ShowConfig { scenario, set } => {
-            load_scenario(Some(scenario), set).map(|s| print!("{}", s.to_toml()))
-        }
+        Cmd::ShowConfig { scenario, set } => load_scenario(scenario.as_ref(), set).and_then(|s| {
+            let r = rehab_sim::session::resolved(&s)?;
+            print!("{}", r.to_toml());
+            Ok(())
+        }),
         Cmd::Check { scenario } => {
             load_scenario(Some(scenario), &[]).map(|_| println!("{}: ok", scenario.display()))
         }

@@ -4,13 +4,13 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
-use rehab_core::safety::supervisor::SafetyState;
+use rehab_core::safety::supervisor::{EventKind, SafetyState};
 
 use crate::engine::{Observer, StepRecord};
 use crate::log::{LogRecord, Logger};
 
-/// Every joint below this speed is "at rest" [rad/s] (issue #13: within 1 s of a stop).
-pub const REST_SPEED_RAD_PER_S: f64 = 0.02;
+/// Every joint below this speed is "at rest" [rad/s] (the supervisor's own threshold).
+pub use rehab_core::safety::supervisor::REST_SPEED_RAD_PER_S;
 
 /// Writes every step to the MCAP log: `/joint_states`, `/patient/wrench`, `/patient/arm`
 /// and `/tf` (every `tf_every` steps) at the physics rate; `/ft_sensor/wrench`,
@@ -85,6 +85,8 @@ impl Observer for LogObserver {
                     index: e.index,
                     from: e.from.name(),
                     to: e.to.name(),
+                    stopping_time_s: e.stopping_time_s.unwrap_or(f64::NAN),
+                    stopping_distance_m: e.stopping_distance_m.unwrap_or(f64::NAN),
                 });
             }
         }
@@ -111,6 +113,12 @@ pub struct SafetyStats {
     pub end_s: f64,
     /// Physics step [s] (the last step's spacing).
     pub dt_s: f64,
+    /// Time the limiter scaled the command [s].
+    pub time_limited_s: f64,
+    /// The longest stopping time of a stop that came to rest [s].
+    pub worst_stopping_time_s: Option<f64>,
+    /// The longest stopping distance of a stop that came to rest [m].
+    pub worst_stopping_distance_m: Option<f64>,
 }
 
 impl SafetyStats {
@@ -133,6 +141,24 @@ impl Observer for SafetyStats {
         self.peak_joint_speed_rad_per_s = self.peak_joint_speed_rad_per_s.max(peak);
         self.peak_tcp_speed_m_per_s = self.peak_tcp_speed_m_per_s.max(r.safety.tcp_speed_m_per_s);
         self.events += r.safety.new_events as usize;
+        if r.limited {
+            self.time_limited_s += r.t_s - self.end_s;
+        }
+        if r.safety.new_events > 0 {
+            let listed = r.supervisor.events().count();
+            let new = (r.safety.new_events as usize).min(listed);
+            for e in r.supervisor.events().skip(listed - new) {
+                if e.kind == EventKind::AtRest {
+                    let max = |a: Option<f64>, b: Option<f64>| match (a, b) {
+                        (Some(a), Some(b)) => Some(a.max(b)),
+                        (a, b) => a.or(b),
+                    };
+                    self.worst_stopping_time_s = max(self.worst_stopping_time_s, e.stopping_time_s);
+                    self.worst_stopping_distance_m =
+                        max(self.worst_stopping_distance_m, e.stopping_distance_m);
+                }
+            }
+        }
         if self.stopped_at_s.is_none() && r.safety.state != SafetyState::Normal {
             self.stopped_at_s = Some(r.t_s);
         }

@@ -51,24 +51,7 @@ pub struct Scenario {
     pub log: LogCfg,
 }
 
-/// `[safety]`: the supervisor's per-session limits. The joint speed (π rad/s) and torque
-/// limits are the UR5's and always apply; these default per kind (`None`: the kind's).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SafetyCfg {
-    /// TCP (orthosis frame) speed limit [m/s]: a protective stop above it (default 0.25,
-    /// the reduced speed of ISO 10218-1, for hand guiding and teaching-in and the replay;
-    /// 1.0 for the circle, the flexion and the singularity pass).
-    pub tcp_speed_limit_m_per_s: Option<f64>,
-    /// Radius of the workspace sphere about the TCP's start [m]: a protective stop outside
-    /// (default 0.3 for teaching-in and the replay, 2·radius + 0.1 for the circle, 1.0 for
-    /// the flexion, 0.5 for the singularity pass).
-    pub workspace_radius_m: Option<f64>,
-    /// Smallest normalised singularity measure γ (Sharifi et al.; 1 is the edge of the
-    /// damped region Ω1) before a protective stop (default 0.15, the edge of Ω2; 0 for the
-    /// singularity pass, which goes through the singularity on purpose).
-    pub min_singularity_measure: Option<f64>,
-}
+pub use crate::limits::SafetyCfg;
 
 /// `[guard]`: the online stability guard on the Kovács–Stépán gain
 /// (`rehab_core::control::guard`, kp_crit from Kovács & Stépán eq. (39)), with
@@ -177,8 +160,12 @@ pub struct SensorCfg {
     pub noise_n: f64,
     /// Constant bias [N] per axis (default 0).
     pub bias_n: [f64; 3],
-    /// Drop every k-th sample (0: none): the controller sees a stale sample.
+    /// Drop every k-th sample (0: none): the controller sees a stale sample, held.
     pub dropout_every: u64,
+    /// Samples averaged to tare the sensor at the start, with the arm at rest before the
+    /// patient's force: their mean less the payload's known weight is the offset taken off
+    /// every later sample (default 100; at least 1).
+    pub tare_samples: u32,
 }
 
 impl Default for SensorCfg {
@@ -188,6 +175,7 @@ impl Default for SensorCfg {
             noise_n: 3.5,
             bias_n: [0.0; 3],
             dropout_every: 0,
+            tare_samples: 100,
         }
     }
 }
@@ -980,29 +968,21 @@ impl Scenario {
                 "0..=8",
             );
         }
-        let sf = &self.safety;
-        if let Some(v) = sf.tcp_speed_limit_m_per_s {
-            if !(v > 0.0 && v <= 5.0) {
-                return bad(
-                    "safety.tcp_speed_limit_m_per_s",
-                    v.to_string(),
-                    "0 < v <= 5 m/s",
-                );
-            }
-        }
-        if let Some(v) = sf.workspace_radius_m {
-            if !(v > 0.0 && v <= 2.0) {
-                return bad("safety.workspace_radius_m", v.to_string(), "0 < r <= 2 m");
-            }
-        }
-        if let Some(v) = sf.min_singularity_measure {
-            if !(0.0..1.0).contains(&v) {
-                return bad(
-                    "safety.min_singularity_measure",
-                    v.to_string(),
-                    "0 <= γ < 1",
-                );
-            }
+        if let Err(e) = crate::limits::resolve(&self.safety, crate::limits::KindLimits::default()) {
+            return Err(match e {
+                ScenarioError::Invalid {
+                    field,
+                    value,
+                    expected,
+                    ..
+                } => ScenarioError::Invalid {
+                    file: file.to_string(),
+                    field,
+                    value,
+                    expected,
+                },
+                e => e,
+            });
         }
         if s.substeps == 0 || s.substeps > 16 {
             return bad("session.substeps", s.substeps.to_string(), "1..=16");
@@ -1057,6 +1037,13 @@ impl Scenario {
         }
         if let Some(b) = self.sensor.bias_n.iter().find(|b| !b.is_finite()) {
             return bad("sensor.bias_n", b.to_string(), "finite biases [N]");
+        }
+        if self.sensor.tare_samples == 0 {
+            return bad(
+                "sensor.tare_samples",
+                "0".to_string(),
+                "at least 1 sample (the sensor is always tared at the start)",
+            );
         }
         // the controller, and the path it runs on
         let kind = self.controller.name();

@@ -32,6 +32,7 @@ pub struct FtSensor {
     rng: u64,
     samples: u64,
     last: FtSample,
+    offset: Vector3<f64>,
 }
 
 impl FtSensor {
@@ -42,6 +43,7 @@ impl FtSensor {
             cfg: *cfg,
             rng: (seed ^ 0xA5A5_5A5A).max(1),
             samples: 0,
+            offset: Vector3::zeros(),
             last: FtSample {
                 force_n: Vector3::zeros(),
                 seq: 0,
@@ -67,6 +69,21 @@ impl FtSensor {
         (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
     }
 
+    /// Tare at rest: average `tare_samples` samples of the true force `f_true_n` [N] and take
+    /// their mean less `expected_n` (the payload's known weight, sensor frame) off every
+    /// later sample. Returns the offset [N]. Like the UR's zero_ftsensor, done before the
+    /// patient's force, with the arm still.
+    pub fn tare(&mut self, f_true_n: &Vector3<f64>, expected_n: &Vector3<f64>) -> Vector3<f64> {
+        self.offset = Vector3::zeros();
+        let n = self.cfg.tare_samples.max(1);
+        let mut sum = Vector3::zeros();
+        for _ in 0..n {
+            sum += self.sample(f_true_n).force_n;
+        }
+        self.offset = sum / f64::from(n) - expected_n;
+        self.offset
+    }
+
     /// Sample the true force `f_true_n` [N] (sensor frame) at a controller instant.
     pub fn sample(&mut self, f_true_n: &Vector3<f64>) -> FtSample {
         let c = &self.cfg;
@@ -81,7 +98,7 @@ impl FtSensor {
         }
         let c = &self.cfg;
         let raw = f_true_n + Vector3::from(c.bias_n) + noise;
-        let force_n = raw.map(|x| x.clamp(-c.range_n, c.range_n));
+        let force_n = raw.map(|x| x.clamp(-c.range_n, c.range_n)) - self.offset;
         self.last = FtSample {
             force_n,
             seq: self.last.seq + 1,
@@ -103,6 +120,7 @@ mod tests {
             noise_n: 2.0,
             bias_n: [1.0, -0.5, 0.0],
             dropout_every: 0,
+            tare_samples: 100,
         }
     }
 

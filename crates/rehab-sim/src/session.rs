@@ -51,6 +51,42 @@ pub fn build(sc: &Scenario) -> Result<Session, SimError> {
     }
 }
 
+/// What the scenario's kind tightens of the patient default ([`crate::limits`]).
+#[must_use]
+pub fn kind_limits(sc: &Scenario) -> crate::limits::KindLimits {
+    match (&sc.controller, &sc.path) {
+        (ControllerCfg::ThesisHybrid(_), Some(PathCfg::Circle(p))) => kinds::circle::limits_for(p),
+        (ControllerCfg::ThesisHybrid(_), _) => {
+            kinds::circle::limits_for(&rehab_core::control::hybrid::CirclePath::default())
+        }
+        (ControllerCfg::KovacsStepan(_) | ControllerCfg::TeachReplay(_), _) => {
+            kinds::teaching::LIMITS
+        }
+        (ControllerCfg::SingularityRobust(_), _) => kinds::singular_pass::LIMITS,
+        (ControllerCfg::Moughamir(_), _) => crate::limits::KindLimits::default(),
+    }
+}
+
+/// The session's safety limits, resolved once: the patient default, the kind's tightening,
+/// the scenario's `[safety]`.
+///
+/// # Errors
+/// A `[safety]` refused, naming the field.
+pub fn limits(sc: &Scenario) -> Result<crate::limits::Limits, SimError> {
+    crate::limits::resolve(&sc.safety, kind_limits(sc)).map_err(SimError::Scenario)
+}
+
+/// The scenario with every safety limit resolved into `[safety]` (what `show-config` prints
+/// and the log's `rehab.run` records).
+///
+/// # Errors
+/// As [`limits`].
+pub fn resolved(sc: &Scenario) -> Result<Scenario, SimError> {
+    let mut r = sc.clone();
+    r.safety = limits(sc)?.to_cfg(&sc.safety.loosen);
+    Ok(r)
+}
+
 /// The fixed frames of `/tf_static`: world → base_link, and the URDF's own chain below the
 /// flange (wrist_3_link → tool0 → ft_sensor → orthosis), each with its URDF parent.
 fn static_frames() -> Result<Vec<crate::log::StaticFrame>, SimError> {
@@ -103,6 +139,7 @@ pub fn run(
     progress: &mut dyn FnMut(f64),
 ) -> Result<Summary, SimError> {
     let mut session = build(sc)?;
+    let limits = limits(sc)?;
     let mut log = match &out {
         Some(p) => Some(LogObserver {
             logger: Logger::start(
@@ -111,7 +148,8 @@ pub fn run(
                     zstd: sc.log.zstd,
                     chunk_size: sc.log.chunk_size,
                     urdf: UR5_URDF.to_string(),
-                    scenario_toml: sc.to_toml(),
+                    scenario_toml: resolved(sc)?.to_toml(),
+                    limits_json: serde_json::to_string(&limits).unwrap_or_default(),
                     seed: sc.session.seed,
                     path_points: path_points(sc),
                     static_frames: static_frames()?,
@@ -152,6 +190,11 @@ pub fn run(
     summary.peak_tcp_speed_m_per_s = stats.peak_tcp_speed_m_per_s;
     summary.stopped_at_s = stats.stopped_at_s;
     summary.rest_after_stop_s = stats.rest_after_stop_s();
+    summary.time_limited_s = stats.time_limited_s;
+    summary.sensor_tare_n = outcome.tare_n.map(Into::into);
+    summary.worst_stopping_time_s = stats.worst_stopping_time_s;
+    summary.worst_stopping_distance_m = stats.worst_stopping_distance_m;
+    summary.limits_changed = limits.changed();
     summary.safety_events = outcome.safety_events;
     summary.safety_state = outcome.safety_state.name().to_string();
     finish(summary, log, outcome.simulated_s)

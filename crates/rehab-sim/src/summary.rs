@@ -31,6 +31,23 @@ pub struct Summary {
     pub peak_joint_speed_rad_per_s: Option<f64>,
     /// Peak TCP (flange) speed [m/s] over the session.
     pub peak_tcp_speed_m_per_s: f64,
+    /// Time the limiter scaled the law's command to keep the TCP and the joints under their
+    /// speed limits, or to slow the TCP as the contact force rose [s] (hand guiding at
+    /// reduced speed). The analysis in a kind's section describes the unlimited loop: while
+    /// this grows, the session runs another, saturated loop.
+    pub time_limited_s: f64,
+    /// The longest stopping time of the stops that came to rest: from a stop's first event
+    /// until every joint was below 0.02 rad/s [s] (None: no stop came to rest).
+    pub worst_stopping_time_s: Option<f64>,
+    /// The longest stopping distance of those stops: the TCP's travel along its path from
+    /// the event to rest [m] (None: no stop came to rest).
+    pub worst_stopping_distance_m: Option<f64>,
+    /// The offset the F/T sensor's tare at the start took off every sample, sensor frame
+    /// [N] (None: the ideal sensor, nothing to tare).
+    pub sensor_tare_n: Option<[f64; 3]>,
+    /// Every safety limit that differs from the patient default (`[safety]`), as
+    /// `name = value (default d)`; empty when all are the default.
+    pub limits_changed: Vec<String>,
     /// With the articulated arm: the largest stretch-reflex torque [N·m] (either joint).
     pub reflex_peak_nm: Option<f64>,
     /// Messages written per topic.
@@ -180,6 +197,11 @@ impl Summary {
             rest_after_stop_s: None,
             peak_joint_speed_rad_per_s: None,
             peak_tcp_speed_m_per_s: 0.0,
+            time_limited_s: 0.0,
+            worst_stopping_time_s: None,
+            worst_stopping_distance_m: None,
+            limits_changed: Vec::new(),
+            sensor_tare_n: None,
             reflex_peak_nm: None,
             messages: std::collections::BTreeMap::new(),
             log: out.map(|p| p.display().to_string()),

@@ -19,14 +19,11 @@ mod common;
 /// step that crosses it is logged just above it [fraction].
 const TCP_OVERSHOOT: f64 = 0.02;
 
-/// The mode's TCP limit: the scenario's `[safety]` value, or the kind's default.
+/// The session's TCP limit, resolved (the patient default, the kind, the scenario).
 fn tcp_limit(sc: &rehab_sim::scenario::Scenario) -> f64 {
-    sc.safety
+    rehab_sim::session::limits(sc)
+        .unwrap()
         .tcp_speed_limit_m_per_s
-        .unwrap_or(match sc.controller.name() {
-            "kovacs-stepan" | "teach-replay" => 0.25,
-            _ => 1.5,
-        })
 }
 
 fn check(file: &str, sets: &[&str]) -> String {

@@ -48,7 +48,8 @@ fn growth(kp: f64) -> (f64, Vec<f64>, Vec<f64>) {
     // workspace and sensor-range limits opened so that a growing vibration is seen, not
     // stopped
     r.safety.tcp_speed_limit_m_per_s = Some(5.0);
-    r.safety.workspace_radius_m = Some(2.0);
+    r.safety.workspace_radius_m = Some(1.5);
+    r.safety.loosen = vec!["tcp_speed_limit_m_per_s".to_string()];
     r.sensor_range_n = 1e6;
     let (t, f) = run(&r).unwrap();
     // the growth per sample while the vibration is small (before the UR5's joint speed

@@ -192,6 +192,10 @@ pub struct SupervisorConfig {
     pub taught_margin: f64,
     /// Body region in contact (ISO/TS 15066 limits).
     pub region: BodyRegion,
+    /// Quasi-static contact force limit [N] (default: the region's, ISO/TS 15066 Annex A).
+    pub contact_quasi_static_n: f64,
+    /// Transient contact force limit [N] (default: the region's, twice the quasi-static).
+    pub contact_transient_n: f64,
     /// How long the transient limit may apply [s] before the quasi-static one does.
     pub transient_s: f64,
     /// Joint torque limits [N·m] (UR5: 150, 150, 150, 28, 28, 28).
@@ -240,6 +244,21 @@ pub struct SupervisorConfig {
     /// A category-1 stop engages the brakes once the arm is still (‖q̇‖ < 1e-3 rad/s) or
     /// after this long [s] (default 0.5).
     pub brake_after_s: f64,
+    /// Joint deceleration of a controlled stop (categories 1 and 2) [rad/s²]: the stop ramps
+    /// every joint's speed down along the path it was on, at the same fraction per joint, so
+    /// that no joint decelerates faster than this (default 8 rad/s²: π rad/s to rest in
+    /// 0.39 s).
+    pub stop_decel_rad_per_s2: SVector<f64, 6>,
+    /// TCP deceleration of a controlled stop [m/s²] (default 2.5: 0.25 m/s to rest in 0.1 s
+    /// over 12.5 mm); the ramp takes the longer of the joint and TCP durations.
+    pub stop_decel_tcp_m_per_s2: f64,
+    /// Stopping time limit [s]: from a stop's event to rest (every |q̇| < 0.02 rad/s), as
+    /// UR's safety functions define it (default 0.5). A controlled stop still moving past it
+    /// is escalated to the brakes (category 0).
+    pub max_stopping_time_s: f64,
+    /// Stopping distance limit [m]: the TCP's travel from a stop's event to rest (default
+    /// 0.05). A controlled stop that travels past it is escalated to the brakes.
+    pub max_stopping_distance_m: f64,
 }
 
 impl SupervisorConfig {
@@ -253,6 +272,8 @@ impl SupervisorConfig {
             taught_norm_n: None,
             taught_margin: 0.2,
             region: BodyRegion::LowerArm,
+            contact_quasi_static_n: BodyRegion::LowerArm.quasi_static_n(),
+            contact_transient_n: BodyRegion::LowerArm.transient_n(),
             transient_s: 0.5,
             torque_limit_nm: SVector::from([150.0, 150.0, 150.0, 28.0, 28.0, 28.0]),
             torque_action: LimitAction::Clip,
@@ -275,6 +296,10 @@ impl SupervisorConfig {
             hold_before_passive_s: 1.0,
             min_singularity_measure: 0.0,
             brake_after_s: 0.5,
+            stop_decel_rad_per_s2: SVector::repeat(8.0),
+            stop_decel_tcp_m_per_s2: 2.5,
+            max_stopping_time_s: 0.5,
+            max_stopping_distance_m: 0.05,
         }
     }
 
@@ -303,11 +328,25 @@ impl SupervisorConfig {
             }
         }
         positive("tcp_speed_limit_m_per_s", self.tcp_speed_limit_m_per_s)?;
+        positive("contact_quasi_static_n", self.contact_quasi_static_n)?;
+        if !(self.contact_transient_n >= self.contact_quasi_static_n) {
+            return Err(RehabError::out_of_range(
+                "contact_transient_n",
+                self.contact_transient_n,
+                "at least contact_quasi_static_n",
+            ));
+        }
         non_negative("wall_stiffness_n_per_m", self.wall_stiffness_n_per_m)?;
         positive("sensor_range_n", self.sensor_range_n)?;
         non_negative("hold_before_passive_s", self.hold_before_passive_s)?;
         non_negative("min_singularity_measure", self.min_singularity_measure)?;
         non_negative("brake_after_s", self.brake_after_s)?;
+        for x in self.stop_decel_rad_per_s2.iter() {
+            positive("stop_decel_rad_per_s2", *x)?;
+        }
+        positive("stop_decel_tcp_m_per_s2", self.stop_decel_tcp_m_per_s2)?;
+        positive("max_stopping_time_s", self.max_stopping_time_s)?;
+        positive("max_stopping_distance_m", self.max_stopping_distance_m)?;
         if let Some(t) = self.taught_thresholds {
             for x in t.iter() {
                 positive("taught_thresholds", *x)?;
@@ -414,6 +453,12 @@ pub enum EventKind {
     NonFiniteCommand,
     /// Too close to a singularity.
     Singularity,
+    /// The arm came to rest after a stop: the event carries the stop's stopping time and
+    /// stopping distance.
+    AtRest,
+    /// A controlled stop passed its stopping time or distance limit: escalated to the
+    /// brakes.
+    StoppingLimit,
 }
 
 impl EventKind {
@@ -437,6 +482,8 @@ impl EventKind {
             Self::Reset => "reset",
             Self::EnterPassive => "enter-passive",
             Self::NonFiniteCommand => "non-finite-command",
+            Self::AtRest => "at-rest",
+            Self::StoppingLimit => "stopping-limit",
         }
     }
 }
@@ -460,6 +507,88 @@ pub struct SafetyEvent {
     pub from: SafetyState,
     /// State after.
     pub to: SafetyState,
+    /// With [`EventKind::AtRest`]: the stopping time, from the stop's first event to rest
+    /// (every |q̇| < 0.02 rad/s) [s]; `None` for every other event.
+    pub stopping_time_s: Option<f64>,
+    /// With [`EventKind::AtRest`]: the stopping distance, the TCP's travel along its path
+    /// from the stop's first event to rest [m]; `None` for every other event.
+    pub stopping_distance_m: Option<f64>,
+}
+
+impl SafetyEvent {
+    /// An event with no stopping figures.
+    #[allow(clippy::too_many_arguments)]
+    #[must_use]
+    pub const fn new(
+        t_s: f64,
+        kind: EventKind,
+        reason: &'static str,
+        value: f64,
+        limit: f64,
+        index: i32,
+        from: SafetyState,
+        to: SafetyState,
+    ) -> Self {
+        Self {
+            t_s,
+            kind,
+            reason,
+            value,
+            limit,
+            index,
+            from,
+            to,
+            stopping_time_s: None,
+            stopping_distance_m: None,
+        }
+    }
+}
+
+/// Every joint below this speed [rad/s] is at rest (the end of a stop's stopping time).
+pub const REST_SPEED_RAD_PER_S: f64 = 0.02;
+
+/// The controlled stop in progress: a ramp of the joint speeds from their values at the
+/// event to zero (constant deceleration, the same fraction for every joint, so the arm
+/// keeps to the path it was on), which the hold law tracks; then the pose where the ramp
+/// ended is held.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct StopRamp {
+    /// Joint speeds at the event [rad/s].
+    v0: SVector<f64, 6>,
+    /// Joint positions at the event [rad].
+    q0: SVector<f64, 6>,
+    /// Ramp duration [s] (0: at rest already).
+    ramp_s: f64,
+}
+
+impl StopRamp {
+    /// The reference at `t` s after the event: position, speed, acceleration.
+    fn at(&self, t: f64) -> (SVector<f64, 6>, SVector<f64, 6>, SVector<f64, 6>) {
+        let tr = self.ramp_s;
+        if tr <= 0.0 {
+            return (self.q0, SVector::zeros(), SVector::zeros());
+        }
+        let tc = t.min(tr);
+        let q = self.q0 + self.v0 * (tc - tc * tc / (2.0 * tr));
+        if t >= tr {
+            (q, SVector::zeros(), SVector::zeros())
+        } else {
+            (q, self.v0 * (1.0 - t / tr), -self.v0 / tr)
+        }
+    }
+}
+
+/// A stop's stopping time and distance, measured from its first event until rest.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct StopTrack {
+    /// Time since the event [s].
+    elapsed_s: f64,
+    /// TCP travel since the event [m].
+    distance_m: f64,
+    /// The TCP at the last step [m].
+    last_p: Vector3<f64>,
+    /// Escalated to the brakes already.
+    escalated: bool,
 }
 
 /// Everything the supervisor needs each period.
@@ -542,6 +671,10 @@ pub struct SafetyOutput {
 
 const EVENTS: usize = 64;
 
+/// A category-1 stop engages the brakes at most this long after its ramp has brought the
+/// reference to rest [s].
+pub const CAT1_SETTLE_S: f64 = 0.05;
+
 /// Largest normalised stiffness a = k_p·τ² of the hold PD on a joint (k_p in 1/s², see
 /// [`Supervisor::hold_gains`]).
 pub const HOLD_MAX_KP_TAU2_PER_INERTIA: f64 = 0.1;
@@ -576,6 +709,9 @@ pub struct Supervisor {
     cfg: SupervisorConfig,
     model: Model<6>,
     data: Data<6>,
+    // the inertia the hold drives (None: the model's): the arm's rigid part, without a
+    // payload that hangs on a spring (at the physics rate it does not move with the arm)
+    hold_model: Option<(Model<6>, Data<6>)>,
     state: SafetyState,
     q_hold: SVector<f64, 6>,
     last_seq: u64,
@@ -586,6 +722,13 @@ pub struct Supervisor {
     events: [Option<SafetyEvent>; EVENTS],
     n_events: usize,
     stopped_s: f64,
+    since_stop_s: f64,
+    ramp: StopRamp,
+    track: Option<StopTrack>,
+    // this period's joint speeds, TCP velocity and position (a stop starts its ramp there)
+    cur_qd: SVector<f64, 6>,
+    cur_v: Vector3<f64>,
+    cur_p: Vector3<f64>,
 }
 
 impl Supervisor {
@@ -600,6 +743,7 @@ impl Supervisor {
             cfg,
             model,
             data,
+            hold_model: None,
             state: SafetyState::Normal,
             q_hold: SVector::zeros(),
             last_seq: u64::MAX,
@@ -610,6 +754,16 @@ impl Supervisor {
             events: [None; EVENTS],
             n_events: 0,
             stopped_s: 0.0,
+            since_stop_s: 0.0,
+            ramp: StopRamp {
+                v0: SVector::zeros(),
+                q0: SVector::zeros(),
+                ramp_s: 0.0,
+            },
+            track: None,
+            cur_qd: SVector::zeros(),
+            cur_v: Vector3::zeros(),
+            cur_p: Vector3::zeros(),
         })
     }
 
@@ -645,8 +799,33 @@ impl Supervisor {
     /// the configured gains act at fast sampling, and the sampled loop's limit takes over at
     /// slow sampling or on a light wrist (a softer hold rather than an unstable one).
     pub fn hold_gains(&mut self, q: &SVector<f64, 6>) -> (SVector<f64, 6>, SVector<f64, 6>) {
-        let m = *self.model.crba(&mut self.data, q);
+        let m = self.hold_inertia(q);
         hold_gains_for(&self.cfg, &m)
+    }
+
+    /// The mass matrix the hold drives at q [kg·m²] (the hold inertia if set, else the
+    /// model's).
+    pub fn hold_mass_matrix(&mut self, q: &SVector<f64, 6>) -> nalgebra::SMatrix<f64, 6, 6> {
+        self.hold_inertia(q)
+    }
+
+    /// The inertia the hold and the stop ramp drive: `rigid` is the arm with only what is
+    /// rigidly fixed to it (the welded sensor, the handle's rotation), where the supervisor's
+    /// own model also carries a payload that hangs on a spring (the handle on its relaxer).
+    /// At the physics rate that payload does not move with the arm: a hold that counted its
+    /// mass would drive the arm's rigid part harder than its gains were chosen for. Gravity
+    /// and the velocity terms stay those of the supervisor's model, payload included.
+    pub fn set_hold_inertia(&mut self, rigid: Model<6>) {
+        let d = Data::new(&rigid);
+        self.hold_model = Some((rigid, d));
+    }
+
+    /// The mass matrix the hold drives at q (see [`Supervisor::set_hold_inertia`]).
+    fn hold_inertia(&mut self, q: &SVector<f64, 6>) -> nalgebra::SMatrix<f64, 6, 6> {
+        match &mut self.hold_model {
+            Some((m, d)) => *m.crba(d, q),
+            None => *self.model.crba(&mut self.data, q),
+        }
     }
 
     /// Request a reset; it takes effect at the next step (into `Hold`, then `Passive`).
@@ -700,7 +879,7 @@ impl Supervisor {
             return 0;
         }
         if !matches!(from, SafetyState::ProtectiveStop(_) | SafetyState::Braked) {
-            self.q_hold = *q;
+            self.begin_stop(q);
         }
         self.state = to;
         self.stopped_s = 0.0;
@@ -713,8 +892,98 @@ impl Supervisor {
             index,
             from,
             to,
+            stopping_time_s: None,
+            stopping_distance_m: None,
         });
         1
+    }
+
+    /// A stop begins at q (from a state that was not stopped): the ramp from this period's
+    /// joint speeds down to rest, and the stopping time and distance from here.
+    fn begin_stop(&mut self, q: &SVector<f64, 6>) {
+        let c = &self.cfg;
+        let v0 = self.cur_qd;
+        let mut ramp_s = self.cur_v.norm() / c.stop_decel_tcp_m_per_s2;
+        for i in 0..6 {
+            ramp_s = ramp_s.max(v0[i].abs() / c.stop_decel_rad_per_s2[i]);
+        }
+        self.q_hold = *q;
+        self.ramp = StopRamp { v0, q0: *q, ramp_s };
+        self.since_stop_s = 0.0;
+        if self.track.is_none() {
+            self.track = Some(StopTrack {
+                elapsed_s: 0.0,
+                distance_m: 0.0,
+                last_p: self.cur_p,
+                escalated: false,
+            });
+        }
+    }
+
+    /// The stop in progress, measured: its stopping time and distance so far, the event at
+    /// rest, and the escalation to the brakes past either limit.
+    fn track_stop(&mut self, t: f64, qd: &SVector<f64, 6>) -> u32 {
+        let Some(mut tr) = self.track else {
+            return 0;
+        };
+        let c = self.cfg;
+        tr.elapsed_s += c.dt_s;
+        tr.distance_m += (self.cur_p - tr.last_p).norm();
+        tr.last_p = self.cur_p;
+        let ramp_done = self.since_stop_s >= self.ramp.ramp_s || self.state == SafetyState::Braked;
+        if ramp_done && qd.iter().all(|v| v.abs() < REST_SPEED_RAD_PER_S) {
+            self.track = None;
+            self.push(SafetyEvent {
+                stopping_time_s: Some(tr.elapsed_s),
+                stopping_distance_m: Some(tr.distance_m),
+                ..SafetyEvent::new(
+                    t,
+                    EventKind::AtRest,
+                    "at rest after the stop: its stopping time and distance",
+                    tr.elapsed_s,
+                    c.max_stopping_time_s,
+                    -1,
+                    self.state,
+                    self.state,
+                )
+            });
+            return 1;
+        }
+        let mut n = 0;
+        if !tr.escalated
+            && matches!(self.state, SafetyState::ProtectiveStop(_))
+            && (tr.elapsed_s > c.max_stopping_time_s || tr.distance_m > c.max_stopping_distance_m)
+        {
+            tr.escalated = true;
+            let (value, limit, reason) = if tr.distance_m > c.max_stopping_distance_m {
+                (
+                    tr.distance_m,
+                    c.max_stopping_distance_m,
+                    "stopping distance passed its limit: brakes",
+                )
+            } else {
+                (
+                    tr.elapsed_s,
+                    c.max_stopping_time_s,
+                    "stopping time passed its limit: brakes",
+                )
+            };
+            let from = self.state;
+            self.state = SafetyState::Braked;
+            self.push(SafetyEvent::new(
+                t,
+                EventKind::StoppingLimit,
+                reason,
+                value,
+                limit,
+                -1,
+                from,
+                SafetyState::Braked,
+            ));
+            n = 1;
+        }
+        self.track = Some(tr);
+        n
     }
 
     /// One period: checks, state machine, and the command to apply.
@@ -726,11 +995,26 @@ impl Supervisor {
         let q_ok = all_finite(inp.q.as_slice()) && all_finite(inp.qd.as_slice());
         let q = if q_ok { inp.q } else { self.q_hold };
         let qd = if q_ok { inp.qd } else { SVector::zeros() };
-        // a category-1 stop from an earlier period brakes once the arm is still (or after
-        // `brake_after_s`)
+        let j = *self.model.jacobian(&mut self.data, &q);
+        let p = self.data.tip_pos;
+        let twist = j * qd;
+        let v = Vector3::new(twist[0], twist[1], twist[2]);
+        self.cur_qd = qd;
+        self.cur_v = v;
+        self.cur_p = p;
+        if matches!(self.state, SafetyState::ProtectiveStop(_)) {
+            self.since_stop_s += c.dt_s;
+        }
+        // a category-1 stop from an earlier period brakes once the stop is achieved: its ramp
+        // has ended and the arm is still, or [`CAT1_SETTLE_S`] after the ramp's end (a
+        // patient who keeps pushing keeps the held arm moving), or after `brake_after_s`
         if let SafetyState::ProtectiveStop(StopCategory::Cat1) = self.state {
             self.stopped_s += c.dt_s;
-            if qd.norm() < 1e-3 || self.stopped_s > c.brake_after_s {
+            let ramp_done = self.since_stop_s >= self.ramp.ramp_s;
+            if (ramp_done
+                && (qd.norm() < 1e-3 || self.since_stop_s >= self.ramp.ramp_s + CAT1_SETTLE_S))
+                || self.stopped_s > c.brake_after_s
+            {
                 self.state = SafetyState::Braked;
             }
         }
@@ -739,7 +1023,7 @@ impl Supervisor {
             let from = self.state;
             if from != SafetyState::Braked {
                 if !matches!(from, SafetyState::ProtectiveStop(_)) {
-                    self.q_hold = q;
+                    self.begin_stop(&q);
                 }
                 self.state = SafetyState::Braked;
                 self.push(SafetyEvent {
@@ -751,6 +1035,8 @@ impl Supervisor {
                     index: -1,
                     from,
                     to: SafetyState::Braked,
+                    stopping_time_s: None,
+                    stopping_distance_m: None,
                 });
                 new_events += 1;
             }
@@ -890,7 +1176,7 @@ impl Supervisor {
                     );
                 }
             }
-            let (qs, tr) = (c.region.quasi_static_n(), c.region.transient_n());
+            let (qs, tr) = (c.contact_quasi_static_n, c.contact_transient_n);
             if fnorm > qs {
                 self.over_quasi_s += c.dt_s;
             } else {
@@ -956,10 +1242,6 @@ impl Supervisor {
                 }
             }
         }
-        let j = *self.model.jacobian(&mut self.data, &q);
-        let p = self.data.tip_pos;
-        let twist = j * qd;
-        let v = Vector3::new(twist[0], twist[1], twist[2]);
         if v.norm() > c.tcp_speed_limit_m_per_s {
             match c.tcp_speed_action {
                 LimitAction::Clip => {
@@ -1075,6 +1357,12 @@ impl Supervisor {
                 self.state = SafetyState::Hold;
                 self.hold_s = 0.0;
                 self.q_hold = q;
+                self.ramp = StopRamp {
+                    v0: SVector::zeros(),
+                    q0: q,
+                    ramp_s: 0.0,
+                };
+                self.since_stop_s = 0.0;
                 self.push(SafetyEvent {
                     t_s: t,
                     kind: EventKind::Reset,
@@ -1084,6 +1372,8 @@ impl Supervisor {
                     index: -1,
                     from,
                     to: SafetyState::Hold,
+                    stopping_time_s: None,
+                    stopping_distance_m: None,
                 });
                 new_events += 1;
             }
@@ -1101,20 +1391,27 @@ impl Supervisor {
                     index: -1,
                     from: SafetyState::Hold,
                     to: SafetyState::Passive,
+                    stopping_time_s: None,
+                    stopping_distance_m: None,
                 });
                 new_events += 1;
             }
         }
+        new_events += self.track_stop(t, &qd);
         // --- the command for the state
         // (gravity only where the state's command holds the arm: none in Normal or Braked)
         let (mut out, brake) = match self.state {
             SafetyState::Normal => (tau, false),
             SafetyState::ProtectiveStop(_) | SafetyState::Hold => {
-                let g = self.model.gravity(&mut self.data, &q);
-                let m = *self.model.crba(&mut self.data, &q);
+                // the ramp's reference (the pose where it ends, once it has), tracked by the
+                // hold PD with the ramp's deceleration fed forward:
+                // τ = M(q)(a_r + k_p(q_r − q) + k_d(q̇_r − q̇)) + C(q, q̇)q̇ + g(q)
+                let m = self.hold_inertia(&q);
                 let (kp, kd) = hold_gains_for(&c, &m);
-                let acc = kp.component_mul(&(self.q_hold - q)) - kd.component_mul(&qd);
-                (g + m * acc, false)
+                let (q_r, v_r, a_r) = self.ramp.at(self.since_stop_s);
+                let acc = a_r + kp.component_mul(&(q_r - q)) + kd.component_mul(&(v_r - qd));
+                let bias = self.model.rnea(&mut self.data, &q, &qd, &SVector::zeros());
+                (bias + m * acc, false)
             }
             SafetyState::Braked => (SVector::zeros(), true),
             SafetyState::Passive => (self.model.gravity(&mut self.data, &q), false),

@@ -10,7 +10,7 @@ use rehab_core::control::servo::Setpoint;
 use rehab_core::control::settings::ThesisHybridSettings;
 use rehab_core::robot::Model;
 
-use super::plant::{self, SafetyDefaults};
+use super::plant::{self, KindLimits};
 use crate::engine::{
     ArmSample, Law, LawReport, LawSource, Load, LoadInput, Measurement, Phase, Session,
 };
@@ -226,15 +226,7 @@ pub fn build(
         triggered: 0,
     };
     let start_tcp = plant::tcp_at(&q0)?;
-    let safety = plant::safety(
-        sc,
-        SafetyDefaults {
-            tcp_speed_limit_m_per_s: 1.5,
-            workspace_radius_m: 2.0 * path.radius_m + 0.1,
-            min_singularity_measure: 0.15,
-        },
-        &start_tcp,
-    );
+    let safety = plant::safety(sc, limits_for(&path), &start_tcp)?;
     let mut session = plant::session(&plant::PlantSpec::of(sc), &q0, orth, Vec::new())?;
     let load: Box<dyn Load> = if sc.patient.kind() == PatientKind::Articulated {
         let (hp, _) = session.world.handle_state();
@@ -270,6 +262,15 @@ pub fn build(
         safety,
     });
     Ok(session)
+}
+
+/// What the circle tightens: the workspace to a sphere of 2·radius + 0.1 m about the start.
+#[must_use]
+pub fn limits_for(path: &CirclePath) -> KindLimits {
+    KindLimits {
+        workspace_radius_m: Some(2.0 * path.radius_m + 0.1),
+        ..KindLimits::default()
+    }
 }
 
 /// The circle's points for `/reference/path` [m] (101, closed).

@@ -17,7 +17,7 @@ use rehab_core::control::servo::Setpoint;
 use rehab_core::control::settings::{FlexionPath, MoughamirSettings};
 use rehab_core::robot::{Data, Model};
 
-use super::plant::{self, PlantSpec, SafetyDefaults};
+use super::plant::{self, KindLimits, PlantSpec};
 use crate::engine::{
     Law, LawReport, LawSource, Load, LoadInput, Measurement, Phase, PhaseStart, Session,
 };
@@ -186,15 +186,8 @@ pub fn build(
         completed: None,
     };
     let start_tcp = plant::tcp_at(&q0)?;
-    let safety = plant::safety(
-        sc,
-        SafetyDefaults {
-            tcp_speed_limit_m_per_s: 1.5,
-            workspace_radius_m: 1.5,
-            min_singularity_measure: 0.15,
-        },
-        &start_tcp,
-    );
+    // the flexion's sweep (135° at 0.5–0.6 m) spans the patient default's 1.5 m sphere
+    let safety = plant::safety(sc, KindLimits::default(), &start_tcp)?;
     let orth = plant::orthosis(sc, cuff());
     let mut session = plant::session(&PlantSpec::of(sc), &q0, orth, Vec::new())?;
     session.phases.push(Phase {

@@ -7,7 +7,9 @@ use rehab_core::control::servo::{InnerServo, ServoConfig};
 use rehab_core::control::settings::TeachReplaySettings;
 use rehab_core::robot::ur5::{inverse_kinematics_nearest, UR5_DH};
 use rehab_core::robot::{Data, Model};
-use rehab_core::safety::supervisor::{LimitAction, StopCategory, SupervisorConfig, Workspace};
+use rehab_core::safety::supervisor::SupervisorConfig;
+
+pub use crate::limits::KindLimits;
 
 use crate::engine::{Phase, Sensor, Session};
 use crate::error::SimError;
@@ -61,6 +63,17 @@ pub fn supervisor_model(orth: &OrthosisParams) -> Result<Model<6>, SimError> {
     with_parts_on_wrist(&arm_model()?, &orthosis_parts(orth, orth.m2_kg))
 }
 
+/// The inertia the supervisor's hold drives: the arm with what is rigidly fixed to it (the
+/// welded sensor, the handle's rotational inertia on wrist 3), not the handle's mass, which
+/// hangs on the relaxer (`Supervisor::set_hold_inertia`; `rehab_sim::hold` analyses the
+/// loop).
+///
+/// # Errors
+/// [`SimError::Urdf`] or a refused model (never, for the embedded URDF).
+pub fn hold_model(orth: &OrthosisParams) -> Result<Model<6>, SimError> {
+    with_parts_on_wrist(&arm_model()?, &orthosis_parts(orth, 0.0))
+}
+
 /// The flange pointing down (tool z along −z of the base), the teaching-in and flexion pose.
 #[must_use]
 pub fn flange_down() -> Matrix3<f64> {
@@ -85,70 +98,39 @@ pub fn ik(
     inverse_kinematics_nearest(&UR5_DH, &t, seed).map_err(|_| SimError::Unreachable { what })
 }
 
-/// The supervisor limits a kind defaults to (`[safety]` overrides each).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SafetyDefaults {
-    /// TCP speed limit [m/s].
-    pub tcp_speed_limit_m_per_s: f64,
-    /// Workspace sphere radius about the start [m].
-    pub workspace_radius_m: f64,
-    /// Smallest normalised singularity measure.
-    pub min_singularity_measure: f64,
-}
-
-impl SafetyDefaults {
-    /// Hand guiding and teaching-in: 0.25 m/s (ISO 10218-1 reduced speed), 0.3 m, γ ≥ 0.15.
-    pub const HAND_GUIDING: Self = Self {
-        tcp_speed_limit_m_per_s: 0.25,
-        workspace_radius_m: 0.3,
-        min_singularity_measure: 0.15,
-    };
-}
-
 /// The supervisor's limits for `sc`: see [`safety_with`].
-#[must_use]
-pub fn safety(sc: &Scenario, d: SafetyDefaults, start_tcp_m: &Vector3<f64>) -> SupervisorConfig {
+///
+/// # Errors
+/// A `[safety]` refused ([`crate::limits::resolve`]).
+pub fn safety(
+    sc: &Scenario,
+    kind: KindLimits,
+    start_tcp_m: &Vector3<f64>,
+) -> Result<SupervisorConfig, SimError> {
     safety_with(
         &sc.safety,
-        d,
+        kind,
         sc.sensor.range_n,
         sc.session.dt_s,
         start_tcp_m,
     )
 }
 
-/// The supervisor's limits: the UR5's (torque, joint speed π rad/s), the sensor's range
-/// [N], and the kind's TCP speed, workspace sphere about `start_tcp_m` and singularity
-/// distance, each overridden by `s` (`[safety]`).
-#[must_use]
+/// The supervisor's limits: the one set of [`crate::limits`] (the patient default, the
+/// kind's tightening `kind`, then `s`), the sensor's range [N], the workspace sphere about
+/// `start_tcp_m`.
+///
+/// # Errors
+/// A `[safety]` refused ([`crate::limits::resolve`]).
 pub fn safety_with(
     s: &SafetyCfg,
-    d: SafetyDefaults,
+    kind: KindLimits,
     sensor_range_n: f64,
     dt_s: f64,
     start_tcp_m: &Vector3<f64>,
-) -> SupervisorConfig {
-    SupervisorConfig {
-        sensor_range_n,
-        tcp_speed_limit_m_per_s: s
-            .tcp_speed_limit_m_per_s
-            .unwrap_or(d.tcp_speed_limit_m_per_s),
-        workspace: Workspace::Sphere {
-            center_m: *start_tcp_m,
-            radius_m: s.workspace_radius_m.unwrap_or(d.workspace_radius_m),
-        },
-        min_singularity_measure: s
-            .min_singularity_measure
-            .unwrap_or(d.min_singularity_measure),
-        // a patient is strapped to the arm: a limit violation stops it under control and
-        // then brakes (IEC 60204-1 category 1), so it comes to rest even with an undamped
-        // relaxer rocking the handle
-        limit_stop: StopCategory::Cat1,
-        // a joint past the UR5's π rad/s is a stop, not a brake on the excess: a law that
-        // drives a joint that fast (a plain J⁻¹ at a singularity) is not to be trusted on
-        speed_action: LimitAction::Stop,
-        ..SupervisorConfig::ur5(dt_s)
-    }
+) -> Result<SupervisorConfig, SimError> {
+    let l = crate::limits::resolve(s, kind).map_err(SimError::Scenario)?;
+    Ok(l.supervisor(dt_s, sensor_range_n, start_tcp_m))
 }
 
 /// The orthosis of the scenario on top of `base` (sensor mass, heights and d1 from it).
@@ -271,6 +253,7 @@ pub fn session(
         },
         servo,
         tcp_model: supervisor_model(&orth)?,
+        hold_model: hold_model(&orth)?,
         payload_kg: orth.sensor_mass_kg + orth.m2_kg,
         phases,
     })

@@ -21,7 +21,7 @@ use rehab_core::robot::ur5::{inverse_kinematics_nearest, UR5_DH};
 use rehab_core::robot::{Data, Model};
 use rehab_core::safety::supervisor::{SafetyState, SupervisorConfig};
 
-use super::plant::{self, PlantSpec, SafetyDefaults};
+use super::plant::{self, PlantSpec};
 use super::teaching::{TeachingInRun, TeachingLaw};
 use crate::engine::{
     Law, LawReport, LawSource, Load, LoadInput, Measurement, Phase, PhaseStart, Session,
@@ -355,7 +355,7 @@ pub fn build(sc: &Scenario, c: &TeachReplaySettings) -> Result<Session, SimError
             force_n: sc.patient.force().push.0,
             at_s: sc.patient.force().push.1,
         }),
-        safety: plant::safety(sc, SafetyDefaults::HAND_GUIDING, &start_tcp),
+        safety: plant::safety(sc, super::teaching::LIMITS, &start_tcp)?,
     });
     Ok(session)
 }

@@ -17,12 +17,20 @@ use rehab_core::robot::ur5::UR5_DH;
 use rehab_core::robot::Data;
 use rehab_core::safety::singularity::{Region, SingularityRobust};
 
-use super::plant::{self, PlantSpec, SafetyDefaults};
+use super::plant::{self, KindLimits, PlantSpec};
 use crate::engine::{Law, LawReport, LawSource, Load, LoadInput, Measurement, Phase, Session};
 use crate::error::SimError;
 use crate::scenario::{JointLine, Scenario};
 use crate::summary::{PassSummary, Summary};
 use crate::world::OrthosisParams;
+
+/// What the singularity pass tightens: the workspace to 0.5 m about the start. Its
+/// scenario loosens the singularity measure to 0 by name (the pass goes through the
+/// singularity on purpose).
+pub const LIMITS: KindLimits = KindLimits {
+    tcp_speed_limit_m_per_s: None,
+    workspace_radius_m: Some(0.5),
+};
 
 /// The pass's law and statistics.
 pub struct PassLaw {
@@ -139,15 +147,7 @@ pub fn build(
         err: Stats::default(),
         last_err: 0.0,
     };
-    let safety = plant::safety(
-        sc,
-        SafetyDefaults {
-            tcp_speed_limit_m_per_s: 1.5,
-            workspace_radius_m: 0.5,
-            min_singularity_measure: 0.0,
-        },
-        &ta.translation.vector,
-    );
+    let safety = plant::safety(sc, LIMITS, &ta.translation.vector)?;
     let orth = plant::orthosis(sc, OrthosisParams::default());
     let mut session = plant::session(&PlantSpec::of(sc), &q_start, orth, Vec::new())?;
     session.phases.push(Phase {

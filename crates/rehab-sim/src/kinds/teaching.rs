@@ -20,7 +20,7 @@ use rehab_core::control::teach::{TaughtPath, TeachingInRecorder};
 use rehab_core::robot::{Data, Model};
 use rehab_core::safety::supervisor::SafetyState;
 
-use super::plant::{self, PlantSpec, SafetyDefaults};
+use super::plant::{self, KindLimits, PlantSpec};
 use crate::engine::{
     self, ArmSample, Law, LawReport, LawSource, Load, LoadInput, Measurement, Phase, PhaseStart,
     Session,
@@ -32,12 +32,19 @@ use crate::scenario::{SafetyCfg, Scenario, SensorCfg};
 use crate::summary::{GuardSummary, Summary, TeachingSummary};
 use crate::world::{Integrator, OrthosisParams, PlantKind};
 
+/// What teaching-in (and the replay after it) tightens: the workspace to 0.3 m about the
+/// start (the TCP speed is the patient default, ISO 10218-1's 0.25 m/s for hand guiding).
+pub const LIMITS: KindLimits = KindLimits {
+    tcp_speed_limit_m_per_s: None,
+    workspace_radius_m: Some(0.3),
+};
+
 /// Most force samples a teaching-in law keeps for its ratio and vibration (2^22: 35 h at
 /// τ = 30 ms); later samples are not kept.
 pub const MAX_KEPT_SAMPLES: usize = 1 << 22;
 
 /// One teaching-in run.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct TeachingInRun {
     /// Force gain kp [s/kg].
     pub kp_s_per_kg: f64,
@@ -167,7 +174,7 @@ impl TeachingInRun {
                 max_gain_rate: sc.guard.max_gain_rate,
             }),
             sensor: Some((sc.sensor, s.seed)),
-            safety: sc.safety,
+            safety: sc.safety.clone(),
             sensor_range_n: sc.sensor.range_n,
             plant: sc.session.plant,
             integrator: sc.session.integrator,
@@ -437,13 +444,7 @@ pub fn session(
         duration_s: r.duration_s,
         law: LawSource::Ready(Box::new(law)),
         load: Box::new(load),
-        safety: plant::safety_with(
-            &r.safety,
-            SafetyDefaults::HAND_GUIDING,
-            r.sensor_range_n,
-            r.dt_s,
-            &start_tcp,
-        ),
+        safety: plant::safety_with(&r.safety, LIMITS, r.sensor_range_n, r.dt_s, &start_tcp)?,
     });
     Ok(session)
 }
@@ -486,7 +487,7 @@ fn phase_parts(
         None
     };
     let law = TeachingLaw {
-        run: *r,
+        run: r.clone(),
         ks,
         guard,
         axis,
