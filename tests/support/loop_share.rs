@@ -86,6 +86,7 @@ impl LoopShare {
                 relaxer_deflection_m: Vector3::zeros(),
                 flange_rotation: self.rotation,
                 safety: self.sup.state(),
+                limited: false,
             });
         }
         let so = self

@@ -61,6 +61,9 @@ pub struct Measurement {
     pub flange_rotation: Matrix3<f64>,
     /// The supervisor's state after the last physics step.
     pub safety: SafetyState,
+    /// The limiter scaled the command at the last physics step: the loop running is not the
+    /// unlimited one the analysis describes.
+    pub limited: bool,
 }
 
 /// What a law reports at a sample, for `/controller/state` (`docs/logging.md`).
@@ -434,6 +437,7 @@ pub fn run(session: &mut Session, observer: &mut dyn Observer) -> Result<Outcome
         // the law's last command: a dropped or stale sample holds it (the law is not run on
         // a sample that is not fresh)
         let mut last_cmd = initial;
+        let mut was_limited = false;
         // before the first sample: the sensor's reading at rest
         let mut wrench = SVector::<f64, 6>::zeros();
         let (mut seq, mut saturated) = (0u64, false);
@@ -463,6 +467,7 @@ pub fn run(session: &mut Session, observer: &mut dyn Observer) -> Result<Outcome
                     relaxer_deflection_m: session.world.relaxer_deflection(),
                     flange_rotation: r,
                     safety: sup.state(),
+                    limited: was_limited,
                 };
                 if !ft.stale || j == 0 {
                     last_cmd = law.sample(&m);
@@ -495,6 +500,7 @@ pub fn run(session: &mut Session, observer: &mut dyn Observer) -> Result<Outcome
                     tcp_speed_m_per_s: f64::NAN,
                 }
             };
+            was_limited = lim.active;
             let out = sup.step(&SafetyInput {
                 path_point_m: law.path_point(),
                 sensor_saturated: saturated,

@@ -429,15 +429,16 @@ fn articulated_spastic_arm_with_the_guard_on() {
         "{on:?}"
     );
     assert!(on.reflex_peak_nm.unwrap() < 2.0, "{on:?}");
-    // unguarded: the loop diverges until the supervisor stops it, at the hand-guiding TCP
-    // speed (0.25 m/s) well before the sensor saturates; category 1: it holds, then brakes,
-    // and is at rest within 1 s
+    // unguarded: the loop diverges until the limiter holds it at the hand-guiding TCP
+    // speed (90 % of 0.25 m/s), well below the contact limit: limited, not stopped (issue
+    // #24: the stop is for what limiting cannot hold)
+    assert!(off.safety_events == 0, "{off:?}");
+    assert!(off.peak_tcp_speed_m_per_s <= 0.25, "{off:?}");
+    assert!(off.time_limited_s > 1.0, "{off:?}");
     assert!(
-        off.safety_events == 1 && off.safety_state == "braked",
+        off.teaching.unwrap().force_error_peak_n.unwrap() < 160.0,
         "{off:?}"
     );
-    assert!(off.stopped_at_s.unwrap() < 2.0, "{off:?}");
-    assert!(off.rest_after_stop_s.unwrap() <= 1.0, "{off:?}");
     assert!(
         off.teaching.unwrap().force_error_peak_n.unwrap()
             > 3.0 * on.teaching.unwrap().force_error_peak_n.unwrap(),

@@ -35,13 +35,15 @@ fn wrist_singularity_pass_on_the_ur5() {
         "{switches}"
     );
     assert_eq!(ours.safety_events, 0);
-    // the plain law drives a joint past π rad/s: the supervisor stops it on that step
-    // (category 1: hold, then brake), and the arm is at rest within 1 s
+    // the plain law drives a joint past π rad/s (the limiter's correction of the predicted
+    // speed cannot hold a law that ill-conditioned): the supervisor stops it on that step
+    // (category 1: the ramp, then the brakes), and the arm is at rest within 1 s: the stop's
+    // event and its at-rest event
     assert!(plain.peak_joint_speed_rad_per_s.unwrap() > std::f64::consts::PI);
     assert!(plain.peak_joint_speed_rad_per_s.unwrap() < 1.05 * std::f64::consts::PI);
     assert_eq!(
         (plain.safety_events, plain.safety_state.as_str()),
-        (1, "braked")
+        (2, "braked")
     );
     assert!(plain.rest_after_stop_s.unwrap() <= 1.0, "{plain:?}");
 }

@@ -210,6 +210,8 @@ pub struct TeachingLaw {
     last_guard: Option<GuardOutput>,
     margin_min: f64,
     stopped_at: Option<f64>,
+    // when the limiter first shaped the command (the analysed loop ends there)
+    limited_at: Option<f64>,
     recorder: Option<(TeachingInRecorder, Model<6>, Data<6>)>,
     start_tcp: Vector3<f64>,
     /// The analysis of this loop, where it describes it (d = 1, undamped relaxer, fixed
@@ -244,6 +246,9 @@ impl Law for TeachingLaw {
     }
 
     fn sample(&mut self, m: &Measurement) -> Setpoint {
+        if m.limited && self.limited_at.is_none() {
+            self.limited_at = Some(m.t_s);
+        }
         if m.safety != SafetyState::Normal && self.stopped_at.is_none() {
             self.stopped_at = Some(m.t_s);
         }
@@ -319,8 +324,12 @@ impl Law for TeachingLaw {
                 ferr.add(*fi);
             }
         }
-        // the vibration before a protective stop, if the supervisor stopped the arm
-        let until_stop = self.stopped_at.unwrap_or(simulated);
+        // the vibration before a protective stop, or before the limiter first shaped the
+        // command (the analysis describes the unlimited loop)
+        let until_stop = match (self.stopped_at, self.limited_at) {
+            (Some(a), Some(b)) => a.min(b),
+            (a, b) => a.or(b).unwrap_or(simulated),
+        };
         let n_before = t.iter().take_while(|ti| **ti < until_stop).count();
         let period = rehab_core::analysis::sim::measure_period(
             &t[..n_before],
@@ -499,6 +508,7 @@ fn phase_parts(
         last_guard: None,
         margin_min: f64::INFINITY,
         stopped_at: None,
+        limited_at: None,
         recorder,
         start_tcp: plant::tcp_at(q0)?,
         analysis: (r.delay_samples == 1
