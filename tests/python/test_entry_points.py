@@ -294,8 +294,9 @@ def test_the_model_plant_from_python_matches_rapier_and_refuses_a_compliant_sens
     sc = teaching(3.0)
     a = rehab.sim.summary(sc)
     b = rehab.sim.summary(sc, overrides={"session.plant": "model"})
-    # (this 3 N push is stopped by the hand-guiding speed limit at 0.51 s on both plants)
-    for k in ["growth_per_sample", "peak_joint_speed_rad_per_s", "peak_tcp_speed_m_per_s", "stopped_at_s",
+    # (this 3 N push is held at the hand-guiding speed by the limiter on both plants, not
+    # stopped)
+    for k in ["growth_per_sample", "peak_joint_speed_rad_per_s", "peak_tcp_speed_m_per_s", "time_limited_s",
               "force_error_peak_n"]:
         assert a[k] is not None and b[k] == pytest.approx(a[k], rel=0.02), k
     assert b["spectral_radius"] == a["spectral_radius"]
@@ -303,7 +304,7 @@ def test_the_model_plant_from_python_matches_rapier_and_refuses_a_compliant_sens
         rehab.sim.summary(sc, overrides={"session.plant": "model", "orthosis.model": "multibody"})
     # RK4 on the model plant: the same figures; on Rapier it is refused by name
     c = rehab.sim.summary(sc, overrides={"session.plant": "model", "session.integrator": "rk4"})
-    assert c["stopped_at_s"] == pytest.approx(a["stopped_at_s"], rel=0.02)
+    assert c["time_limited_s"] == pytest.approx(a["time_limited_s"], rel=0.02)
     assert c["growth_per_sample"] == pytest.approx(b["growth_per_sample"], rel=0.005)
     with pytest.raises(InvalidInputError, match="session.integrator"):
         rehab.sim.summary(sc, overrides={"session.integrator": "rk4"})
