@@ -81,7 +81,6 @@ pub fn hold_loop(
         OrthosisModel::Rigid => rigid_plant(&m_a, &j_h, orth, load),
         OrthosisModel::Multibody => multibody_plant(&m_a, &j_s, orth, load),
     }?;
-    let n = plant.n_states();
     // the law: τ = −M̂ (k_p q + k_d q̇), outputs (q, q̇)
     let mut dc = DMatrix::zeros(6, 12);
     for i in 0..6 {
@@ -96,7 +95,6 @@ pub fn hold_loop(
         cc: DMatrix::zeros(6, 0),
         dc,
     });
-    let _ = n;
     Ok(SampledLoop::new(plant, &law, dt_s, 0)?)
 }
 
