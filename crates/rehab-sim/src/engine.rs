@@ -377,8 +377,9 @@ pub fn run(session: &mut Session, observer: &mut dyn Observer) -> Result<Outcome
     let first_cfg = at_physics_rate(&first.safety, &clock);
     let mut sup = Supervisor::new(session.tcp_model.clone(), first_cfg)?;
     sup.set_hold_inertia(session.hold_model.clone());
+    sup.set_flange_model(session.hold_model.clone());
     let mut limiter = SpeedLimiter::new(
-        session.world.model().clone(),
+        session.hold_model.clone(),
         LimiterConfig::for_supervisor(&first_cfg),
     )?;
     // gravity with the payload carried (the supervisor's model): what holds the arm at
@@ -442,10 +443,16 @@ pub fn run(session: &mut Session, observer: &mut dyn Observer) -> Result<Outcome
         let mut wrench = SVector::<f64, 6>::zeros();
         let (mut seq, mut saturated) = (0u64, false);
         let n = clock.steps_for(duration).unwrap_or(1);
-        for j in 0..n {
+        // a stop still in progress when the phase's time is up runs on until the arm is at
+        // rest, at most the stopping time limit and as long again (the log then shows the
+        // whole stop: it comes to rest, or the brakes take it at the limit)
+        let overtime = clock.steps_for(2.0 * cfg.max_stopping_time_s).unwrap_or(1);
+        let mut j = 0;
+        while j < n || (sup.stop_in_progress() && j < n + overtime) {
             let t_phase = clock.time_s(j);
             let (q, qd) = session.world.joint_state();
             let payload = session.world.payload_wrench_on_flange();
+            let rigid_wrench = session.world.rigid_part_wrench();
             let mut sample = None;
             if clock.is_sample(j) {
                 let ft = session
@@ -490,7 +497,7 @@ pub fn run(session: &mut Session, observer: &mut dyn Observer) -> Result<Outcome
                     &q,
                     &qd,
                     &so.tau_nm,
-                    &payload,
+                    &rigid_wrench,
                     wrench.fixed_rows::<3>(0).norm(),
                 )
             } else {
@@ -505,6 +512,7 @@ pub fn run(session: &mut Session, observer: &mut dyn Observer) -> Result<Outcome
                 path_point_m: law.path_point(),
                 sensor_saturated: saturated,
                 singularity_measure: so.gamma,
+                flange_wrench: Some(rigid_wrench),
                 ..SafetyInput::nominal(clock.time_s(k), q, qd, lim.tau_nm, wrench, seq)
             });
             session.world.set_brakes(out.brake);
@@ -547,7 +555,8 @@ pub fn run(session: &mut Session, observer: &mut dyn Observer) -> Result<Outcome
             }
             session.world.step();
             k += 1;
-            if law.done() {
+            j += 1;
+            if law.done() && !sup.stop_in_progress() {
                 break;
             }
         }

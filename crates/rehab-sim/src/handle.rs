@@ -210,6 +210,17 @@ impl RigidOrthosis {
         SVector::from([f.x, f.y, f.z, m.x, m.y, m.z])
     }
 
+    /// The relaxer's pull alone as a wrench on the flange (what the arm's rigid part, the
+    /// sensor housing included, feels), wrist 3 at rotation `rot5`, base frame: [force [N];
+    /// moment about the flange origin [N·m]].
+    #[must_use]
+    pub fn pull_wrench_on_flange(&self, rot5: &Matrix3<f64>) -> SVector<f64, 6> {
+        let pull = self.handle.coupling_force();
+        let to_handle = rot5 * (self.rest_in_link - self.flange_in_link) + self.handle.e_m;
+        let m = to_handle.cross(&pull);
+        SVector::from([pull.x, pull.y, pull.z, m.x, m.y, m.z])
+    }
+
     /// The handle's position and velocity as the compliant model reports them, the face at
     /// `face_m` (base frame): the relaxer's end (face + e) [m] and the handle's centre-of-mass
     /// velocity [m/s].

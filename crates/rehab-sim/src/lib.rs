@@ -20,12 +20,14 @@
 //! - [`sensor`]: the F/T sensor model (bias, noise, saturation, ZOH, dropouts);
 //! - [`log`] and [`cdr`]: MCAP logs with the ROS 2 profile;
 //! - [`sweep`]: grids of overrides run in parallel;
+//! - [`campaign`]: the fault-injection campaign, its draws and its independent log checker;
 //! - [`npy`]: NumPy `.npy` arrays (`rehab-sim chart --format npy`);
 //! - [`plot`]: stability charts drawn as PNG in the style of Kovács & Stépán Fig. 7;
 //! - [`report`]: JSON reports of the analysis for the command line;
 //! - `certify` (feature `robust`, default): the robust certificate for `rehab-sim certify`;
 //! - [`error`]: [`error::SimError`], the library's one error type.
 
+pub mod campaign;
 pub mod cdr;
 #[cfg(feature = "robust")]
 pub mod certify;

@@ -15,7 +15,9 @@
 //! and the transient limit twice it, for at most 0.5 s); a workspace sphere of 1.5 m about
 //! the TCP's start (the UR5's whole reach, 0.85 m, from any start: kinds tighten it); a
 //! normalised singularity measure of at least 0.15 (the edge of Sharifi et al.'s Ω2); a
-//! stopping time of 0.5 s and a stopping distance of 50 mm (UR's safety functions).
+//! stopping time of 0.5 s and a stopping distance of 50 mm (UR's safety functions); the F/T
+//! sensor within 10 N of the force the joint torques imply (2.5 times the UR5e sensor's 4 N
+//! accuracy).
 
 use nalgebra::{SVector, Vector3};
 use rehab_core::safety::supervisor::{
@@ -75,6 +77,10 @@ pub struct SafetyCfg {
     /// past it is braked.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub max_stopping_distance_m: Option<f64>,
+    /// Force-consistency bound [N] (default 10): the F/T sensor's force against the force the
+    /// joint torques imply, low-passed over 0.5 s; past it (a drifting bias) a fault stop.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_sensor_drift_n: Option<f64>,
     /// Joint deceleration of a controlled stop [rad/s²] (default 8).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub stop_decel_rad_per_s2: Option<f64>,
@@ -110,6 +116,8 @@ pub struct Limits {
     pub max_stopping_time_s: f64,
     /// Stopping distance [m].
     pub max_stopping_distance_m: f64,
+    /// Force-consistency bound [N] (the sensor against the joint torques).
+    pub max_sensor_drift_n: f64,
     /// Joint deceleration of a controlled stop [rad/s²] (how a stop behaves, not a limit).
     pub stop_decel_rad_per_s2: f64,
     /// TCP deceleration of a controlled stop [m/s²] (likewise).
@@ -150,12 +158,13 @@ impl Limits {
         min_singularity_measure: 0.15,
         max_stopping_time_s: 0.5,
         max_stopping_distance_m: 0.05,
+        max_sensor_drift_n: 10.0,
         stop_decel_rad_per_s2: 8.0,
         stop_decel_tcp_m_per_s2: 2.5,
     };
 
     /// Every scalar limit: (name, resolved value, patient default, which way loosens).
-    fn scalars(&self) -> [(&'static str, f64, f64, Looser); 10] {
+    fn scalars(&self) -> [(&'static str, f64, f64, Looser); 11] {
         let d = Self::PATIENT;
         [
             (
@@ -204,6 +213,12 @@ impl Limits {
                 "max_stopping_distance_m",
                 self.max_stopping_distance_m,
                 d.max_stopping_distance_m,
+                Looser::Up,
+            ),
+            (
+                "max_sensor_drift_n",
+                self.max_sensor_drift_n,
+                d.max_sensor_drift_n,
                 Looser::Up,
             ),
             (
@@ -277,6 +292,7 @@ impl Limits {
             min_singularity_measure: Some(self.min_singularity_measure),
             max_stopping_time_s: Some(self.max_stopping_time_s),
             max_stopping_distance_m: Some(self.max_stopping_distance_m),
+            max_sensor_drift_n: Some(self.max_sensor_drift_n),
             stop_decel_rad_per_s2: Some(self.stop_decel_rad_per_s2),
             stop_decel_tcp_m_per_s2: Some(self.stop_decel_tcp_m_per_s2),
             loosen: loosen.to_vec(),
@@ -312,6 +328,7 @@ impl Limits {
             min_singularity_measure: self.min_singularity_measure,
             max_stopping_time_s: self.max_stopping_time_s,
             max_stopping_distance_m: self.max_stopping_distance_m,
+            max_sensor_drift_n: self.max_sensor_drift_n,
             stop_decel_rad_per_s2: SVector::repeat(self.stop_decel_rad_per_s2),
             stop_decel_tcp_m_per_s2: self.stop_decel_tcp_m_per_s2,
             limit_stop: StopCategory::Cat1,
@@ -377,6 +394,7 @@ pub fn resolve(cfg: &SafetyCfg, kind: KindLimits) -> Result<Limits, ScenarioErro
         max_stopping_distance_m: cfg
             .max_stopping_distance_m
             .unwrap_or(d.max_stopping_distance_m),
+        max_sensor_drift_n: cfg.max_sensor_drift_n.unwrap_or(d.max_sensor_drift_n),
         stop_decel_rad_per_s2: cfg.stop_decel_rad_per_s2.unwrap_or(d.stop_decel_rad_per_s2),
         stop_decel_tcp_m_per_s2: cfg
             .stop_decel_tcp_m_per_s2

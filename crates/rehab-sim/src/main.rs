@@ -66,6 +66,33 @@ enum Cmd {
         #[arg(short, long)]
         quiet: bool,
     },
+    /// Fault-injection campaign: N seeded random sessions (kinds, plants, patients,
+    /// disturbances, gains up to unstable ones, orthoses, sensor faults), each log judged by
+    /// an independent checker; a table of the worst figures and every failing seed (exit
+    /// status 1 if any). Session i has seed S + i: `campaign 1 --seed S+i` runs it again.
+    Campaign {
+        /// Sessions.
+        n: u64,
+        /// The first seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Threads (default: one per core).
+        #[arg(long, default_value_t = 0)]
+        jobs: usize,
+        /// Directory for the logs (default: a new one under the system's temporary
+        /// directory); the failing sessions' logs stay there.
+        #[arg(long)]
+        dir: Option<PathBuf>,
+        /// Keep every log, not only the failing ones.
+        #[arg(long)]
+        keep: bool,
+        /// Also write every session's draw, figures and violations as JSON.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// No progress bar.
+        #[arg(short, long)]
+        quiet: bool,
+    },
     /// Robust certificate of the teaching-in loop: one quadratic Lyapunov function common to
     /// the exact maps over intervals of s2, τ and d at gain kp, and the largest gain so
     /// certified (defaults: the Kovács–Stépán case study, s2 ∈ [800, 1600] N/m).
@@ -299,6 +326,54 @@ fn sweep(
         }
     }
     Ok(())
+}
+
+fn campaign(
+    n: u64,
+    seed: u64,
+    jobs: usize,
+    dir: Option<&PathBuf>,
+    keep: bool,
+    out: Option<&PathBuf>,
+    quiet: bool,
+) -> Result<bool> {
+    use std::io::IsTerminal;
+    let dir = dir.cloned().unwrap_or_else(|| {
+        std::env::temp_dir().join(format!("rehab-campaign-{}-{seed}", std::process::id()))
+    });
+    let bar = if quiet || !std::io::stderr().is_terminal() {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(n)
+    };
+    let started = std::time::Instant::now();
+    let opts = rehab_sim::campaign::Options {
+        n,
+        seed,
+        jobs,
+        dir: dir.clone(),
+        keep,
+    };
+    let report = rehab_sim::campaign::run(&opts, &|k| bar.set_position(k as u64))?;
+    bar.finish_and_clear();
+    if let Some(p) = out {
+        std::fs::write(p, serde_json::to_string_pretty(&report)?)
+            .with_context(|| format!("cannot write {}", p.display()))?;
+    }
+    print!("{}", report.table());
+    println!(
+        "  {:.1} s on {} threads; seeds {}..={}; logs kept in {}",
+        started.elapsed().as_secs_f64(),
+        if jobs == 0 { rayon_threads() } else { jobs },
+        seed,
+        seed.saturating_add(n.saturating_sub(1)),
+        dir.display()
+    );
+    let failing = report.failing().count() > 0;
+    if !failing && !keep {
+        let _ = std::fs::remove_dir(&dir);
+    }
+    Ok(!failing)
 }
 
 fn rayon_threads() -> usize {
@@ -662,6 +737,19 @@ fn main() -> ExitCode {
             what: ChartWhat::TeachingIn(a),
         } => chart(a),
         Cmd::Run(a) => run(a),
+        Cmd::Campaign {
+            n,
+            seed,
+            jobs,
+            dir,
+            keep,
+            out,
+            quiet,
+        } => match campaign(*n, *seed, *jobs, dir.as_ref(), *keep, out.as_ref(), *quiet) {
+            Ok(true) => Ok(()),
+            Ok(false) => return ExitCode::from(1),
+            Err(e) => Err(e),
+        },
         Cmd::ShowConfig { scenario, set } => load_scenario(scenario.as_ref(), set).and_then(|s| {
             let r = rehab_sim::session::resolved(&s)?;
             print!("{}", r.to_toml());

@@ -239,6 +239,9 @@ impl Plant for ModelPlant {
     fn payload_wrench_on_flange(&self) -> SVector<f64, 6> {
         self.orthosis.wrench_on_flange(&self.rot5)
     }
+    fn rigid_part_wrench(&self) -> SVector<f64, 6> {
+        self.orthosis.pull_wrench_on_flange(&self.rot5)
+    }
     fn relaxer_deflection(&self) -> Vector3<f64> {
         self.orthosis.handle.e_m
     }

@@ -119,6 +119,8 @@ pub struct SafetyStats {
     pub worst_stopping_time_s: Option<f64>,
     /// The longest stopping distance of a stop that came to rest [m].
     pub worst_stopping_distance_m: Option<f64>,
+    /// The largest disagreement of the force-consistency check [N] (None: not checked).
+    pub peak_sensor_drift_n: Option<f64>,
 }
 
 impl SafetyStats {
@@ -143,6 +145,10 @@ impl Observer for SafetyStats {
         self.events += r.safety.new_events as usize;
         if r.limited {
             self.time_limited_s += r.t_s - self.end_s;
+        }
+        if r.supervisor.config().max_sensor_drift_n > 0.0 {
+            let d = r.supervisor.sensor_drift_n();
+            self.peak_sensor_drift_n = Some(self.peak_sensor_drift_n.map_or(d, |p| p.max(d)));
         }
         if r.safety.new_events > 0 {
             let listed = r.supervisor.events().count();

@@ -46,12 +46,116 @@ pub struct Scenario {
     /// The supervisor's limits that depend on the session (defaults per kind).
     #[serde(default)]
     pub safety: SafetyCfg,
+    /// A disturbance on the handle besides the patient, in every kind (none by default).
+    #[serde(default, skip_serializing_if = "DisturbanceCfg::is_none")]
+    pub disturbance: DisturbanceCfg,
     /// Logging.
     #[serde(default)]
     pub log: LogCfg,
 }
 
 pub use crate::limits::SafetyCfg;
+
+/// `[disturbance]`: a force on the handle besides the patient's, in every session kind and
+/// every phase: F(t) = (offset_n + force_n·sin(2π·frequency_hz·t)) along `direction` (base
+/// frame), from `start_s` for `duration_s` of each phase's time. Left out, there is none.
+/// The campaign (`rehab-sim campaign`) draws them of any size and frequency.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DisturbanceCfg {
+    /// Amplitude of the sinusoid [N] (default 0), ≥ 0.
+    pub force_n: f64,
+    /// Its frequency [Hz] (default 0: none), ≥ 0.
+    pub frequency_hz: f64,
+    /// A constant part [N] (default 0).
+    pub offset_n: f64,
+    /// Direction in the base frame (default +x; normalised, not zero).
+    pub direction: [f64; 3],
+    /// Start [s of the phase] (default 0), ≥ 0.
+    pub start_s: f64,
+    /// How long [s] (default: to the end), > 0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub duration_s: Option<f64>,
+}
+
+impl Default for DisturbanceCfg {
+    fn default() -> Self {
+        Self {
+            force_n: 0.0,
+            frequency_hz: 0.0,
+            offset_n: 0.0,
+            direction: [1.0, 0.0, 0.0],
+            start_s: 0.0,
+            duration_s: None,
+        }
+    }
+}
+
+impl DisturbanceCfg {
+    /// No force at all.
+    #[must_use]
+    pub fn is_none(&self) -> bool {
+        self.force_n == 0.0 && self.offset_n == 0.0
+    }
+
+    /// The force at phase time `t_s` [N], base frame.
+    #[must_use]
+    pub fn force(&self, t_s: f64) -> nalgebra::Vector3<f64> {
+        let on = t_s >= self.start_s && self.duration_s.is_none_or(|d| t_s < self.start_s + d);
+        if !on || self.is_none() {
+            return nalgebra::Vector3::zeros();
+        }
+        let dir = nalgebra::Vector3::from(self.direction).normalize();
+        let s = (2.0 * std::f64::consts::PI * self.frequency_hz * (t_s - self.start_s)).sin();
+        dir * (self.offset_n + self.force_n * s)
+    }
+
+    fn validate(&self) -> Result<(), (&'static str, String, &'static str)> {
+        let d = self;
+        if !(d.force_n.is_finite() && d.force_n >= 0.0) {
+            return Err((
+                "disturbance.force_n",
+                d.force_n.to_string(),
+                "an amplitude >= 0 N",
+            ));
+        }
+        if !(d.frequency_hz.is_finite() && d.frequency_hz >= 0.0) {
+            return Err((
+                "disturbance.frequency_hz",
+                d.frequency_hz.to_string(),
+                "a frequency >= 0 Hz",
+            ));
+        }
+        if !d.offset_n.is_finite() {
+            return Err((
+                "disturbance.offset_n",
+                d.offset_n.to_string(),
+                "a finite force [N]",
+            ));
+        }
+        let n = nalgebra::Vector3::from(d.direction).norm();
+        if !(n.is_finite() && n > 1e-9) {
+            return Err((
+                "disturbance.direction",
+                format!("{:?}", d.direction),
+                "a finite, non-zero direction [x, y, z]",
+            ));
+        }
+        if !(d.start_s.is_finite() && d.start_s >= 0.0) {
+            return Err((
+                "disturbance.start_s",
+                d.start_s.to_string(),
+                "a start >= 0 s",
+            ));
+        }
+        if let Some(t) = d.duration_s {
+            if !(t.is_finite() && t > 0.0) {
+                return Err(("disturbance.duration_s", t.to_string(), "a duration > 0 s"));
+            }
+        }
+        Ok(())
+    }
+}
 
 /// `[guard]`: the online stability guard on the Kovács–Stépán gain
 /// (`rehab_core::control::guard`, kp_crit from Kovács & Stépán eq. (39)), with
@@ -162,6 +266,13 @@ pub struct SensorCfg {
     pub bias_n: [f64; 3],
     /// Drop every k-th sample (0: none): the controller sees a stale sample, held.
     pub dropout_every: u64,
+    /// Samples dropped in a row at each dropout, 1 ≤ run ≤ `dropout_every` (default 1): a
+    /// run of `safety.stale_periods` or more is a stale sensor and stops the session.
+    pub dropout_run: u64,
+    /// Bias drift [N/s] per axis (default 0): the bias grows by this much every second
+    /// after the tare (a warming sensor); past `safety.max_sensor_drift_n` the supervisor's
+    /// force-consistency check stops the session.
+    pub bias_drift_n_per_s: [f64; 3],
     /// Samples averaged to tare the sensor at the start, with the arm at rest before the
     /// patient's force: their mean less the payload's known weight is the offset taken off
     /// every later sample (default 100; at least 1).
@@ -175,6 +286,8 @@ impl Default for SensorCfg {
             noise_n: 3.5,
             bias_n: [0.0; 3],
             dropout_every: 0,
+            dropout_run: 1,
+            bias_drift_n_per_s: [0.0; 3],
             tare_samples: 100,
         }
     }
@@ -1037,6 +1150,29 @@ impl Scenario {
         }
         if let Some(b) = self.sensor.bias_n.iter().find(|b| !b.is_finite()) {
             return bad("sensor.bias_n", b.to_string(), "finite biases [N]");
+        }
+        if let Some(b) = self
+            .sensor
+            .bias_drift_n_per_s
+            .iter()
+            .find(|b| !b.is_finite())
+        {
+            return bad(
+                "sensor.bias_drift_n_per_s",
+                b.to_string(),
+                "finite drift rates [N/s]",
+            );
+        }
+        let (every, run) = (self.sensor.dropout_every, self.sensor.dropout_run);
+        if run == 0 || (every > 0 && run > every) {
+            return bad(
+                "sensor.dropout_run",
+                run.to_string(),
+                "1 <= dropout_run <= sensor.dropout_every (samples dropped in a row)",
+            );
+        }
+        if let Err((field, value, expected)) = self.disturbance.validate() {
+            return bad(field, value, expected);
         }
         if self.sensor.tare_samples == 0 {
             return bad(

@@ -33,14 +33,17 @@ pub struct FtSensor {
     samples: u64,
     last: FtSample,
     offset: Vector3<f64>,
+    period_s: f64,
 }
 
 impl FtSensor {
-    /// A sensor with the configuration and the session's seed (deterministic per seed).
+    /// A sensor with the configuration and the session's seed (deterministic per seed),
+    /// sampled every `period_s` [s] (the controller period: the bias drift's clock).
     #[must_use]
-    pub fn new(cfg: &SensorCfg, seed: u64) -> Self {
+    pub fn new(cfg: &SensorCfg, seed: u64, period_s: f64) -> Self {
         Self {
             cfg: *cfg,
+            period_s,
             rng: (seed ^ 0xA5A5_5A5A).max(1),
             samples: 0,
             offset: Vector3::zeros(),
@@ -69,16 +72,18 @@ impl FtSensor {
         (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
     }
 
-    /// Tare at rest: average `tare_samples` samples of the true force `f_true_n` [N] and take
+    /// Tare at rest (before the first sample): average `tare_samples` samples of the true force `f_true_n` [N] and take
     /// their mean less `expected_n` (the payload's known weight, sensor frame) off every
     /// later sample. Returns the offset [N]. Like the UR's zero_ftsensor, done before the
     /// patient's force, with the arm still.
     pub fn tare(&mut self, f_true_n: &Vector3<f64>, expected_n: &Vector3<f64>) -> Vector3<f64> {
-        self.offset = Vector3::zeros();
         let n = self.cfg.tare_samples.max(1);
         let mut sum = Vector3::zeros();
         for _ in 0..n {
-            sum += self.sample(f_true_n).force_n;
+            // the tare reads fresh samples at the start (no dropout, no drift yet)
+            let noise = Vector3::new(self.gauss(), self.gauss(), self.gauss()) * self.cfg.noise_n;
+            let raw = f_true_n + Vector3::from(self.cfg.bias_n) + noise;
+            sum += raw.map(|x| x.clamp(-self.cfg.range_n, self.cfg.range_n));
         }
         self.offset = sum / f64::from(n) - expected_n;
         self.offset
@@ -88,7 +93,10 @@ impl FtSensor {
     pub fn sample(&mut self, f_true_n: &Vector3<f64>) -> FtSample {
         let c = &self.cfg;
         let every = c.dropout_every;
-        let dropped = every > 0 && self.samples % every == every - 1;
+        let run = c.dropout_run.clamp(1, every.max(1));
+        let dropped = every > 0 && self.samples % every >= every - run;
+        #[allow(clippy::cast_precision_loss)]
+        let t = self.samples as f64 * self.period_s;
         self.samples += 1;
         // the noise is drawn either way, so a dropout does not shift the noise sequence
         let noise = Vector3::new(self.gauss(), self.gauss(), self.gauss()) * self.cfg.noise_n;
@@ -97,7 +105,8 @@ impl FtSensor {
             return self.last;
         }
         let c = &self.cfg;
-        let raw = f_true_n + Vector3::from(c.bias_n) + noise;
+        let bias = Vector3::from(c.bias_n) + Vector3::from(c.bias_drift_n_per_s) * t;
+        let raw = f_true_n + bias + noise;
         let force_n = raw.map(|x| x.clamp(-c.range_n, c.range_n)) - self.offset;
         self.last = FtSample {
             force_n,
@@ -120,13 +129,15 @@ mod tests {
             noise_n: 2.0,
             bias_n: [1.0, -0.5, 0.0],
             dropout_every: 0,
+            dropout_run: 1,
+            bias_drift_n_per_s: [0.0; 3],
             tare_samples: 100,
         }
     }
 
     #[test]
     fn bias_noise_and_saturation() {
-        let mut s = FtSensor::new(&cfg(), 7);
+        let mut s = FtSensor::new(&cfg(), 7, 0.002);
         let n = 20_000;
         let (mut sum, mut sq) = (Vector3::zeros(), Vector3::zeros());
         for _ in 0..n {
@@ -149,6 +160,7 @@ mod tests {
                 ..cfg()
             },
             1,
+            0.002,
         );
         let o = quiet.sample(&Vector3::new(80.0, -70.0, 10.0));
         assert_eq!(o.force_n, Vector3::new(50.0, -50.0, 10.0));
@@ -165,6 +177,7 @@ mod tests {
                 ..cfg()
             },
             1,
+            0.002,
         );
         let a = s.sample(&Vector3::new(1.0, 0.0, 0.0));
         let b = s.sample(&Vector3::new(2.0, 0.0, 0.0));
@@ -178,12 +191,60 @@ mod tests {
 
     #[test]
     fn deterministic_for_a_seed() {
-        let mut a = FtSensor::new(&cfg(), 42);
-        let mut b = FtSensor::new(&cfg(), 42);
-        let mut c = FtSensor::new(&cfg(), 43);
+        let mut a = FtSensor::new(&cfg(), 42, 0.002);
+        let mut b = FtSensor::new(&cfg(), 42, 0.002);
+        let mut c = FtSensor::new(&cfg(), 43, 0.002);
         let f = Vector3::new(1.0, 2.0, 3.0);
         let (sa, sb, sc) = (a.sample(&f), b.sample(&f), c.sample(&f));
         assert_eq!(sa, sb);
         assert_ne!(sa.force_n, sc.force_n);
+    }
+
+    #[test]
+    fn a_run_of_dropouts_repeats_one_sample_run_times() {
+        let mut s = FtSensor::new(
+            &SensorCfg {
+                dropout_every: 5,
+                dropout_run: 3,
+                noise_n: 0.0,
+                ..cfg()
+            },
+            1,
+            0.002,
+        );
+        let seqs: Vec<u64> = (0..10)
+            .map(|i| s.sample(&Vector3::new(f64::from(i), 0.0, 0.0)).seq)
+            .collect();
+        // samples 2, 3, 4 and 7, 8, 9 of each five are dropped
+        assert_eq!(seqs, vec![1, 2, 2, 2, 2, 3, 4, 4, 4, 4]);
+    }
+
+    #[test]
+    fn the_bias_drifts_from_the_tare_on() {
+        let mut s = FtSensor::new(
+            &SensorCfg {
+                noise_n: 0.0,
+                bias_n: [2.0, 0.0, 0.0],
+                bias_drift_n_per_s: [0.5, 0.0, -1.0],
+                ..cfg()
+            },
+            1,
+            0.01,
+        );
+        let f = Vector3::new(1.0, 0.0, 0.0);
+        // the tare takes the constant bias off; the drift starts at the first sample
+        let off = s.tare(&f, &Vector3::new(1.0, 0.0, 0.0));
+        assert!((off - Vector3::new(2.0, 0.0, 0.0)).norm() < 1e-12, "{off}");
+        let first = s.sample(&f).force_n;
+        assert!((first - f).norm() < 1e-12, "{first}");
+        for _ in 0..99 {
+            s.sample(&f);
+        }
+        // sample 101 is 1 s after the first
+        let later = s.sample(&f).force_n;
+        assert!(
+            (later - Vector3::new(1.5, 0.0, -1.0)).norm() < 1e-9,
+            "{later}"
+        );
     }
 }

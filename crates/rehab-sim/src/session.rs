@@ -24,6 +24,20 @@ pub use crate::world::UR5_URDF;
 /// # Errors
 /// An unreachable start, or a configuration refused (the error names the field).
 pub fn build(sc: &Scenario) -> Result<Session, SimError> {
+    let mut session = build_kind(sc)?;
+    if !sc.disturbance.is_none() {
+        for p in &mut session.phases {
+            let inner = std::mem::replace(&mut p.load, Box::new(NoLoad));
+            p.load = Box::new(Disturbed {
+                inner,
+                disturbance: sc.disturbance,
+            });
+        }
+    }
+    Ok(session)
+}
+
+fn build_kind(sc: &Scenario) -> Result<Session, SimError> {
     match (&sc.controller, &sc.path, &sc.patient) {
         (ControllerCfg::KovacsStepan(_), None, _) => kinds::teaching::build(sc),
         (ControllerCfg::ThesisHybrid(c), Some(PathCfg::Circle(p)), _) => {
@@ -192,6 +206,7 @@ pub fn run(
     summary.rest_after_stop_s = stats.rest_after_stop_s();
     summary.time_limited_s = stats.time_limited_s;
     summary.sensor_tare_n = outcome.tare_n.map(Into::into);
+    summary.peak_sensor_drift_n = stats.peak_sensor_drift_n;
     summary.worst_stopping_time_s = stats.worst_stopping_time_s;
     summary.worst_stopping_distance_m = stats.worst_stopping_distance_m;
     summary.limits_changed = limits.changed();
@@ -230,4 +245,34 @@ fn finish(mut summary: Summary, log: Option<LogObserver>, t_s: f64) -> Result<Su
 #[must_use]
 pub fn reference_path(sc: &Scenario) -> Vec<[f64; 3]> {
     path_points(sc)
+}
+
+/// Nobody on the handle.
+#[derive(Debug, Clone, Copy, Default)]
+struct NoLoad;
+
+impl crate::engine::Load for NoLoad {
+    fn force(&mut self, _: &crate::engine::LoadInput) -> nalgebra::Vector3<f64> {
+        nalgebra::Vector3::zeros()
+    }
+}
+
+/// A load with the scenario's `[disturbance]` added to its force.
+struct Disturbed {
+    /// The patient (or therapist).
+    inner: Box<dyn crate::engine::Load>,
+    /// The disturbance.
+    disturbance: crate::scenario::DisturbanceCfg,
+}
+
+impl crate::engine::Load for Disturbed {
+    fn force(&mut self, at: &crate::engine::LoadInput) -> nalgebra::Vector3<f64> {
+        self.inner.force(at) + self.disturbance.force(at.t_s)
+    }
+    fn arm(&self) -> Option<crate::engine::ArmSample> {
+        self.inner.arm()
+    }
+    fn reflex_peak_nm(&self) -> Option<f64> {
+        self.inner.reflex_peak_nm()
+    }
 }

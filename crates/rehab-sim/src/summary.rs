@@ -45,6 +45,10 @@ pub struct Summary {
     /// The offset the F/T sensor's tare at the start took off every sample, sensor frame
     /// [N] (None: the ideal sensor, nothing to tare).
     pub sensor_tare_n: Option<[f64; 3]>,
+    /// The largest disagreement between the F/T sensor's force and the force the joint
+    /// torques imply, low-passed over 0.5 s [N] (the force-consistency check against
+    /// `safety.max_sensor_drift_n`; None: not checked).
+    pub peak_sensor_drift_n: Option<f64>,
     /// Every safety limit that differs from the patient default (`[safety]`), as
     /// `name = value (default d)`; empty when all are the default.
     pub limits_changed: Vec<String>,
@@ -202,6 +206,7 @@ impl Summary {
             worst_stopping_distance_m: None,
             limits_changed: Vec::new(),
             sensor_tare_n: None,
+            peak_sensor_drift_n: None,
             reflex_peak_nm: None,
             messages: std::collections::BTreeMap::new(),
             log: out.map(|p| p.display().to_string()),

@@ -107,6 +107,15 @@ pub trait Plant: Send {
     /// about the flange origin [N·m]], what a 6-axis F/T sensor measures (the inner servo
     /// holds it).
     fn payload_wrench_on_flange(&self) -> SVector<f64, 6>;
+    /// The wrench on the arm's rigid part (the supervisor's hold model: the arm with the
+    /// sensor welded and the handle's rotation on wrist 3), base frame [force [N]; moment
+    /// about the flange origin [N·m]]: what the relaxer pulls, without the sensor housing's
+    /// own m_s·(g − a) that the sensor reads too. The limiter predicts, and the hold holds,
+    /// on that model with this wrench (default: the payload's wrench, the sensor body then
+    /// counted twice, as on the compliant multibody orthosis, where it hangs on s1).
+    fn rigid_part_wrench(&self) -> SVector<f64, 6> {
+        self.payload_wrench_on_flange()
+    }
     /// The relaxer's deflection, handle relative to the measuring face [m].
     fn relaxer_deflection(&self) -> Vector3<f64>;
     /// Engage or release the joint brakes.
@@ -910,6 +919,15 @@ impl Plant for Ur5World {
     }
     fn payload_wrench_on_flange(&self) -> SVector<f64, 6> {
         Self::payload_wrench_on_flange(self)
+    }
+    fn rigid_part_wrench(&self) -> SVector<f64, 6> {
+        let Some(wrist) = self.world.bodies.get(self.links[5]) else {
+            return SVector::zeros();
+        };
+        match &self.exact {
+            Some(o) => o.pull_wrench_on_flange(&matrix_from_rot(&wrist.position().rotation)),
+            None => Self::payload_wrench_on_flange(self),
+        }
     }
     fn relaxer_deflection(&self) -> Vector3<f64> {
         Self::relaxer_deflection(self)

@@ -56,6 +56,10 @@ pub struct LimiterConfig {
     pub workspace_sphere: Option<(Vector3<f64>, f64)>,
     /// The deceleration the approach to the wall keeps in hand [m/s²] (the stop's).
     pub decel_m_per_s2: f64,
+    /// The joint torque limits [N·m] (the supervisor's): the command is clamped to them
+    /// before the prediction, and the result again, so that what the supervisor passes on
+    /// is what the limiter predicted.
+    pub torque_limit_nm: SVector<f64, 6>,
 }
 
 impl LimiterConfig {
@@ -79,6 +83,7 @@ impl LimiterConfig {
             force_stop_n: qs,
             workspace_sphere,
             decel_m_per_s2: c.stop_decel_tcp_m_per_s2,
+            torque_limit_nm: c.torque_limit_nm,
         }
     }
 
@@ -94,6 +99,9 @@ impl LimiterConfig {
                 self.margin,
                 "0 < margin <= 1",
             ));
+        }
+        for x in self.torque_limit_nm.iter() {
+            positive("torque_limit_nm", *x)?;
         }
         positive("force_slow_n", self.force_slow_n)?;
         if !(self.force_stop_n > self.force_slow_n) {
@@ -200,7 +208,8 @@ impl SpeedLimiter {
         let Some(ch) = m.cholesky() else {
             return unchanged;
         };
-        let mut out = *tau;
+        let clamp = |t: &SVector<f64, 6>| t.zip_map(&c.torque_limit_nm, |x, l| x.clamp(-l, l));
+        let mut out = clamp(tau);
         let mut active = false;
         let mut qd1 = qd + ch.solve(&(out - b)) * dt;
         // the joints: each past its allowance is put on it (through M, no other joint moves)
@@ -275,6 +284,36 @@ impl SpeedLimiter {
                 out += m * dq2 / dt;
                 qd1 += dq2;
             }
+        }
+        let clamped = clamp(&out);
+        if clamped != out {
+            // the correction needs more torque than a joint has: what is applied is the
+            // clamped torque, predicted again; if that still passes an allowance, the
+            // command's acceleration is scaled down toward none (τ = b + s(τ − b), the
+            // largest s in [0, 1] that keeps every allowance, by bisection: at s = 0 no
+            // speed grows)
+            let within = |v: &SVector<f64, 6>| {
+                (0..6).all(|i| v[i].abs() <= c.margin * c.joint_speed_limit_rad_per_s[i])
+                    && (jv * v).norm() <= allow.max((jv * qd).norm())
+            };
+            qd1 = qd + ch.solve(&(clamped - b)) * dt;
+            out = clamped;
+            if !within(&qd1) {
+                let full = out;
+                let at = |s: f64| clamp(&(b + (full - b) * s));
+                let (mut lo, mut hi) = (0.0_f64, 1.0_f64);
+                for _ in 0..12 {
+                    let mid = 0.5 * (lo + hi);
+                    if within(&(qd + ch.solve(&(at(mid) - b)) * dt)) {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                out = at(lo);
+                qd1 = qd + ch.solve(&(out - b)) * dt;
+            }
+            active = true;
         }
         let tcp = (jv * qd1).norm();
         if out.iter().all(|x| x.is_finite()) {

@@ -247,10 +247,12 @@ pub struct SupervisorConfig {
     /// Joint deceleration of a controlled stop (categories 1 and 2) [rad/s²]: the stop ramps
     /// every joint's speed down along the path it was on, at the same fraction per joint, so
     /// that no joint decelerates faster than this (default 8 rad/s²: π rad/s to rest in
-    /// 0.39 s).
+    /// 0.39 s), unless the ramp would then not end within [`STOP_PLAN_SHARE`] of the
+    /// stopping time and distance limits: it is shortened to end there.
     pub stop_decel_rad_per_s2: SVector<f64, 6>,
     /// TCP deceleration of a controlled stop [m/s²] (default 2.5: 0.25 m/s to rest in 0.1 s
-    /// over 12.5 mm); the ramp takes the longer of the joint and TCP durations.
+    /// over 12.5 mm); the ramp takes the longer of the joint and TCP durations, shortened
+    /// as above.
     pub stop_decel_tcp_m_per_s2: f64,
     /// Stopping time limit [s]: from a stop's event to rest (every |q̇| < 0.02 rad/s), as
     /// UR's safety functions define it (default 0.5). A controlled stop still moving past it
@@ -259,6 +261,11 @@ pub struct SupervisorConfig {
     /// Stopping distance limit [m]: the TCP's travel from a stop's event to rest (default
     /// 0.05). A controlled stop that travels past it is escalated to the brakes.
     pub max_stopping_distance_m: f64,
+    /// Force-consistency bound [N] (0: not checked): the F/T sensor's force against the
+    /// external force the joint torques imply, low-passed over [`DRIFT_FILTER_S`]; a
+    /// disagreement past it (a drifting bias, a sensor that reads what is not there) is a
+    /// fault stop ([`EventKind::SensorDrift`]).
+    pub max_sensor_drift_n: f64,
 }
 
 impl SupervisorConfig {
@@ -300,6 +307,7 @@ impl SupervisorConfig {
             stop_decel_tcp_m_per_s2: 2.5,
             max_stopping_time_s: 0.5,
             max_stopping_distance_m: 0.05,
+            max_sensor_drift_n: 0.0,
         }
     }
 
@@ -347,6 +355,7 @@ impl SupervisorConfig {
         positive("stop_decel_tcp_m_per_s2", self.stop_decel_tcp_m_per_s2)?;
         positive("max_stopping_time_s", self.max_stopping_time_s)?;
         positive("max_stopping_distance_m", self.max_stopping_distance_m)?;
+        non_negative("max_sensor_drift_n", self.max_sensor_drift_n)?;
         if let Some(t) = self.taught_thresholds {
             for x in t.iter() {
                 positive("taught_thresholds", *x)?;
@@ -459,6 +468,8 @@ pub enum EventKind {
     /// A controlled stop passed its stopping time or distance limit: escalated to the
     /// brakes.
     StoppingLimit,
+    /// The F/T sensor's force disagrees with the joint torques' past the drift bound.
+    SensorDrift,
 }
 
 impl EventKind {
@@ -484,6 +495,7 @@ impl EventKind {
             Self::NonFiniteCommand => "non-finite-command",
             Self::AtRest => "at-rest",
             Self::StoppingLimit => "stopping-limit",
+            Self::SensorDrift => "sensor-drift",
         }
     }
 }
@@ -620,6 +632,12 @@ pub struct SafetyInput {
     /// Normalised singularity measure γ at q (Sharifi et al.; `f64::INFINITY`: not known),
     /// checked against `min_singularity_measure`.
     pub singularity_measure: f64,
+    /// The wrench on the arm's rigid part at the flange, base frame ([force [N]; moment
+    /// about the flange origin [N·m]]: what the handle's relaxer pulls, as a 6-axis F/T
+    /// sensor at the flange measures it); `None`: not measured. With a flange model set
+    /// ([`Supervisor::set_flange_model`]) the hold carries it too, so that a stop does not
+    /// drop the force the law was holding against.
+    pub flange_wrench: Option<SVector<f64, 6>>,
 }
 
 impl SafetyInput {
@@ -648,6 +666,7 @@ impl SafetyInput {
             power_ok: true,
             sensor_saturated: false,
             singularity_measure: f64::INFINITY,
+            flange_wrench: None,
         }
     }
 }
@@ -712,6 +731,9 @@ pub struct Supervisor {
     // the inertia the hold drives (None: the model's): the arm's rigid part, without a
     // payload that hangs on a spring (at the physics rate it does not move with the arm)
     hold_model: Option<(Model<6>, Data<6>)>,
+    // the bare arm up to the flange: with the flange wrench, the hold's velocity and gravity
+    // terms are the arm's and the payload's are the wrench measured (as the inner servo's)
+    flange_model: Option<(Model<6>, Data<6>)>,
     state: SafetyState,
     q_hold: SVector<f64, 6>,
     last_seq: u64,
@@ -729,7 +751,34 @@ pub struct Supervisor {
     cur_qd: SVector<f64, 6>,
     cur_v: Vector3<f64>,
     cur_p: Vector3<f64>,
+    // the force-consistency check: the last period's state, torque and sensed force, and
+    // the low-passed disagreement [N]
+    prev: Option<Consistency>,
+    drift_n: Vector3<f64>,
 }
+
+/// The last period as the force-consistency check needs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Consistency {
+    q: SVector<f64, 6>,
+    qd: SVector<f64, 6>,
+    tau: SVector<f64, 6>,
+    force_n: Vector3<f64>,
+    jacobian: nalgebra::SMatrix<f64, 6, 6>,
+}
+
+/// The share of the stopping time and distance limits a controlled stop's ramp is planned
+/// to end within (the rest is left for a push during the stop).
+pub const STOP_PLAN_SHARE: f64 = 0.8;
+
+/// Steps of travel ahead at which a controlled stop is escalated to the brakes: the brakes
+/// hold from the next step, so the escalation comes that early rather than once the stopping
+/// time or distance has already been passed.
+pub const BRAKE_LEAD_STEPS: f64 = 2.0;
+
+/// Time constant of the force-consistency filter [s]: long against the handle's oscillation
+/// on its relaxer (a few Hz) and the sensor's noise, short against a drift.
+pub const DRIFT_FILTER_S: f64 = 0.5;
 
 impl Supervisor {
     /// Configure with the robot model (for gravity, TCP speed and the workspace wall).
@@ -744,6 +793,7 @@ impl Supervisor {
             model,
             data,
             hold_model: None,
+            flange_model: None,
             state: SafetyState::Normal,
             q_hold: SVector::zeros(),
             last_seq: u64::MAX,
@@ -764,6 +814,8 @@ impl Supervisor {
             cur_qd: SVector::zeros(),
             cur_v: Vector3::zeros(),
             cur_p: Vector3::zeros(),
+            prev: None,
+            drift_n: Vector3::zeros(),
         })
     }
 
@@ -818,6 +870,19 @@ impl Supervisor {
     pub fn set_hold_inertia(&mut self, rigid: Model<6>) {
         let d = Data::new(&rigid);
         self.hold_model = Some((rigid, d));
+    }
+
+    /// The arm's rigid part up to the flange (what the flange wrench acts on): when the
+    /// input carries that wrench ([`SafetyInput::flange_wrench`]), the hold's torque is
+    /// τ = M_hold(q)·a + b_rigid(q, q̇) − Jᵀ w_flange, the inner servo's own form, instead of
+    /// the supervisor's model carrying the payload rigidly, and the TCP prediction uses the
+    /// same model. A stop then keeps holding
+    /// against what the payload pulls (a patient's push through the relaxer) rather than
+    /// dropping it the step the law's command is cut: that drop kicked the arm past its
+    /// speed limits in the campaign's strong pushes.
+    pub fn set_flange_model(&mut self, arm: Model<6>) {
+        let d = Data::new(&arm);
+        self.flange_model = Some((arm, d));
     }
 
     /// The mass matrix the hold drives at q (see [`Supervisor::set_hold_inertia`]).
@@ -903,9 +968,17 @@ impl Supervisor {
     fn begin_stop(&mut self, q: &SVector<f64, 6>) {
         let c = &self.cfg;
         let v0 = self.cur_qd;
-        let mut ramp_s = self.cur_v.norm() / c.stop_decel_tcp_m_per_s2;
+        let v = self.cur_v.norm();
+        let mut ramp_s = v / c.stop_decel_tcp_m_per_s2;
         for i in 0..6 {
             ramp_s = ramp_s.max(v0[i].abs() / c.stop_decel_rad_per_s2[i]);
+        }
+        // the configured decelerations, raised where they would not end the ramp within
+        // [`STOP_PLAN_SHARE`] of the stopping time and distance limits (a ramp from v covers
+        // v·T/2): a fast TCP stops harder rather than run into the brakes
+        ramp_s = ramp_s.min(STOP_PLAN_SHARE * c.max_stopping_time_s);
+        if v > 0.0 {
+            ramp_s = ramp_s.min(2.0 * STOP_PLAN_SHARE * c.max_stopping_distance_m / v);
         }
         self.q_hold = *q;
         self.ramp = StopRamp { v0, q0: *q, ramp_s };
@@ -952,7 +1025,9 @@ impl Supervisor {
         let mut n = 0;
         if !tr.escalated
             && matches!(self.state, SafetyState::ProtectiveStop(_))
-            && (tr.elapsed_s > c.max_stopping_time_s || tr.distance_m > c.max_stopping_distance_m)
+            && (tr.elapsed_s + BRAKE_LEAD_STEPS * c.dt_s > c.max_stopping_time_s
+                || tr.distance_m + BRAKE_LEAD_STEPS * c.dt_s * self.cur_v.norm()
+                    > c.max_stopping_distance_m)
         {
             tr.escalated = true;
             let (value, limit, reason) = if tr.distance_m > c.max_stopping_distance_m {
@@ -984,6 +1059,71 @@ impl Supervisor {
         }
         self.track = Some(tr);
         n
+    }
+
+    /// The force-consistency check: the external force the joint torques imply, by inverse
+    /// dynamics with the velocity differenced over one period (the direct estimate that De
+    /// Luca et al.'s momentum observer, IROS 2006, refines; used here to watch the sensor,
+    /// not to replace it), against the F/T sensor's. Over the
+    /// last period the plant moved from (q, q̇) to this period's under the torque applied, so
+    /// J(q)ᵀ F_ext = rnea(q, q̇, (q̇_now − q̇)/dt) − τ on the supervisor's model (payload
+    /// carried). Solved for the 6-D wrench, its force is what the handle pushed on the arm;
+    /// the sensor's force less the payload's weight should agree. Their difference,
+    /// low-passed over [`DRIFT_FILTER_S`], past `max_sensor_drift_n` is a fault stop. Only in
+    /// `Normal` (a stop's hold and the brakes are not in the model) and with the sensor in
+    /// range.
+    fn check_consistency(
+        &mut self,
+        t: f64,
+        inp: &SafetyInput,
+        q: &SVector<f64, 6>,
+        qd: &SVector<f64, 6>,
+        finite: bool,
+    ) -> u32 {
+        let c = self.cfg;
+        let Some(p) = self.prev.take() else {
+            return 0;
+        };
+        if !(finite && c.max_sensor_drift_n > 0.0) || inp.sensor_saturated {
+            return 0;
+        }
+        let qdd = (qd - p.qd) / c.dt_s;
+        let r = self.model.rnea(&mut self.data, &p.q, &p.qd, &qdd) - p.tau;
+        let Some(w) = p.jacobian.transpose().lu().solve(&r) else {
+            return 0;
+        };
+        let raw = Vector3::new(w[0], w[1], w[2]) - p.force_n;
+        if !all_finite(raw.as_slice()) || raw.norm() > 1e6 {
+            return 0;
+        }
+        self.drift_n += (raw - self.drift_n) * (c.dt_s / DRIFT_FILTER_S).min(1.0);
+        let d = self.drift_n.norm();
+        if d > c.max_sensor_drift_n {
+            return self.stop(
+                t,
+                EventKind::SensorDrift,
+                "the F/T force disagrees with the joint torques' (a drifting sensor)",
+                d,
+                c.max_sensor_drift_n,
+                -1,
+                c.fault_stop,
+                q,
+            );
+        }
+        0
+    }
+
+    /// The low-passed disagreement between the sensed force and the joint torques' [N]
+    /// (the force-consistency check's figure).
+    #[must_use]
+    pub fn sensor_drift_n(&self) -> f64 {
+        self.drift_n.norm()
+    }
+
+    /// A stop is in progress: not yet at rest.
+    #[must_use]
+    pub const fn stop_in_progress(&self) -> bool {
+        self.track.is_some()
     }
 
     /// One period: checks, state machine, and the command to apply.
@@ -1197,6 +1337,8 @@ impl Supervisor {
                 new_events += self.stop(t, EventKind::ContactForce, "contact force above the quasi-static limit for longer than the transient window (ISO/TS 15066)", fnorm, qs, -1, c.force_stop, &q);
             }
         }
+        // --- the sensor against the joint torques
+        new_events += self.check_consistency(t, inp, &q, &qd, w_ok && q_ok);
         // --- robot limits on the state
         let mut tau = if all_finite(inp.tau_cmd.as_slice()) {
             inp.tau_cmd
@@ -1216,6 +1358,29 @@ impl Supervisor {
             SVector::zeros()
         };
         let mut clipped = false;
+        // the torque limits on the command first, so that the checks below (the TCP speed
+        // the step would reach) judge what will be applied
+        for i in 0..6 {
+            let lim = c.torque_limit_nm[i];
+            if tau[i].abs() > lim {
+                if self.state == SafetyState::Normal && c.torque_action == LimitAction::Stop {
+                    #[allow(clippy::cast_possible_wrap, clippy::cast_possible_truncation)]
+                    let idx = i as i32;
+                    new_events += self.stop(
+                        t,
+                        EventKind::TorqueLimit,
+                        "torque command above the joint limit",
+                        tau[i],
+                        lim,
+                        idx,
+                        c.limit_stop,
+                        &q,
+                    );
+                }
+                tau[i] = tau[i].clamp(-lim, lim);
+                clipped = true;
+            }
+        }
         for i in 0..6 {
             let lim = c.speed_limit_rad_per_s[i];
             if qd[i].abs() > lim {
@@ -1263,16 +1428,22 @@ impl Supervisor {
                     )
                 }
             }
-        } else if c.tcp_speed_action == LimitAction::Stop
-            && self.state == SafetyState::Normal
-            && v.norm() > 0.5 * c.tcp_speed_limit_m_per_s
-        {
+        } else if c.tcp_speed_action == LimitAction::Stop && self.state == SafetyState::Normal {
             // the torque passed now would carry the TCP past its limit within this step (a
             // deadbeat velocity servo reaches each sampled velocity in one physics step, so
             // a check on the state alone would let it through): stop before it. Predicted on
-            // the supervisor's model, payload carried: v⁺ = J (q̇ + dt·M⁻¹(τ − b(q, q̇)))
-            let m = *self.model.crba(&mut self.data, &q);
-            let b = self.model.rnea(&mut self.data, &q, &qd, &SVector::zeros());
+            // the supervisor's model, payload carried, v⁺ = J (q̇ + dt·M⁻¹(τ − b(q, q̇))), or,
+            // with the flange wrench, on the flange model with b − Jᵀ w (the limiter's)
+            let (m, b) = match (&mut self.flange_model, inp.flange_wrench) {
+                (Some((arm, d)), Some(w)) if all_finite(w.as_slice()) => (
+                    *arm.crba(d, &q),
+                    arm.rnea(d, &q, &qd, &SVector::zeros()) - j.transpose() * w,
+                ),
+                _ => (
+                    *self.model.crba(&mut self.data, &q),
+                    self.model.rnea(&mut self.data, &q, &qd, &SVector::zeros()),
+                ),
+            };
             if let Some(ch) = m.cholesky() {
                 let qd1 = qd + ch.solve(&(tau - b)) * c.dt_s;
                 let v1 = (j * qd1).fixed_rows::<3>(0).norm();
@@ -1406,16 +1577,47 @@ impl Supervisor {
                 // the ramp's reference (the pose where it ends, once it has), tracked by the
                 // hold PD with the ramp's deceleration fed forward:
                 // τ = M(q)(a_r + k_p(q_r − q) + k_d(q̇_r − q̇)) + C(q, q̇)q̇ + g(q)
+                // (with the flange wrench: the bare arm's C q̇ + g less Jᵀ w_flange)
                 let m = self.hold_inertia(&q);
                 let (kp, kd) = hold_gains_for(&c, &m);
                 let (q_r, v_r, a_r) = self.ramp.at(self.since_stop_s);
                 let acc = a_r + kp.component_mul(&(q_r - q)) + kd.component_mul(&(v_r - qd));
-                let bias = self.model.rnea(&mut self.data, &q, &qd, &SVector::zeros());
+                let bias = match (&mut self.flange_model, inp.flange_wrench) {
+                    (Some((arm, d)), Some(w)) if all_finite(w.as_slice()) => {
+                        arm.rnea(d, &q, &qd, &SVector::zeros()) - j.transpose() * w
+                    }
+                    _ => self.model.rnea(&mut self.data, &q, &qd, &SVector::zeros()),
+                };
                 (bias + m * acc, false)
             }
             SafetyState::Braked => (SVector::zeros(), true),
             SafetyState::Passive => (self.model.gravity(&mut self.data, &q), false),
         };
+        // a hold that needs more torque than a joint has cannot hold (a push stronger than
+        // the arm, a payload it cannot carry): the brakes take it at once
+        if matches!(self.state, SafetyState::ProtectiveStop(_)) {
+            if let Some(i) = (0..6).find(|&i| !(out[i].abs() <= c.torque_limit_nm[i])) {
+                let from = self.state;
+                self.state = SafetyState::Braked;
+                if let Some(tr) = self.track.as_mut() {
+                    tr.escalated = true;
+                }
+                #[allow(clippy::cast_possible_wrap, clippy::cast_possible_truncation)]
+                self.push(SafetyEvent::new(
+                    t,
+                    EventKind::StoppingLimit,
+                    "the hold needs more torque than the joint has: brakes",
+                    out[i],
+                    c.torque_limit_nm[i],
+                    i as i32,
+                    from,
+                    SafetyState::Braked,
+                ));
+                new_events += 1;
+                out = SVector::zeros();
+            }
+        }
+        let brake = brake || self.state == SafetyState::Braked;
         // torque limits: always enforced at the very end
         for i in 0..6 {
             let lim = c.torque_limit_nm[i];
@@ -1441,6 +1643,15 @@ impl Supervisor {
                 clipped = true;
             }
         }
+        self.prev = (self.state == SafetyState::Normal && c.max_sensor_drift_n > 0.0).then_some(
+            Consistency {
+                q,
+                qd,
+                tau: out,
+                force_n: Vector3::new(inp.wrench[0], inp.wrench[1], inp.wrench[2]),
+                jacobian: j,
+            },
+        );
         SafetyOutput {
             tau_nm: out,
             brake,

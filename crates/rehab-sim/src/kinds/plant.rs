@@ -248,7 +248,7 @@ pub fn session(
         world,
         clock,
         sensor: match spec.sensor {
-            Some((c, seed)) => Sensor::Model(FtSensor::new(&c, seed)),
+            Some((c, seed)) => Sensor::Model(FtSensor::new(&c, seed, spec.tau_s)),
             None => Sensor::Ideal { seq: 0 },
         },
         servo,
