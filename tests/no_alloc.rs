@@ -399,3 +399,54 @@ fn the_model_plant_step_allocates_nothing_and_rapiers_is_counted() {
     assert!(model.joint_state().1.iter().all(|x| x.is_finite()));
     assert!(rk4.joint_state().1.iter().all(|x| x.is_finite()));
 }
+
+/// The session loop that ships (`rehab_sim::engine::run`, the one every kind and the
+/// binary run) allocates nothing per step: on the model plant a session allocates exactly
+/// as much over 3 s as over 1 s (its setup only), with the limiter, the supervisor and a
+/// stop in both (400 N on the handle from 0.5 s: past the lower arm's transient limit, so
+/// the ramp, the hold and the brakes all run).
+#[test]
+fn the_shipped_session_loop_allocates_nothing_per_step() {
+    use rehab::sim::engine::{Observer, StepRecord};
+    use rehab::sim::scenario::Scenario;
+    struct Watch(u64);
+    impl Observer for Watch {
+        fn step(&mut self, r: &StepRecord<'_>) -> bool {
+            self.0 += u64::from(r.safety.new_events);
+            true
+        }
+    }
+    for file in [
+        "spastic_circle_pid.toml",
+        "articulated_spastic_circle.toml",
+        "teaching_in_stable.toml",
+        "moughamir_flexion_10cm.toml",
+        "singularity_pass_wrist.toml",
+        "teaching_then_replay.toml",
+    ] {
+        let path = format!("{}/scenarios/{file}", env!("CARGO_MANIFEST_DIR"));
+        let text = std::fs::read_to_string(&path).unwrap();
+        let count = |duration: f64| {
+            let sets = [
+                "session.plant=\"model\"".to_string(),
+                format!("session.duration_s={duration:.1}"),
+                "disturbance.offset_n=400.0".to_string(),
+                "disturbance.start_s=0.5".to_string(),
+            ];
+            let t = Scenario::apply_overrides(&text, &sets, &path).unwrap();
+            let sc = Scenario::from_toml(&t, &path).unwrap();
+            let mut s = rehab::sim::session::build(&sc).unwrap();
+            let mut w = Watch(0);
+            let n = allocations(|| {
+                rehab::sim::engine::run(&mut s, &mut w).unwrap();
+            });
+            assert!(w.0 > 0, "{file}: no stop");
+            n
+        };
+        let (short, long) = (count(1.0), count(3.0));
+        assert_eq!(
+            short, long,
+            "{file}: {short} allocations over 1 s, {long} over 3 s"
+        );
+    }
+}

@@ -139,6 +139,11 @@ impl ModelPlant {
             let tau = self.tau + self.point_jacobian(&at_in_link).transpose() * pull;
             self.euler(&tau, c);
         }
+        if self.braked {
+            // engaged brakes hold: a lock, not a damper (the damping stops the motion within
+            // the part; a push that keeps growing would otherwise creep the arm)
+            self.qd = SVector::zeros();
+        }
         // the kinematics of the new q, the points' velocities and accelerations
         self.dynamics.forward_kinematics(&mut self.data, &self.q);
         let vr = self.point_jacobian(&self.orthosis.rest_in_link) * self.qd;

@@ -663,6 +663,28 @@ impl Ur5World {
         })
     }
 
+    /// The three translational coordinates of the compliant joint that carries `body` and
+    /// their rates, in its parent's frame [m, m/s] (zero when the body is not jointed).
+    fn translational_state(&self, body: RigidBodyHandle) -> (Vector3<f64>, Vector3<f64>) {
+        let zero = (Vector3::zeros(), Vector3::zeros());
+        let Some(id) = self.world.multibody_joints.rigid_body_link(body) else {
+            return zero;
+        };
+        let Some(mb) = self.world.multibody_joints.get_multibody(id.multibody) else {
+            return zero;
+        };
+        mb.link(id.id).map_or(zero, |l| {
+            let c = l.joint().coords();
+            let v = mb.joint_velocity(l);
+            let rate = if v.len() >= 3 {
+                Vector3::new(v[0], v[1], v[2])
+            } else {
+                Vector3::zeros()
+            };
+            (Vector3::new(c[0], c[1], c[2]), rate)
+        })
+    }
+
     /// The F/T sensor reading: the force the payload exerts on the flange, s1 × the sensor
     /// joint deflection, in the flange (sensor) frame [N].
     #[must_use]
@@ -686,14 +708,18 @@ impl Ur5World {
         if let Some(o) = &self.exact {
             return o.wrench_on_flange(&rot5);
         }
-        let f = self.payload_force_on_flange();
+        self.at_handle(&self.payload_force_on_flange())
+    }
+
+    /// A force at the handle's centre of mass as a wrench about the flange origin, base frame.
+    fn at_handle(&self, f: &Vector3<f64>) -> SVector<f64, 6> {
         let (flange, _) = self.on_wrist(&self.model.last_from_tip().translation.vector);
         let com = self
             .world
             .bodies
             .get(self.handle)
             .map_or(flange, |b| nv(b.center_of_mass()));
-        let m = (com - flange).cross(&f);
+        let m = (com - flange).cross(f);
         SVector::from([f.x, f.y, f.z, m.x, m.y, m.z])
     }
 
@@ -884,12 +910,49 @@ impl Ur5World {
             };
             let (vr, vf) = (jv(&o.rest_in_link), jv(&o.face_in_link));
             o.track(&vr, &vf, self.dt_s);
+            self.hold_brakes();
             return;
         }
         if let Some(b) = self.world.bodies.get_mut(self.handle) {
             b.add_force(v(&self.f_patient), true);
         }
         self.world.step();
+        self.hold_brakes();
+    }
+
+    /// Engaged brakes hold: the arm's joint velocities are zeroed after the step. A holding
+    /// brake is a lock, not a damper ([`BRAKE_DAMPING_NM_S_PER_RAD`] only stops the motion
+    /// within the step): without the lock, a push that keeps growing (a handle driven at its
+    /// relaxer's resonance, found by the campaign) crept the braked arm past 0.02 rad/s.
+    fn hold_brakes(&mut self) {
+        if !self.braked {
+            return;
+        }
+        let Some(id) = self
+            .world
+            .multibody_joints
+            .rigid_body_link(self.links[0])
+            .copied()
+        else {
+            return;
+        };
+        let mut dofs = [None; 6];
+        if let Some(mb) = self.world.multibody_joints.get_multibody(id.multibody) {
+            for (i, d) in dofs.iter_mut().enumerate() {
+                *d = self
+                    .world
+                    .multibody_joints
+                    .rigid_body_link(self.links[i])
+                    .and_then(|l| mb.link(l.id))
+                    .map(rapier3d_f64::dynamics::MultibodyLink::assembly_id);
+            }
+        }
+        if let Some(mb) = self.world.multibody_joints.get_multibody_mut(id.multibody) {
+            let mut v = mb.generalized_velocity_mut();
+            for d in dofs.iter().flatten() {
+                v[*d] = 0.0;
+            }
+        }
     }
 
     /// The model used to build the world (arm only).
@@ -924,10 +987,15 @@ impl Plant for Ur5World {
         let Some(wrist) = self.world.bodies.get(self.links[5]) else {
             return SVector::zeros();
         };
-        match &self.exact {
-            Some(o) => o.pull_wrench_on_flange(&matrix_from_rot(&wrist.position().rotation)),
-            None => Self::payload_wrench_on_flange(self),
+        if let Some(o) = &self.exact {
+            return o.pull_wrench_on_flange(&matrix_from_rot(&wrist.position().rotation));
         }
+        // compliant: the relaxer's s2·e + d2·ė on the sensor body (which rides on the stiff
+        // s1 as if welded), at the handle's centre of mass
+        let (e, ed) = self.translational_state(self.handle);
+        let f = self.flange_rotation()
+            * (e * self.orthosis.s2_n_per_m + ed * self.orthosis.d2_n_s_per_m);
+        self.at_handle(&f)
     }
     fn relaxer_deflection(&self) -> Vector3<f64> {
         Self::relaxer_deflection(self)

@@ -242,3 +242,77 @@ fn sensor_faults_are_tared_held_or_raised() {
     assert!(s.stopped_at_s.is_some());
     assert!(s.worst_stopping_distance_m.unwrap() <= 0.05);
 }
+
+/// The session loop that ships, with an observer that keeps the first event: its kind and
+/// time [s] (None: no event).
+fn first_event(sc: &Scenario) -> (Option<(&'static str, f64)>, Summary) {
+    use rehab_sim::engine::{Observer, StepRecord};
+    struct First(Option<(&'static str, f64)>);
+    impl Observer for First {
+        fn step(&mut self, r: &StepRecord<'_>) -> bool {
+            if self.0.is_none() && r.safety.new_events > 0 {
+                let listed = r.supervisor.events().count();
+                let new = r.safety.new_events as usize;
+                let e = r.supervisor.events().nth(listed - new.min(listed)).unwrap();
+                self.0 = Some((e.kind.name(), e.t_s));
+            }
+            true
+        }
+    }
+    let mut s = session::build(sc).unwrap();
+    let mut first = First(None);
+    rehab_sim::engine::run(&mut s, &mut first).unwrap();
+    (first.0, run(sc))
+}
+
+/// Each sensor fault injected is raised as its own event: a run of dropped samples as
+/// long as the staleness limit (three periods) is `sensor-stale` and a shorter one is held
+/// without an event; a sample past the range is `sensor-saturated`; a bias drifting at
+/// 3 N/s is `sensor-drift` once the force-consistency check's 0.5 s filter has passed the
+/// 10 N bound (3.3 s of drift, plus the filter's lag), in teaching-in and on the circle,
+/// and without a drift its figure stays under a quarter of the bound.
+#[test]
+fn each_sensor_fault_is_raised_as_its_own_event() {
+    let circle = |sets: &[&str]| {
+        let mut all = vec!["session.duration_s=2.0"];
+        all.extend_from_slice(sets);
+        scenario("spastic_circle_pid.toml", &all)
+    };
+    let (e, s) = first_event(&circle(&[
+        "sensor.dropout_every=20",
+        "sensor.dropout_run=4",
+    ]));
+    assert_eq!(e.map(|e| e.0), Some("sensor-stale"), "{s:?}");
+    assert!(s.worst_stopping_distance_m.unwrap() <= 0.05, "{s:?}");
+    let (e, _) = first_event(&circle(&[
+        "sensor.dropout_every=20",
+        "sensor.dropout_run=2",
+    ]));
+    assert_eq!(e, None);
+    let (e, _) = first_event(&scenario(
+        "teaching_in_stable.toml",
+        &["sensor.range_n=2.0", "patient.force_n=5.0"],
+    ));
+    assert_eq!(e.map(|e| e.0), Some("sensor-saturated"));
+    let teach = |sets: &[&str]| {
+        let mut all = vec!["session.duration_s=6.0"];
+        all.extend_from_slice(sets);
+        scenario("teaching_in_stable.toml", &all)
+    };
+    let (e, s) = first_event(&teach(&["sensor.bias_drift_n_per_s=[3.0, 0.0, 0.0]"]));
+    let (kind, t) = e.unwrap();
+    println!(
+        "a 3 N/s drift is raised at {t:.3} s (peak disagreement {:.2} N)",
+        s.peak_sensor_drift_n.unwrap()
+    );
+    assert_eq!(kind, "sensor-drift");
+    assert!((10.0 / 3.0..10.0 / 3.0 + 1.0).contains(&t), "{t}");
+    let (e, s) = first_event(&teach(&[]));
+    assert_eq!(e, None);
+    assert!(s.peak_sensor_drift_n.unwrap() < 2.5, "{s:?}");
+    let (e, _) = first_event(&circle(&[
+        "session.duration_s=5.0",
+        "sensor.bias_drift_n_per_s=[0.0, 0.0, -4.0]",
+    ]));
+    assert_eq!(e.map(|e| e.0), Some("sensor-drift"));
+}

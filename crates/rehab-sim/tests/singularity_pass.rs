@@ -1,7 +1,8 @@
 //! The singularity pass on the Rapier UR5 from the shipped scenario: Sharifi et al.'s
 //! singularity-robust law takes the orthosis through the wrist singularity twice within the
 //! UR5's joint speed limit and a few millimetres of the line; the plain task-space inverse
-//! dynamics on the same pass does not.
+//! dynamics on the same pass does not: the limiter holds its joints at 90 % of the limit and
+//! the pass leaves the line by centimetres.
 #![allow(clippy::unwrap_used, missing_docs)]
 
 mod common;
@@ -35,15 +36,21 @@ fn wrist_singularity_pass_on_the_ur5() {
         "{switches}"
     );
     assert_eq!(ours.safety_events, 0);
-    // the plain law drives a joint past π rad/s (the limiter's correction of the predicted
-    // speed cannot hold a law that ill-conditioned): the supervisor stops it on that step
-    // (category 1: the ramp, then the brakes), and the arm is at rest within 1 s: the stop's
-    // event and its at-rest event
-    assert!(plain.peak_joint_speed_rad_per_s.unwrap() > std::f64::consts::PI);
-    assert!(plain.peak_joint_speed_rad_per_s.unwrap() < 1.05 * std::f64::consts::PI);
-    assert_eq!(
-        (plain.safety_events, plain.safety_state.as_str()),
-        (2, "braked")
+    // the plain law would drive a joint past π rad/s: the limiter holds it within 1 % of its
+    // 90 % (its
+    // prediction on the arm's rigid part, with the torque limits applied first, campaign
+    // seeds 21 and 107), so no stop is needed, but the pass is limited for most of its
+    // singular stretch and leaves the line by centimetres, five times our peak error
+    let p = plain.peak_joint_speed_rad_per_s.unwrap();
+    assert!(
+        p > 0.85 * std::f64::consts::PI && p <= 0.9 * std::f64::consts::PI * 1.01,
+        "{p}"
     );
-    assert!(plain.rest_after_stop_s.unwrap() <= 1.0, "{plain:?}");
+    assert!(plain.time_limited_s > 0.5, "{plain:?}");
+    assert_eq!(plain.safety_events, 0, "{plain:?}");
+    let plain_peak = plain.singular_pass.unwrap().radial_error_peak_m;
+    assert!(
+        plain_peak > 5.0 * peak && plain_peak > 0.02,
+        "{plain_peak} vs {peak}"
+    );
 }

@@ -567,6 +567,8 @@ pub const REST_SPEED_RAD_PER_S: f64 = 0.02;
 struct StopRamp {
     /// Joint speeds at the event [rad/s].
     v0: SVector<f64, 6>,
+    /// The TCP's speed at the event [m/s].
+    v0_tcp: f64,
     /// Joint positions at the event [rad].
     q0: SVector<f64, 6>,
     /// Ramp duration [s] (0: at rest already).
@@ -776,6 +778,10 @@ pub const STOP_PLAN_SHARE: f64 = 0.8;
 /// time or distance has already been passed.
 pub const BRAKE_LEAD_STEPS: f64 = 2.0;
 
+/// The share of a speed limit at which a stop in progress is braked (a stop that lets the
+/// arm speed up to its limits has failed).
+pub const STOP_SPEED_SHARE: f64 = 0.95;
+
 /// Time constant of the force-consistency filter [s]: long against the handle's oscillation
 /// on its relaxer (a few Hz) and the sensor's noise, short against a drift.
 pub const DRIFT_FILTER_S: f64 = 0.5;
@@ -807,6 +813,7 @@ impl Supervisor {
             since_stop_s: 0.0,
             ramp: StopRamp {
                 v0: SVector::zeros(),
+                v0_tcp: 0.0,
                 q0: SVector::zeros(),
                 ramp_s: 0.0,
             },
@@ -981,7 +988,12 @@ impl Supervisor {
             ramp_s = ramp_s.min(2.0 * STOP_PLAN_SHARE * c.max_stopping_distance_m / v);
         }
         self.q_hold = *q;
-        self.ramp = StopRamp { v0, q0: *q, ramp_s };
+        self.ramp = StopRamp {
+            v0,
+            v0_tcp: v,
+            q0: *q,
+            ramp_s,
+        };
         self.since_stop_s = 0.0;
         if self.track.is_none() {
             self.track = Some(StopTrack {
@@ -991,6 +1003,31 @@ impl Supervisor {
                 escalated: false,
             });
         }
+    }
+
+    /// A controlled stop that cannot go on is escalated to the brakes (a `stopping-limit`
+    /// event saying why); returns the events raised (1).
+    fn escalate(
+        &mut self,
+        t: f64,
+        reason: &'static str,
+        value: f64,
+        limit: f64,
+        index: i32,
+    ) -> u32 {
+        let from = self.state;
+        self.state = SafetyState::Braked;
+        self.push(SafetyEvent::new(
+            t,
+            EventKind::StoppingLimit,
+            reason,
+            value,
+            limit,
+            index,
+            from,
+            SafetyState::Braked,
+        ));
+        1
     }
 
     /// The stop in progress, measured: its stopping time and distance so far, the event at
@@ -1030,7 +1067,10 @@ impl Supervisor {
                     > c.max_stopping_distance_m)
         {
             tr.escalated = true;
-            let (value, limit, reason) = if tr.distance_m > c.max_stopping_distance_m {
+            let (value, limit, reason) = if tr.distance_m
+                + BRAKE_LEAD_STEPS * c.dt_s * self.cur_v.norm()
+                > c.max_stopping_distance_m
+            {
                 (
                     tr.distance_m,
                     c.max_stopping_distance_m,
@@ -1043,19 +1083,42 @@ impl Supervisor {
                     "stopping time passed its limit: brakes",
                 )
             };
-            let from = self.state;
-            self.state = SafetyState::Braked;
-            self.push(SafetyEvent::new(
-                t,
-                EventKind::StoppingLimit,
-                reason,
-                value,
-                limit,
-                -1,
-                from,
-                SafetyState::Braked,
-            ));
-            n = 1;
+            n = self.escalate(t, reason, value, limit, -1);
+        }
+        // a stop never speeds the arm up to a limit: the ramp is in joint space, and the
+        // TCP's speed can grow along it (the Jacobian changes as the wrist turns), or a push
+        // can outrun the hold; a speed past 95 % of its limit and past its value when the
+        // stop began (a stop for an overspeed ramps down from it) is braked
+        if !tr.escalated && matches!(self.state, SafetyState::ProtectiveStop(_)) {
+            let v = self.cur_v.norm();
+            let v0 = &self.ramp.v0;
+            let joint = (0..6).find(|&i| {
+                !(qd[i].abs() <= STOP_SPEED_SHARE * c.speed_limit_rad_per_s[i]
+                    || qd[i].abs() <= v0[i].abs())
+            });
+            let over = if v > STOP_SPEED_SHARE * c.tcp_speed_limit_m_per_s && v > self.ramp.v0_tcp {
+                Some((
+                    v,
+                    c.tcp_speed_limit_m_per_s,
+                    -1,
+                    "the TCP sped up during the stop: brakes",
+                ))
+            } else {
+                joint.map(|i| {
+                    #[allow(clippy::cast_possible_wrap, clippy::cast_possible_truncation)]
+                    let idx = i as i32;
+                    (
+                        qd[i],
+                        c.speed_limit_rad_per_s[i],
+                        idx,
+                        "a joint sped up during the stop: brakes",
+                    )
+                })
+            };
+            if let Some((value, limit, index, reason)) = over {
+                tr.escalated = true;
+                n += self.escalate(t, reason, value, limit, index);
+            }
         }
         self.track = Some(tr);
         n
@@ -1530,6 +1593,7 @@ impl Supervisor {
                 self.q_hold = q;
                 self.ramp = StopRamp {
                     v0: SVector::zeros(),
+                    v0_tcp: 0.0,
                     q0: q,
                     ramp_s: 0.0,
                 };
@@ -1597,23 +1661,18 @@ impl Supervisor {
         // the arm, a payload it cannot carry): the brakes take it at once
         if matches!(self.state, SafetyState::ProtectiveStop(_)) {
             if let Some(i) = (0..6).find(|&i| !(out[i].abs() <= c.torque_limit_nm[i])) {
-                let from = self.state;
-                self.state = SafetyState::Braked;
                 if let Some(tr) = self.track.as_mut() {
                     tr.escalated = true;
                 }
                 #[allow(clippy::cast_possible_wrap, clippy::cast_possible_truncation)]
-                self.push(SafetyEvent::new(
+                let idx = i as i32;
+                new_events += self.escalate(
                     t,
-                    EventKind::StoppingLimit,
                     "the hold needs more torque than the joint has: brakes",
                     out[i],
                     c.torque_limit_nm[i],
-                    i as i32,
-                    from,
-                    SafetyState::Braked,
-                ));
-                new_events += 1;
+                    idx,
+                );
                 out = SVector::zeros();
             }
         }

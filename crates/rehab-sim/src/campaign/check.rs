@@ -185,8 +185,11 @@ fn decode_event(d: &[u8]) -> Option<Event> {
     Some(Event { t_s, from, to })
 }
 
+/// One `/joint_states` message: time [s], names, positions [rad], velocities [rad/s].
+type JointStates = (f64, Vec<String>, Vec<f64>, Vec<f64>);
+
 /// `/joint_states`: time, names, positions, velocities.
-fn decode_joints(d: &[u8]) -> Option<(f64, Vec<String>, Vec<f64>, Vec<f64>)> {
+fn decode_joints(d: &[u8]) -> Option<JointStates> {
     let mut c = Cdr::new(d)?;
     let (t, _) = c.header()?;
     let n = c.u32()? as usize;

@@ -65,7 +65,9 @@ pub fn supervisor_model(orth: &OrthosisParams) -> Result<Model<6>, SimError> {
 
 /// The inertia the supervisor's hold drives: the arm with what is rigidly fixed to it (the
 /// welded sensor, the handle's rotational inertia on wrist 3), not the handle's mass, which
-/// hangs on the relaxer (`Supervisor::set_hold_inertia`; `rehab_sim::hold` analyses the
+/// hangs on the relaxer (with the compliant multibody orthosis the sensor body rides on a
+/// stiff s1, 3.7 MN/m by default, whose 560 Hz is past the physics step's Nyquist rate: it
+/// counts as welded) (`Supervisor::set_hold_inertia`; `rehab_sim::hold` analyses the
 /// loop).
 ///
 /// # Errors
