@@ -2,10 +2,12 @@
 //! own analysis ([`rehab_core::analysis::sampled`]).
 //!
 //! The supervisor holds (or tracks its stop ramp) with
-//! τ = M̂(q)(a_r + k_p ∘ (q_r − q) + k_d ∘ (q̇_r − q̇)) + Ĉ q̇ + ĝ, at the physics step dt,
-//! reading the joint state at t_k and applying τ over [t_k, t_{k+1}) (a ZOH, no delay). M̂
-//! is the supervisor's model: the arm with the sensor and the handle carried rigidly. The
-//! plant it holds is not rigid: the handle hangs on the relaxer s2 (and, with
+//! τ = M̂(q)(a_r + k_p ∘ (q_r − q) + k_d ∘ (q̇_r − q̇)) + Ĉ q̇ + ĝ − β J_hᵀ F_relaxer, at the
+//! physics step dt, reading the state at t_k and applying τ over [t_k, t_{k+1}) (a ZOH, no
+//! delay). M̂, Ĉ and ĝ are the arm's rigid part (the supervisor's hold model: the sensor
+//! welded, the handle's rotation on wrist 3), and the relaxer's pull on it, as the plant
+//! reports it at t_k (`Plant::rigid_part_wrench`), is fed forward in the share
+//! `HOLD_FEEDFORWARD_SHARE`. The plant it holds is not rigid: the handle hangs on the relaxer s2 (and, with
 //! `orthosis.model = "multibody"`, the sensor body on s1), and a patient's arm in the cuff
 //! adds mass, stiffness and damping at the handle. Linearised about a rest pose q*:
 //!
@@ -16,7 +18,8 @@
 //!
 //! with J_f the translational Jacobian of the handle's attachment point, M_a the arm with
 //! the sensor (welded) and the handle's rotational inertia (carried by wrist 3), but not
-//! the handle's mass. Gravity is compensated by the law at the pose and its linearised
+//! the handle's mass. Gravity is compensated by the law at the
+//! pose and its linearised
 //! stiffness left out (it acts far below the physics rate, where the loop is decided).
 //! The closed loop is the exact map of this plant under the ZOH at dt with the law as a
 //! static state feedback: its spectral radius below one is the hold's stability.
@@ -77,21 +80,47 @@ pub fn hold_loop(
     let j_s: SMatrix<f64, 3, 6> = Model::point_jacobian_of_fk(&d, 5, &attach_s.coords)
         .fixed_rows::<3>(0)
         .into_owned();
-    let plant = match orth.model {
-        OrthosisModel::Rigid => rigid_plant(&m_a, &j_h, orth, load),
-        OrthosisModel::Multibody => multibody_plant(&m_a, &j_s, orth, load),
-    }?;
-    // the law: τ = −M̂ (k_p q + k_d q̇), outputs (q, q̇)
-    let mut dc = DMatrix::zeros(6, 12);
+    let (plant, masses) = match orth.model {
+        OrthosisModel::Rigid => (rigid_plant(&m_a, &j_h, orth, load)?, 1),
+        OrthosisModel::Multibody => (multibody_plant(&m_a, &j_s, orth, load)?, 2),
+    };
+    let ng = 6 + 3 * masses;
+    let n = 2 * ng;
+    // the law, on the whole state: τ = −M̂ (k_p q + k_d q̇) − β J_hᵀ F, a share β of the
+    // relaxer's pull F fed forward, as the supervisor feeds the flange wrench forward
+    let mut dc = DMatrix::zeros(6, n);
     for i in 0..6 {
         for j in 0..6 {
             dc[(i, j)] = -m_hat[(i, j)] * kp[j];
-            dc[(i, 6 + j)] = -m_hat[(i, j)] * kd[j];
+            dc[(i, ng + j)] = -m_hat[(i, j)] * kd[j];
         }
     }
+    // the relaxer's pull as a function of the state, F = G z (rigid: s2 (x_h − J_h q) +
+    // d2 (ẋ_h − J_h q̇); multibody: s2 (x_h − x_s) + d2 (ẋ_h − ẋ_s))
+    let (s2, d2) = (orth.s2_n_per_m, orth.d2_n_s_per_m);
+    let xh = 6 + 3 * (masses - 1);
+    let mut g = DMatrix::<f64>::zeros(3, n);
+    for a in 0..3 {
+        g[(a, xh + a)] = s2;
+        g[(a, ng + xh + a)] = d2;
+        if masses == 2 {
+            g[(a, 6 + a)] = -s2;
+            g[(a, ng + 6 + a)] = -d2;
+        } else {
+            for j in 0..6 {
+                g[(a, j)] = -s2 * j_h[(a, j)];
+                g[(a, ng + j)] = -d2 * j_h[(a, j)];
+            }
+        }
+    }
+    // its share fed forward (the supervisor's HOLD_FEEDFORWARD_SHARE): τ_k carries
+    // −β J_hᵀ F_k
+    let beta = rehab_core::safety::supervisor::HOLD_FEEDFORWARD_SHARE;
+    let jt = DMatrix::from_fn(6, 3, |i, a| j_h[(a, i)]);
+    dc -= &jt * &g * beta;
     let law = ControlLaw::StateSpace(DiscreteController {
         ac: DMatrix::zeros(0, 0),
-        bc: DMatrix::zeros(0, 12),
+        bc: DMatrix::zeros(0, n),
         cc: DMatrix::zeros(6, 0),
         dc,
     });
@@ -151,11 +180,8 @@ fn chain_plant(
     let mut b = DMatrix::<f64>::zeros(n, 6);
     b.view_mut((ng, 0), (ng, 6))
         .copy_from(&minv.view((0, 0), (ng, 6)));
-    let mut c = DMatrix::<f64>::zeros(12, n);
-    for i in 0..6 {
-        c[(i, i)] = 1.0;
-        c[(6 + i, ng + i)] = 1.0;
-    }
+    // every state is measured (the law feeds the relaxer's pull forward)
+    let c = DMatrix::<f64>::identity(n, n);
     Ok(ContinuousPlant::new(a, b, c, DMatrix::zeros(n, 0))?)
 }
 

@@ -603,6 +603,9 @@ struct StopTrack {
     last_p: Vector3<f64>,
     /// Escalated to the brakes already.
     escalated: bool,
+    /// Since when (time since the event [s], and the travel then [m]) every joint has been
+    /// below [`REST_SPEED_RAD_PER_S`] (None: moving).
+    rest_since: Option<(f64, f64)>,
 }
 
 /// Everything the supervisor needs each period.
@@ -753,6 +756,9 @@ pub struct Supervisor {
     cur_qd: SVector<f64, 6>,
     cur_v: Vector3<f64>,
     cur_p: Vector3<f64>,
+    // the last period's, for a one-step extrapolation
+    prev_qd: SVector<f64, 6>,
+    prev_v: Vector3<f64>,
     // the force-consistency check: the last period's state, torque and sensed force, and
     // the low-passed disagreement [N]
     prev: Option<Consistency>,
@@ -769,6 +775,13 @@ struct Consistency {
     jacobian: nalgebra::SMatrix<f64, 6, 6>,
 }
 
+/// The share of the flange wrench the hold feeds forward: all of it, as the inner servo
+/// does, so that the push the law held against is held at once (a half share let the
+/// campaign's pushes through: 51 sessions of 5000 past a speed limit). The price: an undamped
+/// relaxer's handle with nobody in the cuff is no longer damped through the arm (the hold's
+/// exact map then ρ = 1.00004 per 1 ms step on the rigid orthosis; `rehab_sim::hold`).
+pub const HOLD_FEEDFORWARD_SHARE: f64 = 1.0;
+
 /// The share of the stopping time and distance limits a controlled stop's ramp is planned
 /// to end within (the rest is left for a push during the stop).
 pub const STOP_PLAN_SHARE: f64 = 0.8;
@@ -777,6 +790,10 @@ pub const STOP_PLAN_SHARE: f64 = 0.8;
 /// hold from the next step, so the escalation comes that early rather than once the stopping
 /// time or distance has already been passed.
 pub const BRAKE_LEAD_STEPS: f64 = 2.0;
+
+/// How long every joint must stay below [`REST_SPEED_RAD_PER_S`] for a stop to be at rest
+/// [s] (its stopping time is counted to the start of that stretch).
+pub const REST_DWELL_S: f64 = 0.05;
 
 /// The share of a speed limit at which a stop in progress is braked (a stop that lets the
 /// arm speed up to its limits has failed).
@@ -821,6 +838,8 @@ impl Supervisor {
             cur_qd: SVector::zeros(),
             cur_v: Vector3::zeros(),
             cur_p: Vector3::zeros(),
+            prev_qd: SVector::zeros(),
+            prev_v: Vector3::zeros(),
             prev: None,
             drift_n: Vector3::zeros(),
         })
@@ -1001,6 +1020,7 @@ impl Supervisor {
                 distance_m: 0.0,
                 last_p: self.cur_p,
                 escalated: false,
+                rest_since: None,
             });
         }
     }
@@ -1042,22 +1062,29 @@ impl Supervisor {
         tr.last_p = self.cur_p;
         let ramp_done = self.since_stop_s >= self.ramp.ramp_s || self.state == SafetyState::Braked;
         if ramp_done && qd.iter().all(|v| v.abs() < REST_SPEED_RAD_PER_S) {
-            self.track = None;
-            self.push(SafetyEvent {
-                stopping_time_s: Some(tr.elapsed_s),
-                stopping_distance_m: Some(tr.distance_m),
-                ..SafetyEvent::new(
-                    t,
-                    EventKind::AtRest,
-                    "at rest after the stop: its stopping time and distance",
-                    tr.elapsed_s,
-                    c.max_stopping_time_s,
-                    -1,
-                    self.state,
-                    self.state,
-                )
-            });
-            return 1;
+            let (rest_t, rest_d) = *tr.rest_since.get_or_insert((tr.elapsed_s, tr.distance_m));
+            // at rest once it has stayed so for [`REST_DWELL_S`] (the braked arm at once): a
+            // hold still settling onto its pose is not at rest yet
+            if self.state == SafetyState::Braked || tr.elapsed_s - rest_t >= REST_DWELL_S {
+                self.track = None;
+                self.push(SafetyEvent {
+                    stopping_time_s: Some(rest_t),
+                    stopping_distance_m: Some(rest_d),
+                    ..SafetyEvent::new(
+                        t,
+                        EventKind::AtRest,
+                        "at rest after the stop: its stopping time and distance",
+                        rest_t,
+                        c.max_stopping_time_s,
+                        -1,
+                        self.state,
+                        self.state,
+                    )
+                });
+                return 1;
+            }
+        } else {
+            tr.rest_since = None;
         }
         let mut n = 0;
         if !tr.escalated
@@ -1087,14 +1114,26 @@ impl Supervisor {
         }
         // a stop never speeds the arm up to a limit: the ramp is in joint space, and the
         // TCP's speed can grow along it (the Jacobian changes as the wrist turns), or a push
-        // can outrun the hold; a speed past 95 % of its limit and past its value when the
-        // stop began (a stop for an overspeed ramps down from it) is braked
+        // can outrun the hold; a speed that would pass 95 % of its limit at the next step and
+        // its value when the stop began (a stop for an overspeed ramps down from it) is braked
         if !tr.escalated && matches!(self.state, SafetyState::ProtectiveStop(_)) {
-            let v = self.cur_v.norm();
+            // the speeds one step on, extrapolated (the brakes hold from the next step), once
+            // the hold's own torque shows in the last step's change (two steps into the stop:
+            // before, the change is the law's)
+            let (qd1, v) = if self.since_stop_s >= 1.5 * c.dt_s {
+                (
+                    qd * 2.0 - self.prev_qd,
+                    (self.cur_v * 2.0 - self.prev_v)
+                        .norm()
+                        .max(self.cur_v.norm()),
+                )
+            } else {
+                (*qd, self.cur_v.norm())
+            };
             let v0 = &self.ramp.v0;
             let joint = (0..6).find(|&i| {
-                !(qd[i].abs() <= STOP_SPEED_SHARE * c.speed_limit_rad_per_s[i]
-                    || qd[i].abs() <= v0[i].abs())
+                let x = qd1[i].abs().max(qd[i].abs());
+                !(x <= STOP_SPEED_SHARE * c.speed_limit_rad_per_s[i] || x <= v0[i].abs())
             });
             let over = if v > STOP_SPEED_SHARE * c.tcp_speed_limit_m_per_s && v > self.ramp.v0_tcp {
                 Some((
@@ -1202,6 +1241,8 @@ impl Supervisor {
         let p = self.data.tip_pos;
         let twist = j * qd;
         let v = Vector3::new(twist[0], twist[1], twist[2]);
+        self.prev_qd = self.cur_qd;
+        self.prev_v = self.cur_v;
         self.cur_qd = qd;
         self.cur_v = v;
         self.cur_p = p;
@@ -1635,6 +1676,7 @@ impl Supervisor {
         new_events += self.track_stop(t, &qd);
         // --- the command for the state
         // (gravity only where the state's command holds the arm: none in Normal or Braked)
+        let mut hold_bias = None;
         let (mut out, brake) = match self.state {
             SafetyState::Normal => (tau, false),
             SafetyState::ProtectiveStop(_) | SafetyState::Hold => {
@@ -1648,19 +1690,25 @@ impl Supervisor {
                 let acc = a_r + kp.component_mul(&(q_r - q)) + kd.component_mul(&(v_r - qd));
                 let bias = match (&mut self.flange_model, inp.flange_wrench) {
                     (Some((arm, d)), Some(w)) if all_finite(w.as_slice()) => {
-                        arm.rnea(d, &q, &qd, &SVector::zeros()) - j.transpose() * w
+                        // the wrench measured now: what the law held against, held at once
+                        let ff = w * HOLD_FEEDFORWARD_SHARE;
+                        arm.rnea(d, &q, &qd, &SVector::zeros()) - j.transpose() * ff
                     }
                     _ => self.model.rnea(&mut self.data, &q, &qd, &SVector::zeros()),
                 };
+                // (each joint's torque clamped to its limit at the end; a holding part past a
+                // joint's limit is braked below)
+                hold_bias = Some(bias);
                 (bias + m * acc, false)
             }
             SafetyState::Braked => (SVector::zeros(), true),
             SafetyState::Passive => (self.model.gravity(&mut self.data, &q), false),
         };
-        // a hold that needs more torque than a joint has cannot hold (a push stronger than
-        // the arm, a payload it cannot carry): the brakes take it at once
-        if matches!(self.state, SafetyState::ProtectiveStop(_)) {
-            if let Some(i) = (0..6).find(|&i| !(out[i].abs() <= c.torque_limit_nm[i])) {
+        // a hold whose holding part alone (gravity, the velocity terms, the push through the
+        // relaxer) needs more torque than a joint has cannot hold (a push stronger than the
+        // arm, a payload it cannot carry): the brakes take it at once
+        if let (SafetyState::ProtectiveStop(_), Some(bias)) = (self.state, hold_bias) {
+            if let Some(i) = (0..6).find(|&i| !(bias[i].abs() <= c.torque_limit_nm[i])) {
                 if let Some(tr) = self.track.as_mut() {
                     tr.escalated = true;
                 }
@@ -1668,8 +1716,8 @@ impl Supervisor {
                 let idx = i as i32;
                 new_events += self.escalate(
                     t,
-                    "the hold needs more torque than the joint has: brakes",
-                    out[i],
+                    "holding needs more torque than the joint has: brakes",
+                    bias[i],
                     c.torque_limit_nm[i],
                     idx,
                 );
