@@ -81,6 +81,14 @@ pub struct SafetyCfg {
     /// joint torques imply, low-passed over 0.5 s; past it (a drifting bias) a fault stop.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub max_sensor_drift_n: Option<f64>,
+    /// Vibration monitor [Hz] (default 4): six half-cycles in a row of the TCP reversing
+    /// faster than this, each reaching `vibration_tcp_speed_m_per_s`, are a stop.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vibration_min_hz: Option<f64>,
+    /// The TCP speed a vibration's half-cycle must reach to count [m/s] (default 0.075, 30 %
+    /// of the hand-guiding speed).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vibration_tcp_speed_m_per_s: Option<f64>,
     /// Joint deceleration of a controlled stop [rad/s²] (default 8).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub stop_decel_rad_per_s2: Option<f64>,
@@ -118,6 +126,10 @@ pub struct Limits {
     pub max_stopping_distance_m: f64,
     /// Force-consistency bound [N] (the sensor against the joint torques).
     pub max_sensor_drift_n: f64,
+    /// The vibration monitor's frequency [Hz].
+    pub vibration_min_hz: f64,
+    /// The TCP speed a vibration's half-cycle must reach [m/s].
+    pub vibration_tcp_speed_m_per_s: f64,
     /// Joint deceleration of a controlled stop [rad/s²] (how a stop behaves, not a limit).
     pub stop_decel_rad_per_s2: f64,
     /// TCP deceleration of a controlled stop [m/s²] (likewise).
@@ -159,12 +171,14 @@ impl Limits {
         max_stopping_time_s: 0.5,
         max_stopping_distance_m: 0.05,
         max_sensor_drift_n: 10.0,
+        vibration_min_hz: 4.0,
+        vibration_tcp_speed_m_per_s: 0.075,
         stop_decel_rad_per_s2: 8.0,
         stop_decel_tcp_m_per_s2: 2.5,
     };
 
     /// Every scalar limit: (name, resolved value, patient default, which way loosens).
-    fn scalars(&self) -> [(&'static str, f64, f64, Looser); 11] {
+    fn scalars(&self) -> [(&'static str, f64, f64, Looser); 13] {
         let d = Self::PATIENT;
         [
             (
@@ -219,6 +233,18 @@ impl Limits {
                 "max_sensor_drift_n",
                 self.max_sensor_drift_n,
                 d.max_sensor_drift_n,
+                Looser::Up,
+            ),
+            (
+                "vibration_min_hz",
+                self.vibration_min_hz,
+                d.vibration_min_hz,
+                Looser::Up,
+            ),
+            (
+                "vibration_tcp_speed_m_per_s",
+                self.vibration_tcp_speed_m_per_s,
+                d.vibration_tcp_speed_m_per_s,
                 Looser::Up,
             ),
             (
@@ -293,6 +319,8 @@ impl Limits {
             max_stopping_time_s: Some(self.max_stopping_time_s),
             max_stopping_distance_m: Some(self.max_stopping_distance_m),
             max_sensor_drift_n: Some(self.max_sensor_drift_n),
+            vibration_min_hz: Some(self.vibration_min_hz),
+            vibration_tcp_speed_m_per_s: Some(self.vibration_tcp_speed_m_per_s),
             stop_decel_rad_per_s2: Some(self.stop_decel_rad_per_s2),
             stop_decel_tcp_m_per_s2: Some(self.stop_decel_tcp_m_per_s2),
             loosen: loosen.to_vec(),
@@ -329,6 +357,8 @@ impl Limits {
             max_stopping_time_s: self.max_stopping_time_s,
             max_stopping_distance_m: self.max_stopping_distance_m,
             max_sensor_drift_n: self.max_sensor_drift_n,
+            vibration_min_hz: self.vibration_min_hz,
+            vibration_tcp_speed_m_per_s: self.vibration_tcp_speed_m_per_s,
             stop_decel_rad_per_s2: SVector::repeat(self.stop_decel_rad_per_s2),
             stop_decel_tcp_m_per_s2: self.stop_decel_tcp_m_per_s2,
             limit_stop: StopCategory::Cat1,
@@ -395,6 +425,10 @@ pub fn resolve(cfg: &SafetyCfg, kind: KindLimits) -> Result<Limits, ScenarioErro
             .max_stopping_distance_m
             .unwrap_or(d.max_stopping_distance_m),
         max_sensor_drift_n: cfg.max_sensor_drift_n.unwrap_or(d.max_sensor_drift_n),
+        vibration_min_hz: cfg.vibration_min_hz.unwrap_or(d.vibration_min_hz),
+        vibration_tcp_speed_m_per_s: cfg
+            .vibration_tcp_speed_m_per_s
+            .unwrap_or(d.vibration_tcp_speed_m_per_s),
         stop_decel_rad_per_s2: cfg.stop_decel_rad_per_s2.unwrap_or(d.stop_decel_rad_per_s2),
         stop_decel_tcp_m_per_s2: cfg
             .stop_decel_tcp_m_per_s2

@@ -155,3 +155,33 @@ fn the_kinds_hang_below_the_loop() {
         }
     }
 }
+
+/// The campaign's checker shares no code with what it judges (issue #24): `campaign::check`
+/// and `campaign::fk` import no module of this crate but each other, and neither uses
+/// rehab-core (its supervisor, limiter, robot model or analysis): they decode the log and
+/// compute the kinematics from the log's URDF themselves.
+#[test]
+fn the_campaigns_checker_shares_no_code_with_the_supervisor() {
+    let g = graph();
+    for m in ["campaign::check", "campaign::fk"] {
+        for d in &g[m] {
+            assert!(
+                d == "campaign::fk" || d == "campaign::check",
+                "{m} imports {d}"
+            );
+        }
+        let path = format!(
+            "{}/src/{}.rs",
+            env!("CARGO_MANIFEST_DIR"),
+            m.replace("::", "/")
+        );
+        let text = std::fs::read_to_string(&path).unwrap();
+        for (i, line) in text.lines().enumerate() {
+            assert!(
+                !line.contains("rehab_core") && !line.contains("crate::"),
+                "{path}:{}: {line}",
+                i + 1
+            );
+        }
+    }
+}

@@ -338,3 +338,27 @@ fn each_sensor_fault_is_raised_as_its_own_event() {
     ]));
     assert_eq!(e.map(|e| e.0), Some("sensor-drift"));
 }
+
+/// An unstable loop the limiter would hold vibrating at the hand-guiding speed is stopped
+/// (the vibration monitor: six half-cycles in a row of the TCP reversing at 75 mm/s or more,
+/// faster than 4 Hz): the oscillating teaching-in (1.08 kp_crit) at 1.47 s on both plants,
+/// and the guarded arm with its guard off; a steady firm push is not a vibration
+/// (`a_firm_push_is_limited_not_stopped`).
+#[test]
+fn a_vibration_held_by_the_limiter_is_stopped() {
+    for plant in ["\"rapier\"", "\"model\""] {
+        let p = format!("session.plant={plant}");
+        let (e, s) = first_event(&scenario("teaching_in_oscillating.toml", &[&p]));
+        let (kind, t) = e.unwrap();
+        println!("{plant}: the oscillating teaching-in is a {kind} stop at {t:.3} s");
+        assert_eq!(kind, "vibration");
+        assert!((1.0..2.0).contains(&t), "{t}");
+        assert!(s.worst_stopping_distance_m.unwrap() <= 0.05, "{s:?}");
+        assert!(s.peak_tcp_speed_m_per_s < 0.25, "{s:?}");
+    }
+    let (e, _) = first_event(&scenario(
+        "articulated_spastic_guarded.toml",
+        &["guard.enabled=false", "session.plant=\"model\""],
+    ));
+    assert_eq!(e.map(|e| e.0), Some("vibration"));
+}

@@ -429,12 +429,15 @@ fn articulated_spastic_arm_with_the_guard_on() {
         "{on:?}"
     );
     assert!(on.reflex_peak_nm.unwrap() < 2.0, "{on:?}");
-    // unguarded: the loop diverges until the limiter holds it at the hand-guiding TCP
-    // speed (90 % of 0.25 m/s), well below the contact limit: limited, not stopped (issue
-    // #24: the stop is for what limiting cannot hold)
-    assert!(off.safety_events == 0, "{off:?}");
+    // unguarded: the loop diverges; the limiter holds it at the hand-guiding TCP speed (90 %
+    // of 0.25 m/s), well below the contact limit, and the vibration monitor stops it: six
+    // half-cycles in a row reversing at 75 mm/s or more, faster than 4 Hz (issue #24: an
+    // unstable loop held by the limiter vibrated on, 4.4 s limited)
+    assert!(off.safety_events >= 1, "{off:?}");
+    let at = off.stopped_at_s.unwrap();
+    assert!((0.5..1.5).contains(&at), "{off:?}");
     assert!(off.peak_tcp_speed_m_per_s <= 0.25, "{off:?}");
-    assert!(off.time_limited_s > 1.0, "{off:?}");
+    assert!(off.worst_stopping_distance_m.unwrap() <= 0.05, "{off:?}");
     assert!(
         off.teaching.unwrap().force_error_peak_n.unwrap() < 160.0,
         "{off:?}"

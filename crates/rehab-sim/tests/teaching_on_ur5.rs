@@ -45,11 +45,15 @@ fn growth(kp: f64) -> (f64, Vec<f64>, Vec<f64>) {
     r.force_until_s = 0.09;
     r.duration_s = 6.0;
     // a bench run of the loop's growth: the supervisor still runs, with its TCP speed,
-    // workspace and sensor-range limits opened so that a growing vibration is seen, not
-    // stopped
+    // workspace, sensor-range and vibration limits opened so that a growing vibration is
+    // seen, not stopped (a vibration monitor at 1 kHz counts no half-cycle)
     r.safety.tcp_speed_limit_m_per_s = Some(5.0);
     r.safety.workspace_radius_m = Some(1.5);
-    r.safety.loosen = vec!["tcp_speed_limit_m_per_s".to_string()];
+    r.safety.vibration_min_hz = Some(1000.0);
+    r.safety.loosen = vec![
+        "tcp_speed_limit_m_per_s".to_string(),
+        "vibration_min_hz".to_string(),
+    ];
     r.sensor_range_n = 1e6;
     let (t, f) = run(&r).unwrap();
     // the growth per sample while the vibration is small (before the UR5's joint speed

@@ -266,6 +266,13 @@ pub struct SupervisorConfig {
     /// disagreement past it (a drifting bias, a sensor that reads what is not there) is a
     /// fault stop ([`EventKind::SensorDrift`]).
     pub max_sensor_drift_n: f64,
+    /// Vibration monitor: a half-cycle of the TCP's motion (from one reversal of its
+    /// direction to the next) counts when it lasts less than half a period at this frequency
+    /// [Hz] and its peak speed reaches `vibration_tcp_speed_m_per_s`; [`VIBRATION_HALF_CYCLES`]
+    /// in a row are a `vibration` stop (`limit_stop`). 0: not monitored (default).
+    pub vibration_min_hz: f64,
+    /// The peak TCP speed a half-cycle needs to count [m/s] (default 0.075).
+    pub vibration_tcp_speed_m_per_s: f64,
 }
 
 impl SupervisorConfig {
@@ -308,6 +315,8 @@ impl SupervisorConfig {
             max_stopping_time_s: 0.5,
             max_stopping_distance_m: 0.05,
             max_sensor_drift_n: 0.0,
+            vibration_min_hz: 0.0,
+            vibration_tcp_speed_m_per_s: 0.075,
         }
     }
 
@@ -356,6 +365,11 @@ impl SupervisorConfig {
         positive("max_stopping_time_s", self.max_stopping_time_s)?;
         positive("max_stopping_distance_m", self.max_stopping_distance_m)?;
         non_negative("max_sensor_drift_n", self.max_sensor_drift_n)?;
+        non_negative("vibration_min_hz", self.vibration_min_hz)?;
+        positive(
+            "vibration_tcp_speed_m_per_s",
+            self.vibration_tcp_speed_m_per_s,
+        )?;
         if let Some(t) = self.taught_thresholds {
             for x in t.iter() {
                 positive("taught_thresholds", *x)?;
@@ -470,6 +484,9 @@ pub enum EventKind {
     StoppingLimit,
     /// The F/T sensor's force disagrees with the joint torques' past the drift bound.
     SensorDrift,
+    /// The TCP's motion reverses at speed, fast, for several half-cycles in a row: a loop
+    /// (or a push) vibrating the arm within its speed limits.
+    Vibration,
 }
 
 impl EventKind {
@@ -496,6 +513,7 @@ impl EventKind {
             Self::AtRest => "at-rest",
             Self::StoppingLimit => "stopping-limit",
             Self::SensorDrift => "sensor-drift",
+            Self::Vibration => "vibration",
         }
     }
 }
@@ -759,11 +777,25 @@ pub struct Supervisor {
     // the last period's, for a one-step extrapolation
     prev_qd: SVector<f64, 6>,
     prev_v: Vector3<f64>,
+    vib: VibrationWatch,
     // the force-consistency check: the last period's state, torque and sensed force, and
     // the low-passed disagreement [N]
     prev: Option<Consistency>,
     drift_n: Vector3<f64>,
 }
+
+/// The vibration monitor's state: the TCP velocity at the current half-cycle's peak, that
+/// peak [m/s], the half-cycle's time so far [s], and the counted half-cycles in a row.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct VibrationWatch {
+    dir: Vector3<f64>,
+    peak: f64,
+    half_s: f64,
+    count: u32,
+}
+
+/// Half-cycles in a row that make a vibration (three periods).
+pub const VIBRATION_HALF_CYCLES: u32 = 6;
 
 /// The last period as the force-consistency check needs it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -840,6 +872,7 @@ impl Supervisor {
             cur_p: Vector3::zeros(),
             prev_qd: SVector::zeros(),
             prev_v: Vector3::zeros(),
+            vib: VibrationWatch::default(),
             prev: None,
             drift_n: Vector3::zeros(),
         })
@@ -1602,6 +1635,43 @@ impl Supervisor {
                         &q,
                     )
                 }
+            }
+        }
+        // --- vibration: the TCP reversing at speed, fast, half-cycle after half-cycle
+        if c.vibration_min_hz > 0.0 && self.state == SafetyState::Normal {
+            let vb = &mut self.vib;
+            let half_max = 0.5 / c.vibration_min_hz;
+            let speed = v.norm();
+            if vb.dir.dot(&v) < 0.0 {
+                // a reversal ends the half-cycle: it counts if short and fast enough
+                let counts = vb.half_s <= half_max && vb.peak >= c.vibration_tcp_speed_m_per_s;
+                vb.count = if counts { vb.count + 1 } else { 0 };
+                vb.dir = v;
+                vb.peak = speed;
+                vb.half_s = 0.0;
+            } else {
+                vb.half_s += c.dt_s;
+                if speed > vb.peak {
+                    vb.peak = speed;
+                    vb.dir = v;
+                }
+                if vb.half_s > half_max {
+                    vb.count = 0;
+                }
+            }
+            if vb.count >= VIBRATION_HALF_CYCLES {
+                let n = f64::from(vb.count);
+                vb.count = 0;
+                new_events += self.stop(
+                    t,
+                    EventKind::Vibration,
+                    "the TCP reverses at speed, half-cycle after half-cycle: a vibration",
+                    n,
+                    f64::from(VIBRATION_HALF_CYCLES),
+                    -1,
+                    c.limit_stop,
+                    &q,
+                );
             }
         }
         // --- the distance to a singularity
