@@ -126,13 +126,18 @@ def test_trigger_and_supervisor():
     # below the 0.5 N trigger nothing happens (patient 4); above it (after the 25-sample
     # moving mean has filled) the robot engages
     assert not active[:100].any() and active[-1] and ref[-1] == 5.0 and thr[-1] == 0.5
-    s = rehab.control.Supervisor(dt_s=0.002, torque_limit_nm=[10.0] * 6, torque_action="clip", sensor_range_n=1000.0)
+    # (the TCP limit opened: from rest, 10 N·m on every joint would carry the TCP past the
+    # default 0.25 m/s within the step, which the supervisor predicts and stops)
+    s = rehab.control.Supervisor(dt_s=0.002, torque_limit_nm=[10.0] * 6, torque_action="clip", sensor_range_n=1000.0, tcp_speed_limit_m_per_s=1000.0)
     z = np.zeros(6)
     o = s.step(0.0, Q, z, np.full(6, 50.0), z, 1)
     assert o["clipped"] and np.all(np.abs(o["tau_nm"]) <= 10.0 + 1e-12) and o["state"] == "normal"
     o = s.step(0.002, Q, z, z, np.array([400.0, 0, 0, 0, 0, 0]), 2)
-    assert o["state"] == "protective-stop"
-    assert any(e["kind"] == "contact-force" for e in s.events)
+    # the contact stop; and with joints of 10 N·m the hold cannot carry the arm's own weight,
+    # so the brakes take it at once
+    assert o["state"] == "braked" and o["brake"]
+    kinds = [e["kind"] for e in s.events]
+    assert "contact-force" in kinds and "stopping-limit" in kinds
     with pytest.raises(InvalidInputError, match="torque_action"):
         rehab.control.Supervisor(dt_s=0.002, torque_action="ignore")
 
