@@ -402,20 +402,20 @@ fn the_model_plant_step_allocates_nothing_and_rapiers_is_counted() {
 
 /// The session loop that ships (`rehab_sim::engine::run`, the one every kind and the
 /// binary run) allocates nothing per step: on the model plant a session allocates exactly
-/// as much over 3 s as over 1 s (its setup only), with the limiter, the supervisor and a
-/// stop in both (400 N on the handle from 0.5 s: past the lower arm's transient limit, so
-/// the ramp, the hold and the brakes all run).
+/// as much over 3 s as over 1 s (its setup only), with the sensor, the delay line, the
+/// limiter, the supervisor and the observers `session::run` uses (the stop flag, the
+/// statistics, the progress callback and the MCAP log's queue; the writer's own thread is
+/// not the loop's), and a stop in both (400 N on the handle from 0.5 s: past the lower arm's
+/// transient limit, so the ramp, the hold and the brakes all run).
 #[test]
 fn the_shipped_session_loop_allocates_nothing_per_step() {
-    use rehab::sim::engine::{Observer, StepRecord};
+    use std::sync::atomic::AtomicBool;
+    use std::sync::Arc;
+
+    use rehab::sim::engine::{Observer, Observers};
+    use rehab::sim::log::{LogOptions, Logger};
+    use rehab::sim::observe::{LogObserver, Progress, SafetyStats, StopFlag};
     use rehab::sim::scenario::Scenario;
-    struct Watch(u64);
-    impl Observer for Watch {
-        fn step(&mut self, r: &StepRecord<'_>) -> bool {
-            self.0 += u64::from(r.safety.new_events);
-            true
-        }
-    }
     for file in [
         "spastic_circle_pid.toml",
         "articulated_spastic_circle.toml",
@@ -436,11 +436,51 @@ fn the_shipped_session_loop_allocates_nothing_per_step() {
             let t = Scenario::apply_overrides(&text, &sets, &path).unwrap();
             let sc = Scenario::from_toml(&t, &path).unwrap();
             let mut s = rehab::sim::session::build(&sc).unwrap();
-            let mut w = Watch(0);
-            let n = allocations(|| {
-                rehab::sim::engine::run(&mut s, &mut w).unwrap();
-            });
-            assert!(w.0 > 0, "{file}: no stop");
+            let out = std::env::temp_dir().join(format!(
+                "rehab-no-alloc-{}-{file}-{duration}.mcap",
+                std::process::id()
+            ));
+            let mut log = LogObserver {
+                logger: Logger::start(
+                    LogOptions {
+                        path: out.clone(),
+                        zstd: true,
+                        chunk_size: 1 << 20,
+                        urdf: rehab::sim::session::UR5_URDF.to_string(),
+                        limits_json: String::new(),
+                        scenario_toml: String::new(),
+                        seed: 1,
+                        path_points: Vec::new(),
+                        static_frames: Vec::new(),
+                        arm: true,
+                    },
+                    s.world.model().clone(),
+                )
+                .unwrap(),
+                tf_every: 10,
+                ok: true,
+            };
+            let mut stats = SafetyStats::default();
+            let mut flag = StopFlag {
+                flag: Arc::new(AtomicBool::new(false)),
+                interrupted: false,
+            };
+            let mut calls = 0u64;
+            let mut progress = |_: f64| calls += 1;
+            let mut prog = Progress {
+                progress: &mut progress,
+            };
+            let n = {
+                let list: Vec<&mut dyn Observer> = vec![&mut flag, &mut stats, &mut prog, &mut log];
+                let mut all = Observers(list);
+                allocations(|| {
+                    rehab::sim::engine::run(&mut s, &mut all).unwrap();
+                })
+            };
+            assert!(stats.stopped_at_s.is_some(), "{file}: no stop");
+            assert!(log.ok, "{file}: the log's queue refused a record");
+            log.logger.finish("{}").unwrap();
+            let _ = std::fs::remove_file(&out);
             n
         };
         let (short, long) = (count(1.0), count(3.0));

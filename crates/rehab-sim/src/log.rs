@@ -294,12 +294,21 @@ impl Logger {
     /// false once the writer has failed (the session must stop).
     pub fn log(&mut self, r: LogRecord) -> bool {
         let Some(tx) = &self.tx else { return false };
-        match tx.try_send(r) {
-            Ok(()) => true,
-            Err(TrySendError::Full(r)) => tx.send(r).is_ok(),
-            Err(TrySendError::Disconnected(_)) => {
-                self.dropped += 1;
-                false
+        let mut r = r;
+        loop {
+            match tx.try_send(r) {
+                Ok(()) => return true,
+                // a full queue: wait for the writer, yielding (a blocking `send` parks on the
+                // channel, and std's channel allocates its waiter entry the first times it
+                // does: the loop would allocate, now and then, under backpressure)
+                Err(TrySendError::Full(back)) => {
+                    r = back;
+                    std::thread::yield_now();
+                }
+                Err(TrySendError::Disconnected(_)) => {
+                    self.dropped += 1;
+                    return false;
+                }
             }
         }
     }
