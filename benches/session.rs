@@ -177,17 +177,29 @@ fn bench(c: &mut Criterion) {
     println!("MCAP size: {size} bytes for 10 s simulated = {per_min:.1} MB per simulated minute");
 }
 
-#[path = "../tests/support/loop_share.rs"]
-mod loop_share_step;
-
-/// The loop's own share of a physics step, without Rapier (issue #13: at most 6 % of
-/// Rapier's step): the circle law at every second step (the default scenario's 500 Hz), the
-/// inner servo, the supervisor and the statistics observer, per physics step.
-fn loop_share(c: &mut Criterion) {
-    let mut share = loop_share_step::LoopShare::new(&scenario(10.0, 1));
-    c.bench_function("loop_share_per_physics_step", |b| {
-        b.iter(|| share.step(2, 3.0));
+/// The loop that ships (`engine::run`, issue #26: the bench measures it, not a copy), per
+/// physics step: 1 s (1000 steps) of the default circle on the model plant, with the sensor,
+/// the delay line, the law at every second step, the servo, the limiter, the supervisor and
+/// the statistics observer; the plant's own share is `rapier_only_10s/model_plant_step`.
+fn engine_run(c: &mut Criterion) {
+    use rehab::sim::engine::{self, Observers};
+    use rehab::sim::observe::SafetyStats;
+    let sc = scenario_from(DEFAULT_SCENARIO, 1.0, 1, &["session.plant=\"model\""]);
+    let mut g = c.benchmark_group("engine_run");
+    g.throughput(criterion::Throughput::Elements(1000));
+    g.bench_function("model_plant_1000_steps", |b| {
+        b.iter_batched(
+            || session::build(&sc).unwrap(),
+            |mut s| {
+                let mut stats = SafetyStats::default();
+                let out = engine::run(&mut s, &mut Observers(vec![&mut stats])).unwrap();
+                assert_eq!(out.steps, 1000);
+                (s, stats)
+            },
+            BatchSize::PerIteration,
+        );
     });
+    g.finish();
 }
 
 /// Sweep throughput (issue #14): the default 10 s session, four seeds, on a rayon pool of one
@@ -214,5 +226,5 @@ fn sweep_throughput(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench, loop_share, sweep_throughput);
+criterion_group!(benches, bench, engine_run, sweep_throughput);
 criterion_main!(benches);

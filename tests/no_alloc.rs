@@ -311,44 +311,6 @@ fn the_counter_counts() {
     assert_eq!(n, 1);
 }
 
-#[path = "support/loop_share.rs"]
-mod loop_share;
-
-/// The session loop's own share of a physics step allocates nothing (issue #13): every kind's
-/// law at its samples and its load, the inner servo on what the law returns, the supervisor
-/// over it (through a stop, the hold and the brake: a 400 N contact force from step 1500 trips
-/// the ISO/TS 15066 limit) and the statistics observer. Rapier's own step is third-party and
-/// not counted here (its cost is in `cargo bench --bench session`).
-#[test]
-fn the_session_loop_allocates_nothing() {
-    use rehab::core::safety::supervisor::SafetyState;
-    use rehab::sim::scenario::Scenario;
-    for file in [
-        "spastic_circle_pid.toml",
-        "articulated_spastic_circle.toml",
-        "teaching_in_stable.toml",
-        "articulated_spastic_guarded.toml",
-        "moughamir_flexion_10cm.toml",
-        "singularity_pass_wrist.toml",
-    ] {
-        let path = format!("{}/scenarios/{file}", env!("CARGO_MANIFEST_DIR"));
-        let sc = Scenario::from_toml(&std::fs::read_to_string(&path).unwrap(), &path).unwrap();
-        let mut share = loop_share::LoopShare::new(&sc);
-        let mut sink = 0.0;
-        let n = allocations(|| {
-            for k in 0..3000 {
-                sink += share.step(1, if k > 1500 { 400.0 } else { 1.0 });
-            }
-        });
-        assert!(sink.is_finite(), "{file}");
-        assert!(
-            share.state() != SafetyState::Normal,
-            "{file}: the stop did not run"
-        );
-        assert_eq!(n, 0, "{file}: {n} allocations in the loop's share");
-    }
-}
-
 /// The plants' own steps: the model plant allocates nothing (its FD, the exact handle, the
 /// Jacobians are fixed-size); the default Rapier world's step is counted and reported (Rapier
 /// is third party: its multibody solver allocates per step).

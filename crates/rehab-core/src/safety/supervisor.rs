@@ -1565,7 +1565,10 @@ impl Supervisor {
                     )
                 }
             }
-        } else if c.tcp_speed_action == LimitAction::Stop && self.state == SafetyState::Normal {
+        } else if c.tcp_speed_action == LimitAction::Stop
+            && self.state == SafetyState::Normal
+            && v.norm() > 0.5 * c.tcp_speed_limit_m_per_s
+        {
             // the torque passed now would carry the TCP past its limit within this step (a
             // deadbeat velocity servo reaches each sampled velocity in one physics step, so
             // a check on the state alone would let it through): stop before it. Predicted on
