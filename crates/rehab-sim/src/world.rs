@@ -817,12 +817,7 @@ impl Ur5World {
         } else {
             self.joint_damping
         };
-        let Some(link) = self
-            .world
-            .multibody_joints
-            .rigid_body_link(self.links[0])
-            .copied()
-        else {
+        let Some(link) = self.arm_link() else {
             return;
         };
         let ids: [Option<usize>; 6] = core::array::from_fn(|i| {
@@ -920,6 +915,14 @@ impl Ur5World {
         self.hold_brakes();
     }
 
+    /// The multibody link of the arm's first body (the arm's multibody and its index).
+    fn arm_link(&self) -> Option<rapier3d_f64::dynamics::MultibodyLinkId> {
+        self.world
+            .multibody_joints
+            .rigid_body_link(self.links[0])
+            .copied()
+    }
+
     /// Engaged brakes hold: the arm's joint velocities are zeroed after the step. A holding
     /// brake is a lock, not a damper ([`BRAKE_DAMPING_NM_S_PER_RAD`] only stops the motion
     /// within the step): without the lock, a push that keeps growing (a handle driven at its
@@ -928,12 +931,7 @@ impl Ur5World {
         if !self.braked {
             return;
         }
-        let Some(id) = self
-            .world
-            .multibody_joints
-            .rigid_body_link(self.links[0])
-            .copied()
-        else {
+        let Some(id) = self.arm_link() else {
             return;
         };
         let mut dofs = [None; 6];

@@ -1007,18 +1007,9 @@ impl Supervisor {
         }
         self.state = to;
         self.stopped_s = 0.0;
-        self.push(SafetyEvent {
-            t_s: t,
-            kind,
-            reason,
-            value,
-            limit,
-            index,
-            from,
-            to,
-            stopping_time_s: None,
-            stopping_distance_m: None,
-        });
+        self.push(SafetyEvent::new(
+            t, kind, reason, value, limit, index, from, to,
+        ));
         1
     }
 
