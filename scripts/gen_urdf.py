@@ -4,7 +4,7 @@
 Link frames are chosen so that the URDF and the DH model agree exactly: link i's frame is
 DH frame i-1 rotated by q_i, and joint i+1 sits at F_i = Tz(d_i) Tx(a_i) Rx(alpha_i) in it.
 Centres of mass and inertias given in DH frame i are therefore placed through F_i.
-Run: python3 scripts/gen_urdf.py   (writes the two files; no third-party modules).
+Run: python3 scripts/gen_urdf.py [--out DIR]   (writes the two files; no third-party modules).
 """
 import math, pathlib
 
@@ -40,6 +40,40 @@ def inertial(m, xyz, rpy, I):
             f'    </inertial>\n')
 
 
+def visual(r, l, xyz, rpy=(0, 0, 0), mat="ur_blue", name=None):
+    """A primitive cylinder for viewers (no collision geometry, no meshes)."""
+    n = f' name="{name}"' if name else ""
+    return (f'    <visual{n}>\n      <origin xyz="{" ".join(map(f, xyz))}" rpy="{" ".join(map(f, rpy))}"/>\n'
+            f'      <geometry><cylinder radius="{f(r)}" length="{f(l)}"/></geometry>\n'
+            f'      <material name="{mat}"/>\n    </visual>')
+
+
+H = math.pi / 2
+# UR's published UR5 dimensions: base 149 mm across; the shoulder offset (135.85 mm) and the
+# elbow offset (119.7 mm) along the joint axes put the upper arm's tube at z = 0.13585 and
+# the forearm's at 0.13585 - 0.1197 of their DH link frames; tube lengths |a2|, |a3|.
+SHOULDER_OFFSET, ELBOW_OFFSET = 0.13585, 0.1197
+VISUALS = {
+    "base_link": [visual(0.0745, 0.05, [0, 0, 0.025], mat="ur_grey")],
+    "shoulder_link": [visual(0.06, 0.06, [0, 0, 0.06]),
+                      visual(0.06, 0.14, [0, -0.068, D[0]], [H, 0, 0], mat="ur_grey")],
+    "upper_arm_link": [visual(0.045, -A[1], [A[1] / 2, 0, SHOULDER_OFFSET], [0, H, 0]),
+                       visual(0.05, 0.14, [A[1], 0, 0.075], mat="ur_grey")],
+    "forearm_link": [visual(0.038, -A[2], [A[2] / 2, 0, SHOULDER_OFFSET - ELBOW_OFFSET], [0, H, 0])],
+    "wrist_1_link": [visual(0.038, 0.11, [0, 0, 0.06], mat="ur_grey")],
+    "wrist_2_link": [visual(0.038, 0.1, [0, 0, 0.045], mat="ur_grey")],
+    "wrist_3_link": [visual(0.038, 0.07, [0, 0, 0.035], mat="ur_grey"),
+                     visual(0.0315, 0.012, [0, 0, D[5] - 0.006])],
+    "ft_sensor": [visual(0.04, 0.0375, [0, 0, -0.01875], mat="sensor_black")],
+    # the shell as its inertial; the handle bar crosses the orthosis frame, the TCP
+    "orthosis": [visual(0.05, 0.2, [0, 0, 0.1], mat="orthosis_white", name="orthosis_shell"),
+                 visual(0.015, 0.14, [0, 0, 0.015], [H, 0, 0], mat="handle_orange", name="handle")],
+}
+MATERIALS = [("ur_blue", "0.35 0.55 0.75 1"), ("ur_grey", "0.7 0.7 0.7 1"),
+             ("sensor_black", "0.15 0.15 0.15 1"), ("orthosis_white", "0.95 0.95 0.92 0.6"),
+             ("handle_orange", "0.95 0.55 0.1 1")]
+
+
 def cylinder(m, r, l):
     ixx = m * (3 * r * r + l * l) / 12
     return (ixx, 0, 0, ixx, 0, m * r * r / 2)
@@ -65,12 +99,19 @@ ur5 = ['<?xml version="1.0"?>', '''<!--
     on the sensor through the compliant safety relaxer (s2); rigid here, compliant in
     rehab-sim. Solid cylinder r 0.05 m, L 0.2 m. Load the chain with tip "tool0" to leave the
     tooling out of the arm model, "ft_sensor" or "orthosis" to fold it in.
--->''', '<robot name="ur5">',
-       '  <link name="base_link">', inertial(4.0, [0, 0, 0.03], [0, 0, 0], cylinder(4.0, 0.075, 0.06)).rstrip("\n"), '  </link>']
+  Visual geometry, for viewers only (no collision geometry, no meshes): primitive cylinders
+  sized from UR's published UR5 dimensions (base 149 mm across; the shoulder offset 135.85 mm
+  and the elbow offset 119.7 mm along the joint axes place the upper arm's and the forearm's
+  tubes; tube lengths |a2| and |a3|; the 63 mm flange). The sensor, the orthosis shell and the
+  handle bar (named visuals "orthosis_shell" and "handle") are sized as their inertials; the
+  handle crosses the orthosis frame, the TCP the patient holds. scripts/gen_urdf.py writes it.
+-->''', '<robot name="ur5">'] + [f'  <material name="{n}"><color rgba="{c}"/></material>' for n, c in MATERIALS] + [
+       '  <link name="base_link">', *VISUALS["base_link"], inertial(4.0, [0, 0, 0.03], [0, 0, 0], cylinder(4.0, 0.075, 0.06)).rstrip("\n"), '  </link>']
 prev = "base_link"
 for i in range(6):
     com = fixed_point(i, COM[i])
     ur5.append(f'  <link name="{NAMES[i]}">')
+    ur5.extend(VISUALS[NAMES[i]])
     ur5.append(inertial(MASS[i], com, [AL[i], 0, 0], INERTIA[i]).rstrip("\n"))
     ur5.append('  </link>')
     if i == 0:
@@ -84,10 +125,12 @@ for i in range(6):
 ur5.append('  <link name="tool0"/>')
 ur5.append(f'  <joint name="flange" type="fixed">\n    <parent link="wrist_3_link"/>\n    <child link="tool0"/>\n    <origin xyz="0 0 {f(D[5])}" rpy="0 0 0"/>\n  </joint>')
 ur5.append('  <link name="ft_sensor">')
+ur5.extend(VISUALS["ft_sensor"])
 ur5.append(inertial(0.3, [0, 0, -0.01875], [0, 0, 0], cylinder(0.3, 0.0225, 0.0375)).rstrip("\n"))
 ur5.append('  </link>')
 ur5.append('  <joint name="ft_sensor_mount" type="fixed">\n    <parent link="tool0"/>\n    <child link="ft_sensor"/>\n    <origin xyz="0 0 0.0375" rpy="0 0 0"/>\n  </joint>')
 ur5.append('  <link name="orthosis">')
+ur5.extend(VISUALS["orthosis"])
 ur5.append(inertial(3.0, [0, 0, 0.1], [0, 0, 0], cylinder(3.0, 0.05, 0.2)).rstrip("\n"))
 ur5.append('  </link>')
 ur5.append('  <joint name="safety_relaxer" type="fixed">\n    <parent link="ft_sensor"/>\n    <child link="orthosis"/>\n    <origin xyz="0 0 0" rpy="0 0 0"/>\n  </joint>')
@@ -115,6 +158,9 @@ p2.append('  <link name="tip"/>')
 p2.append('  <joint name="tip_joint" type="fixed">\n    <parent link="link2"/>\n    <child link="tip"/>\n    <origin xyz="0.5 0 0" rpy="0 0 0"/>\n  </joint>')
 p2.append('</robot>\n')
 
-root = pathlib.Path(__file__).resolve().parent.parent / "urdf"
+import sys
+# `--out DIR` writes elsewhere (the test that the committed files are this script's output)
+root = pathlib.Path(sys.argv[sys.argv.index("--out") + 1]) if "--out" in sys.argv else \
+    pathlib.Path(__file__).resolve().parent.parent / "urdf"
 (root / "ur5.urdf").write_text("\n".join(ur5))
 (root / "planar2.urdf").write_text("\n".join(p2))

@@ -418,6 +418,7 @@ fn the_shipped_session_loop_allocates_nothing_per_step() {
                         arm: true,
                         patient: true,
                         link: false,
+                        markers: rehab::sim::log::PatientMarkers::Arm,
                     },
                     s.world.model().clone(),
                 )
@@ -509,6 +510,7 @@ fn the_session_loop_on_a_ur_allocates_nothing_per_step() {
                     arm: false,
                     patient: false,
                     link: true,
+                    markers: rehab::sim::log::PatientMarkers::None,
                 },
                 s.world.model().clone(),
             )

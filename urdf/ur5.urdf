@@ -19,9 +19,25 @@
     on the sensor through the compliant safety relaxer (s2); rigid here, compliant in
     rehab-sim. Solid cylinder r 0.05 m, L 0.2 m. Load the chain with tip "tool0" to leave the
     tooling out of the arm model, "ft_sensor" or "orthosis" to fold it in.
+  Visual geometry, for viewers only (no collision geometry, no meshes): primitive cylinders
+  sized from UR's published UR5 dimensions (base 149 mm across; the shoulder offset 135.85 mm
+  and the elbow offset 119.7 mm along the joint axes place the upper arm's and the forearm's
+  tubes; tube lengths |a2| and |a3|; the 63 mm flange). The sensor, the orthosis shell and the
+  handle bar (named visuals "orthosis_shell" and "handle") are sized as their inertials; the
+  handle crosses the orthosis frame, the TCP the patient holds. scripts/gen_urdf.py writes it.
 -->
 <robot name="ur5">
+  <material name="ur_blue"><color rgba="0.35 0.55 0.75 1"/></material>
+  <material name="ur_grey"><color rgba="0.7 0.7 0.7 1"/></material>
+  <material name="sensor_black"><color rgba="0.15 0.15 0.15 1"/></material>
+  <material name="orthosis_white"><color rgba="0.95 0.95 0.92 0.6"/></material>
+  <material name="handle_orange"><color rgba="0.95 0.55 0.1 1"/></material>
   <link name="base_link">
+    <visual>
+      <origin xyz="0 0 0.025" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.0745" length="0.05"/></geometry>
+      <material name="ur_grey"/>
+    </visual>
     <inertial>
       <origin xyz="0 0 0.03" rpy="0 0 0"/>
       <mass value="4"/>
@@ -29,6 +45,16 @@
     </inertial>
   </link>
   <link name="shoulder_link">
+    <visual>
+      <origin xyz="0 0 0.06" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.06"/></geometry>
+      <material name="ur_blue"/>
+    </visual>
+    <visual>
+      <origin xyz="0 -0.068 0.089159" rpy="1.5707963267949 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.14"/></geometry>
+      <material name="ur_grey"/>
+    </visual>
     <inertial>
       <origin xyz="0 -0.00193 0.063549" rpy="1.5707963267949 0 0"/>
       <mass value="3.7"/>
@@ -43,6 +69,16 @@
     <limit lower="-6.28318530717959" upper="6.28318530717959" effort="150" velocity="3.14159265358979"/>
   </joint>
   <link name="upper_arm_link">
+    <visual>
+      <origin xyz="-0.2125 0 0.13585" rpy="0 1.5707963267949 0"/>
+      <geometry><cylinder radius="0.045" length="0.425"/></geometry>
+      <material name="ur_blue"/>
+    </visual>
+    <visual>
+      <origin xyz="-0.425 0 0.075" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.05" length="0.14"/></geometry>
+      <material name="ur_grey"/>
+    </visual>
     <inertial>
       <origin xyz="-0.2125 0 0.11336" rpy="0 0 0"/>
       <mass value="8.393"/>
@@ -57,6 +93,11 @@
     <limit lower="-6.28318530717959" upper="6.28318530717959" effort="150" velocity="3.14159265358979"/>
   </joint>
   <link name="forearm_link">
+    <visual>
+      <origin xyz="-0.196125 0 0.01615" rpy="0 1.5707963267949 0"/>
+      <geometry><cylinder radius="0.038" length="0.39225"/></geometry>
+      <material name="ur_blue"/>
+    </visual>
     <inertial>
       <origin xyz="-0.24225 0 0.0265" rpy="0 0 0"/>
       <mass value="2.275"/>
@@ -71,6 +112,11 @@
     <limit lower="-6.28318530717959" upper="6.28318530717959" effort="150" velocity="3.14159265358979"/>
   </joint>
   <link name="wrist_1_link">
+    <visual>
+      <origin xyz="0 0 0.06" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.038" length="0.11"/></geometry>
+      <material name="ur_grey"/>
+    </visual>
     <inertial>
       <origin xyz="0 -0.01634 0.10735" rpy="1.5707963267949 0 0"/>
       <mass value="1.219"/>
@@ -85,6 +131,11 @@
     <limit lower="-6.28318530717959" upper="6.28318530717959" effort="28" velocity="3.14159265358979"/>
   </joint>
   <link name="wrist_2_link">
+    <visual>
+      <origin xyz="0 0 0.045" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.038" length="0.1"/></geometry>
+      <material name="ur_grey"/>
+    </visual>
     <inertial>
       <origin xyz="0 0.01634 0.09285" rpy="-1.5707963267949 0 0"/>
       <mass value="1.219"/>
@@ -99,6 +150,16 @@
     <limit lower="-6.28318530717959" upper="6.28318530717959" effort="28" velocity="3.14159265358979"/>
   </joint>
   <link name="wrist_3_link">
+    <visual>
+      <origin xyz="0 0 0.035" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.038" length="0.07"/></geometry>
+      <material name="ur_grey"/>
+    </visual>
+    <visual>
+      <origin xyz="0 0 0.0763" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.0315" length="0.012"/></geometry>
+      <material name="ur_blue"/>
+    </visual>
     <inertial>
       <origin xyz="0 0 0.081141" rpy="0 0 0"/>
       <mass value="0.1879"/>
@@ -119,6 +180,11 @@
     <origin xyz="0 0 0.0823" rpy="0 0 0"/>
   </joint>
   <link name="ft_sensor">
+    <visual>
+      <origin xyz="0 0 -0.01875" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.04" length="0.0375"/></geometry>
+      <material name="sensor_black"/>
+    </visual>
     <inertial>
       <origin xyz="0 0 -0.01875" rpy="0 0 0"/>
       <mass value="0.3"/>
@@ -131,6 +197,16 @@
     <origin xyz="0 0 0.0375" rpy="0 0 0"/>
   </joint>
   <link name="orthosis">
+    <visual name="orthosis_shell">
+      <origin xyz="0 0 0.1" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.05" length="0.2"/></geometry>
+      <material name="orthosis_white"/>
+    </visual>
+    <visual name="handle">
+      <origin xyz="0 0 0.015" rpy="1.5707963267949 0 0"/>
+      <geometry><cylinder radius="0.015" length="0.14"/></geometry>
+      <material name="handle_orange"/>
+    </visual>
     <inertial>
       <origin xyz="0 0 0.1" rpy="0 0 0"/>
       <mass value="3"/>

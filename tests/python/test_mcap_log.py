@@ -19,8 +19,9 @@ EXPECTED_RATE = {  # messages per second of simulated time
     "/controller/state": 500.0,
     "/tf": 100.0,
     "/clock": 100.0,
+    "/patient/markers": 100.0,
 }
-LATCHED = ["/robot_description", "/tf_static", "/reference/path"]
+LATCHED = ["/robot_description", "/tf_static", "/reference/path", "/reference/path_markers"]
 
 
 def decoded(path):
@@ -97,7 +98,7 @@ def stream_count(data: bytes) -> int:
 def test_truncated_logs_read_up_to_the_last_complete_chunk(session_log):
     data = session_log["path"].read_bytes()
     full = stream_count(data)
-    assert full == 11_103  # 3 s: 3000 + 3000 + 3 × 1500 + 300 (/tf) + 300 (/clock) + 3 latched
+    assert full == 11_404  # 3 s: 3000 + 3000 + 3 × 1500 + 300 (/tf) + 300 (/clock) + 300 (/patient/markers) + 4 latched
     rng = random.Random(7)
     offsets = sorted(rng.randrange(len(data) // 2, len(data)) for _ in range(8))
     previous = 0
@@ -235,3 +236,172 @@ def test_safety_events_come_back_decoded(sim_bin, tmp_path):
     df = rehab.io.read_mcap(out)["/safety/events"]
     assert list(df["kind"].astype(str)) == ev["kind"]
     assert df.index[0] == pytest.approx(ev["t_ns"][0] * 1e-9)
+
+
+# --- the viewer (issue #27): the arm's visuals, the patient's markers, the layout ---------
+
+import math
+import pathlib
+import xml.etree.ElementTree as ET
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+
+
+def quat_matrix(q):
+    x, y, z, w = q.x, q.y, q.z, q.w
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def frames_at(msgs, t_ns):
+    """child -> (parent, R, p) from /tf_static and the /tf message at t_ns."""
+    out = {}
+    for topic, log_time, m in msgs:
+        if topic == "/tf_static" or (topic == "/tf" and log_time == t_ns):
+            for tr in m.transforms:
+                v = tr.transform.translation
+                out[tr.child_frame_id] = (tr.header.frame_id, quat_matrix(tr.transform.rotation), np.array([v.x, v.y, v.z]))
+    return out
+
+
+def in_base(frames, name):
+    """The frame's position in base_link, composed from the transforms a viewer sees."""
+    R, p = np.eye(3), np.zeros(3)
+    while name != "base_link":
+        parent, r, t = frames[name]
+        R, p = r @ R, r @ p + t
+        name = parent
+    return p
+
+
+def logged(sim_bin, tmp_path, scenario=None, seconds=1.0):
+    out = tmp_path / "viewer.mcap"
+    cmd = [str(sim_bin), "run", "-q"] + ([str(ROOT / "scenarios" / scenario)] if scenario else [])
+    subprocess.run(cmd + ["--set", f"session.duration_s={seconds}", "--out", str(out)], check=True)
+    return decoded(out)
+
+
+@pytest.mark.parametrize("scenario", [None, "articulated_spastic_circle.toml", "teaching_in_stable.toml"])
+def test_every_visual_of_the_urdf_has_its_frame_in_tf(sim_bin, tmp_path, scenario):
+    msgs = logged(sim_bin, tmp_path, scenario, 0.2)
+    urdf = next(m.data for t, _, m in msgs if t == "/robot_description")
+    robot = ET.fromstring(urdf)
+    with_visuals = {link.get("name") for link in robot.iter("link") if link.find("visual") is not None}
+    # the robot, the sensor, the orthosis and its handle are drawn
+    assert {"base_link", "shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link",
+            "wrist_3_link", "ft_sensor", "orthosis"} <= with_visuals
+    names = {v.get("name") for v in robot.iter("visual")}
+    assert {"handle", "orthosis_shell"} <= names
+    for g in robot.iter("geometry"):
+        assert g.find("mesh") is None  # primitives only, no copied meshes
+    children, parents = set(), set()
+    for t, _, m in msgs:
+        if t in ("/tf", "/tf_static"):
+            for tr in m.transforms:
+                children.add(tr.child_frame_id)
+                parents.add(tr.header.frame_id)
+    for link in with_visuals:
+        assert link in children or (link == "base_link" and link in parents), link
+
+
+def test_the_force_patients_hand_is_on_the_handle(sim_bin, tmp_path):
+    msgs = logged(sim_bin, tmp_path, None, 1.0)
+    hands = [(lt, m) for t, lt, m in msgs if t == "/patient/markers"]
+    assert len(hands) == 100
+    for lt, m in hands[::10]:
+        (hand,) = m.markers
+        assert hand.ns == "patient_hand" and hand.type == 2 and hand.header.frame_id == "base_link"
+        p = hand.pose.position
+        tcp = in_base(frames_at(msgs, lt), "orthosis")
+        assert np.linalg.norm(np.array([p.x, p.y, p.z]) - tcp) < 1e-9
+        assert hand.scale.x == pytest.approx(0.09)
+
+
+def test_the_articulated_arm_is_drawn_from_its_joints(sim_bin, tmp_path):
+    msgs = logged(sim_bin, tmp_path, "articulated_spastic_circle.toml", 1.0)
+    arms = [(lt, m) for t, lt, m in msgs if t == "/patient/markers"]
+    assert len(arms) == 100
+    lengths = []
+    for lt, m in arms:
+        limb, joints = m.markers
+        assert (limb.ns, limb.type, joints.ns, joints.type) == ("patient_arm", 4, "patient_joints", 7)
+        pts = np.array([[p.x, p.y, p.z] for p in limb.points])
+        assert pts.shape == (3, 3)
+        lengths.append((np.linalg.norm(pts[1] - pts[0]), np.linalg.norm(pts[2] - pts[1])))
+        # the wrist is tied to the handle by the cuff: within a few centimetres of the TCP
+        assert np.linalg.norm(pts[2] - in_base(frames_at(msgs, lt), "orthosis")) < 0.03
+        # the arm moves in the shoulder's sagittal plane (the joints turn about -y)
+        assert np.ptp(pts[:, 1]) < 1e-12
+    # rehab's own reader gives the same points, named
+    import rehab.io
+    df = rehab.io.read_mcap(tmp_path / "viewer.mcap")["/patient/markers"]
+    assert list(df.columns) == [f"{j}.{c}" for j in ("shoulder", "elbow", "wrist") for c in "xyz"]
+    last = np.array([[p.x, p.y, p.z] for p in arms[-1][1].markers[0].points]).ravel()
+    assert np.array_equal(df.iloc[-1].to_numpy(), last)
+    lengths = np.array(lengths)
+    # rigid segments: Winter's 0.186 H and 0.146 H (H = 1.75 m by default)
+    assert np.ptp(lengths, axis=0).max() < 1e-12
+    assert lengths[0] == pytest.approx([0.186 * 1.75, 0.146 * 1.75], rel=1e-9)
+
+
+def test_the_path_marker_is_the_reference_path(session_log):
+    msgs = decoded(session_log["path"])
+    path = next(m for t, _, m in msgs if t == "/reference/path")
+    (strip,) = next(m for t, _, m in msgs if t == "/reference/path_markers").markers
+    assert strip.type == 4 and strip.header.frame_id == "base_link"
+    a = np.array([[p.x, p.y, p.z] for p in strip.points])
+    b = np.array([[ps.pose.position.x, ps.pose.position.y, ps.pose.position.z] for ps in path.poses])
+    assert a.shape == (101, 3) and np.array_equal(a, b)
+
+
+def message_fields(msg, path):
+    for part in path:
+        msg = getattr(msg, part)
+    return msg
+
+
+def test_the_foxglove_layout_names_channels_and_fields_the_log_has(session_log):
+    """docs/foxglove-layout.json: every topic and message path of its panels resolves in a
+    default session's log, through the independent decoder."""
+    layout = json.loads((ROOT / "docs" / "foxglove-layout.json").read_text())
+    msgs = decoded(session_log["path"])
+    first = {}
+    for t, _, m in msgs:
+        first.setdefault(t, m)
+    with open(session_log["path"], "rb") as f:
+        channels = {c.topic for c in make_reader(f).get_summary().channels.values()}
+    cfg = layout["configById"]
+    kinds = {k.split("!")[0] for k in cfg}
+    assert {"3D", "Plot", "StateTransitions", "Table"} <= kinds
+    paths = []
+    for panel in cfg.values():
+        paths += [p["value"] for p in panel.get("paths", [])]
+        if "topicPath" in panel:
+            paths.append(panel["topicPath"])
+        for layer in panel.get("layers", {}).values():
+            if layer.get("sourceType") == "topic":
+                paths.append(layer["topic"])
+        paths += list(panel.get("topics", {}))
+    assert len(paths) >= 12
+    for p in paths:
+        topic = max((t for t in channels if p == t or p.startswith(t + ".")), key=len, default=None)
+        assert topic is not None, p
+        field = p[len(topic) + 1:]
+        if field:  # a message path: its fields exist in the decoded message
+            message_fields(first[topic], field.split("."))
+    # the layout's panels are all placed in its mosaic
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
+    assert sorted(leaves(layout["layout"])) == sorted(cfg)
+
+
+def test_the_committed_urdf_is_the_generators_output(tmp_path):
+    """urdf/*.urdf come from scripts/gen_urdf.py, visuals included: one place for each fact."""
+    subprocess.run(["python3", str(ROOT / "scripts" / "gen_urdf.py"), "--out", str(tmp_path)], check=True)
+    for name in ["ur5.urdf", "planar2.urdf"]:
+        assert (tmp_path / name).read_text() == (ROOT / "urdf" / name).read_text(), name

@@ -41,6 +41,13 @@ impl<'a> Cdr<'a> {
         self
     }
 
+    /// float32.
+    pub fn f32(&mut self, v: f32) -> &mut Self {
+        self.align(4);
+        self.buf.extend_from_slice(&v.to_le_bytes());
+        self
+    }
+
     /// float64.
     pub fn f64(&mut self, v: f64) -> &mut Self {
         self.align(8);
@@ -117,8 +124,49 @@ pub fn schemas() -> Vec<(&'static str, String)> {
         ("rehab_msgs/msg/SafetyEvent", with_deps(SAFETY_EVENT, &[HEADER, TIME])),
         ("rosgraph_msgs/msg/Clock", with_deps("builtin_interfaces/Time clock\n", &[TIME])),
         ("rehab_msgs/msg/RobotLink", with_deps(ROBOT_LINK, &[HEADER, TIME])),
+        ("visualization_msgs/msg/MarkerArray", with_deps("Marker[] markers\n", &[("visualization_msgs/Marker", MARKER), HEADER, TIME, ("geometry_msgs/Pose", "geometry_msgs/Point position\ngeometry_msgs/Quaternion orientation\n"), POINT, QUAT, VECTOR3, ("std_msgs/ColorRGBA", "float32 r\nfloat32 g\nfloat32 b\nfloat32 a\n"), ("builtin_interfaces/Duration", "int32 sec\nuint32 nanosec\n"), ("sensor_msgs/CompressedImage", "std_msgs/Header header\nstring format\nuint8[] data\n"), ("visualization_msgs/UVCoordinate", "float32 u\nfloat32 v\n"), ("visualization_msgs/MeshFile", "string filename\nuint8[] data\n")])),
     ]
 }
+
+/// visualization_msgs/msg/Marker as ROS 2 Humble and later define it (the fields after
+/// `colors` came with Humble; rehab writes them empty).
+pub const MARKER: &str = "\
+int32 ARROW=0
+int32 CUBE=1
+int32 SPHERE=2
+int32 CYLINDER=3
+int32 LINE_STRIP=4
+int32 LINE_LIST=5
+int32 CUBE_LIST=6
+int32 SPHERE_LIST=7
+int32 POINTS=8
+int32 TEXT_VIEW_FACING=9
+int32 MESH_RESOURCE=10
+int32 TRIANGLE_LIST=11
+int32 ADD=0
+int32 MODIFY=0
+int32 DELETE=2
+int32 DELETEALL=3
+std_msgs/Header header
+string ns
+int32 id
+int32 type
+int32 action
+geometry_msgs/Pose pose
+geometry_msgs/Vector3 scale
+std_msgs/ColorRGBA color
+builtin_interfaces/Duration lifetime
+bool frame_locked
+geometry_msgs/Point[] points
+std_msgs/ColorRGBA[] colors
+string texture_resource
+sensor_msgs/CompressedImage texture
+UVCoordinate[] uv_coordinates
+string text
+string mesh_resource
+MeshFile mesh_file
+bool mesh_use_embedded_materials
+";
 
 /// rehab_msgs/msg/ControllerState, with units.
 pub const CONTROLLER_STATE: &str = "\

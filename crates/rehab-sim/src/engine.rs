@@ -214,6 +214,8 @@ pub struct ArmSample {
     pub qd: [f64; 2],
     /// The patient's joint torques [N·m].
     pub tau: [f64; 2],
+    /// Shoulder, elbow and wrist centres [m], base frame (the log's `/patient/markers`).
+    pub joints_m: [[f64; 3]; 3],
 }
 
 /// What a load sees at a physics step.

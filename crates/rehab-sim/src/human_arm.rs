@@ -241,6 +241,8 @@ pub struct HumanArm {
     pub reflex_nm: SVector<f64, 2>,
     rest: SVector<f64, 2>,
     shoulder: Vector3<f64>,
+    /// Shoulder, elbow and wrist [m], base frame, at `q` (for the log's markers).
+    joints_m: [[f64; 3]; 3],
     qd_hist: [[f64; 2]; DELAY_CAP],
     hist_head: usize,
     delay_steps: usize,
@@ -322,10 +324,11 @@ impl HumanArm {
         let q1 = phi - (l2 * q2.sin()).atan2(l1 + l2 * q2.cos());
         #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
         let delay_steps = ((cfg.spasticity_delay_s / dt_s).round() as usize).min(DELAY_CAP - 1);
-        Ok(Self {
+        let mut arm = Self {
             cfg,
             model,
             data,
+            joints_m: [shoulder_m.into(); 3],
             q: SVector::from([q1, q2]),
             qd: SVector::zeros(),
             tau_patient: SVector::zeros(),
@@ -336,7 +339,26 @@ impl HumanArm {
             hist_head: 0,
             delay_steps,
             dt_s,
-        })
+        };
+        arm.place_joints();
+        Ok(arm)
+    }
+
+    /// The forward kinematics of `q` into [`HumanArm::joints_m`].
+    fn place_joints(&mut self) {
+        self.model.forward_kinematics(&mut self.data, &self.q);
+        self.joints_m = [
+            self.shoulder.into(),
+            self.data.pos[1].into(),
+            self.data.tip_pos.into(),
+        ];
+    }
+
+    /// Shoulder, elbow and wrist centres [m], base frame, at the present `q` (after the last
+    /// step): what the log draws as the patient's arm (`/patient/markers`).
+    #[must_use]
+    pub const fn joints_m(&self) -> [[f64; 3]; 3] {
+        self.joints_m
     }
 
     /// The segments in use.
@@ -470,5 +492,6 @@ impl HumanArm {
             self.qd += qdd * self.dt_s;
             self.q += self.qd * self.dt_s;
         }
+        self.place_joints();
     }
 }

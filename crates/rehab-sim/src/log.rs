@@ -77,12 +77,14 @@ pub enum LogRecord {
     /// /tf: every moving link at configuration q [rad], computed by the writer.
     Tf { t_ns: u64, q: [f64; 6] },
     /// /patient/arm: the articulated arm's shoulder and elbow flexion q [rad], q̇ [rad/s]
-    /// and the patient's joint torques [N·m].
+    /// and the patient's joint torques [N·m]; with the shoulder, elbow and wrist centres
+    /// [m, base_link] that `/patient/markers` draws at the next `/tf`.
     Arm {
         t_ns: u64,
         q: [f64; 2],
         qd: [f64; 2],
         tau: [f64; 2],
+        joints_m: [[f64; 3]; 3],
     },
     /// /ur/link: one RTDE cycle (a session on a UR): the robot's timestamp [s], the host's
     /// clock [s], the round trip [periods], the PC's compute time [s], the counter sent and the echo applied.
@@ -104,6 +106,23 @@ pub enum LogRecord {
 
 /// A fixed frame for /tf_static: (parent, child, translation [m], rotation xyzw).
 pub type StaticFrame = (String, String, [f64; 3], [f64; 4]);
+
+/// What `/patient/markers` draws of the patient (`visualization_msgs/msg/MarkerArray`, with
+/// every `/tf`).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum PatientMarkers {
+    /// Nothing: no channel (a real robot's patient, whose body is not known).
+    #[default]
+    None,
+    /// A force patient: their hand, a sphere on the handle, at this point of
+    /// `wrist_3_link` [m] (the TCP, the orthosis frame).
+    Hand {
+        /// The handle in `wrist_3_link` [m].
+        in_wrist_3_m: [f64; 3],
+    },
+    /// The articulated arm: upper arm and forearm from `/patient/arm`'s joint centres.
+    Arm,
+}
 
 /// The records the queue between the session and the writer holds.
 pub const QUEUE_RECORDS: usize = 2048;
@@ -149,6 +168,8 @@ pub struct LogOptions {
     pub patient: bool,
     /// Write /ur/link (a session on a UR over RTDE).
     pub link: bool,
+    /// What /patient/markers draws (None: no such channel).
+    pub markers: PatientMarkers,
 }
 
 /// Where a log goes: a file (seekable), or a pipe or stdout (`--out -`, `/dev/stdout | …`),
@@ -320,6 +341,26 @@ impl Logger {
                 &empty,
             )?,
             path: ch(&mut w, "/reference/path", "nav_msgs/msg/Path", &latched)?,
+            path_markers: if opts.path_points.is_empty() {
+                None
+            } else {
+                Some(ch(
+                    &mut w,
+                    "/reference/path_markers",
+                    "visualization_msgs/msg/MarkerArray",
+                    &latched,
+                )?)
+            },
+            markers: if opts.markers == PatientMarkers::None {
+                None
+            } else {
+                Some(ch(
+                    &mut w,
+                    "/patient/markers",
+                    "visualization_msgs/msg/MarkerArray",
+                    &empty,
+                )?)
+            },
             events: ch(
                 &mut w,
                 "/safety/events",
@@ -430,6 +471,8 @@ struct Channels {
     command: u16,
     state: u16,
     path: u16,
+    path_markers: Option<u16>,
+    markers: Option<u16>,
     events: u16,
     clock: u16,
     arm: Option<u16>,
@@ -488,9 +531,22 @@ fn writer_thread(
     };
     write_latched(&mut w, &c, &opts, &mut out)?;
     let mut data = Data::new(&model);
+    let mut arm: Option<[[f64; 3]; 3]> = None;
     while let Some(r) = next_record(&rx) {
         if let Some((chan, topic, t_ns)) = encode(&r, &c, &model, &mut data, &mut out.buf) {
             out.put(&mut w, chan, topic, t_ns)?;
+        }
+        match r {
+            LogRecord::Arm { joints_m, .. } => arm = Some(joints_m),
+            // the patient at the same instant as the arm's links (`data` holds this FK)
+            LogRecord::Tf { t_ns, .. } => {
+                if let Some(chan) = c.markers {
+                    if encode_patient(opts.markers, &data, arm.as_ref(), t_ns, &mut out.buf) {
+                        out.put(&mut w, chan, "/patient/markers", t_ns)?;
+                    }
+                }
+            }
+            _ => {}
         }
     }
     write_summary(&mut w, &summary, &out.stats)?;
@@ -537,7 +593,144 @@ fn write_latched(
             }
         }
     }
-    out.put(w, c.path, "/reference/path", 0)
+    out.put(w, c.path, "/reference/path", 0)?;
+    if let Some(chan) = c.path_markers {
+        let mut e = Cdr::new(&mut out.buf);
+        e.u32(1);
+        marker(
+            &mut e,
+            0,
+            &Marker::strip("path", 0.006, PATH_GREEN, &opts.path_points),
+        );
+        out.put(w, chan, "/reference/path_markers", 0)?;
+    }
+    Ok(())
+}
+
+/// visualization_msgs/Marker SPHERE.
+const SPHERE: i32 = 2;
+/// LINE_STRIP.
+const LINE_STRIP: i32 = 4;
+/// SPHERE_LIST.
+const SPHERE_LIST: i32 = 7;
+const SKIN: [f32; 4] = [0.93, 0.75, 0.62, 1.0];
+const PATH_GREEN: [f32; 4] = [0.1, 0.75, 0.25, 0.9];
+
+/// One marker of ours: in `base_link`, added (action ADD), living until replaced (lifetime 0).
+struct Marker<'a> {
+    ns: &'static str,
+    kind: i32,
+    /// Size [m]: a LINE_STRIP's width is `scale[0]`; a sphere's diameters.
+    scale: [f64; 3],
+    color: [f32; 4],
+    /// The pose's position [m] (orientation the identity).
+    position: [f64; 3],
+    /// A LINE_STRIP's or SPHERE_LIST's points [m].
+    points: &'a [[f64; 3]],
+}
+
+impl<'a> Marker<'a> {
+    /// A LINE_STRIP through `points`, `width` [m] wide.
+    const fn strip(ns: &'static str, width: f64, color: [f32; 4], points: &'a [[f64; 3]]) -> Self {
+        Self {
+            ns,
+            kind: LINE_STRIP,
+            scale: [width, 0.0, 0.0],
+            color,
+            position: [0.0; 3],
+            points,
+        }
+    }
+}
+
+/// A visualization_msgs/msg/Marker (ROS 2 Humble and later: the texture, UV and mesh-file
+/// fields empty), id 0 of its namespace.
+fn marker(e: &mut Cdr<'_>, t_ns: u64, m: &Marker<'_>) {
+    e.header(t_ns, "base_link")
+        .string(m.ns)
+        .i32(0)
+        .i32(m.kind)
+        .i32(0);
+    for x in m.position {
+        e.f64(x);
+    }
+    for x in [0.0, 0.0, 0.0, 1.0] {
+        e.f64(x);
+    }
+    for x in m.scale {
+        e.f64(x);
+    }
+    for x in m.color {
+        e.f32(x);
+    }
+    // lifetime 0 (forever), frame_locked false
+    e.i32(0).u32(0).u8(0);
+    #[allow(clippy::cast_possible_truncation)]
+    e.u32(m.points.len() as u32);
+    for p in m.points {
+        for x in p {
+            e.f64(*x);
+        }
+    }
+    // colors[], texture_resource, texture (CompressedImage), uv_coordinates[], text,
+    // mesh_resource, mesh_file (MeshFile), mesh_use_embedded_materials
+    e.u32(0).string("").header(0, "").string("").u32(0).u32(0);
+    e.string("").string("").string("").u32(0).u8(0);
+}
+
+/// `/patient/markers` at `t_ns` into `buf`, with `data` the UR5's kinematics at that
+/// instant: the force patient's hand on the handle, or the articulated arm's upper arm and
+/// forearm (false: nothing to draw yet).
+fn encode_patient(
+    what: PatientMarkers,
+    data: &Data<6>,
+    arm: Option<&[[f64; 3]; 3]>,
+    t_ns: u64,
+    buf: &mut Vec<u8>,
+) -> bool {
+    let mut e = Cdr::new(buf);
+    match (what, arm) {
+        (PatientMarkers::Hand { in_wrist_3_m }, _) => {
+            let hand = data.pos[5] + data.rot[5] * Vector3::from(in_wrist_3_m);
+            e.u32(1);
+            marker(
+                &mut e,
+                t_ns,
+                &Marker {
+                    ns: "patient_hand",
+                    kind: SPHERE,
+                    scale: [0.09; 3],
+                    color: SKIN,
+                    position: hand.into(),
+                    points: &[],
+                },
+            );
+            true
+        }
+        (PatientMarkers::Arm, Some(joints)) => {
+            e.u32(2);
+            // the limbs, about 8 cm thick, and the shoulder, elbow and wrist
+            marker(
+                &mut e,
+                t_ns,
+                &Marker::strip("patient_arm", 0.08, SKIN, joints),
+            );
+            marker(
+                &mut e,
+                t_ns,
+                &Marker {
+                    ns: "patient_joints",
+                    kind: SPHERE_LIST,
+                    scale: [0.1; 3],
+                    color: SKIN,
+                    position: [0.0; 3],
+                    points: joints,
+                },
+            );
+            true
+        }
+        _ => false,
+    }
 }
 
 /// The next record, or None at the end (`Finish`, or every sender gone). Polls instead of
@@ -586,7 +779,9 @@ fn encode(
             e.f64_seq(&q).f64_seq(&qd).f64_seq(&tau);
             (c.joints, "/joint_states", t_ns)
         }
-        LogRecord::Arm { t_ns, q, qd, tau } => {
+        LogRecord::Arm {
+            t_ns, q, qd, tau, ..
+        } => {
             let ch = c.arm?;
             e.header(t_ns, "base_link").u32(2);
             for n in ["shoulder_flexion", "elbow_flexion"] {
@@ -733,7 +928,8 @@ pub type ChannelArrays = (Vec<u64>, Vec<Vec<f64>>);
 
 /// Read a log back into arrays per channel (the Rust reader used by tests): for every
 /// topic, the log times [ns] and, for JointState, WrenchStamped and ControllerState, the
-/// numeric payload. `/controller/state` rows are: mode code ([`MODE_CODES`]), safety-state
+/// numeric payload (for `/patient/markers`, the hand's centre or the arm's shoulder, elbow
+/// and wrist [m]). `/controller/state` rows are: mode code ([`MODE_CODES`]), safety-state
 /// code ([`SAFETY_CODES`]), triggered (0/1), then its ten float64 fields in message order.
 ///
 /// # Errors
@@ -947,6 +1143,38 @@ fn code(names: &[&str], s: &str) -> f64 {
         .map_or(-1.0, |i| i as f64)
 }
 
+/// `/patient/markers`' first marker: a hand sphere's centre (3 numbers), or the arm's
+/// shoulder, elbow and wrist (9) [m, base_link].
+fn decode_patient_markers(d: &[u8], off: &mut usize, out: &mut Vec<f64>) {
+    if rd_u32(d, off) == 0 {
+        return;
+    }
+    rd_u32(d, off);
+    rd_u32(d, off);
+    rd_string(d, off);
+    rd_string(d, off);
+    rd_u32(d, off);
+    let kind = rd_u32(d, off);
+    rd_u32(d, off);
+    let position = [rd_f64(d, off), rd_f64(d, off), rd_f64(d, off)];
+    for _ in 0..7 {
+        rd_f64(d, off); // orientation, scale
+    }
+    for _ in 0..6 {
+        rd_u32(d, off); // colour (4 float32), lifetime
+    }
+    *off += 1; // frame_locked
+    let n = rd_u32(d, off);
+    #[allow(clippy::cast_possible_wrap)]
+    if kind as i32 == SPHERE {
+        out.extend(position);
+    } else {
+        for _ in 0..3 * n {
+            out.push(rd_f64(d, off));
+        }
+    }
+}
+
 fn decode_numbers(topic: &str, d: &[u8]) -> Vec<f64> {
     let mut off = 4;
     let mut out = Vec::new();
@@ -986,6 +1214,7 @@ fn decode_numbers(topic: &str, d: &[u8]) -> Vec<f64> {
                 out.push(rd_f64(d, &mut off));
             }
         }
+        "/patient/markers" => decode_patient_markers(d, &mut off, &mut out),
         "/ur/link" => {
             rd_u32(d, &mut off);
             rd_u32(d, &mut off);

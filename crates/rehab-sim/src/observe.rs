@@ -59,6 +59,7 @@ impl Observer for LogObserver {
                 q: a.q,
                 qd: a.qd,
                 tau: a.tau,
+                joints_m: a.joints_m,
             });
         }
         if r.k % self.tf_every.max(1) == 0 {

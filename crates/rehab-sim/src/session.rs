@@ -11,7 +11,7 @@ use std::time::Instant;
 use crate::engine::{self, Observer, Observers, Session};
 use crate::error::SimError;
 use crate::kinds;
-use crate::log::{LogOptions, Logger};
+use crate::log::{LogOptions, Logger, PatientMarkers};
 use crate::observe::{LogObserver, Progress, SafetyStats, StopFlag};
 use crate::patient::PatientKind;
 use crate::scenario::Scenario;
@@ -96,6 +96,23 @@ fn static_frames() -> Result<Vec<crate::log::StaticFrame>, SimError> {
     Ok(frames)
 }
 
+/// What `/patient/markers` draws: the articulated arm, or a force patient's hand on the
+/// handle; nothing on a real robot, where the patient's body is not known.
+fn patient_markers(sc: &Scenario, simulated: bool) -> Result<PatientMarkers, SimError> {
+    Ok(if !simulated {
+        PatientMarkers::None
+    } else if sc.patient.kind() == PatientKind::Articulated {
+        PatientMarkers::Arm
+    } else {
+        let handle = kinds::plant::tcp_model()?
+            .frame("orthosis")
+            .map_or([0.0; 3], |(_, f)| f.translation.vector.into());
+        PatientMarkers::Hand {
+            in_wrist_3_m: handle,
+        }
+    })
+}
+
 fn path_points(sc: &Scenario) -> Vec<[f64; 3]> {
     sc.controller.path_points(&sc.setup)
 }
@@ -133,6 +150,7 @@ pub fn run(
                         && session.world.applies_patient_force(),
                     patient: session.world.applies_patient_force(),
                     link: session.world.robot().is_some(),
+                    markers: patient_markers(sc, session.world.applies_patient_force())?,
                 },
                 session.world.model().clone(),
             )?,

@@ -48,6 +48,7 @@ fn synthetic(
             arm: false,
             patient: true,
             link: false,
+            markers: rehab_sim::log::PatientMarkers::None,
         },
         rehab_sim::kinds::plant::arm_model().unwrap(),
     )

@@ -590,6 +590,16 @@ fn a_session_against_serve_ur_from_the_command_line() {
         "{}",
         v["messages"]
     );
+    // nothing meaningless goes out: a real robot's patient is not known, so neither their
+    // force nor their body is drawn; the robot is
+    for absent in ["/patient/wrench", "/patient/markers", "/patient/arm"] {
+        assert!(
+            v["messages"][absent].is_null(),
+            "{absent}: {}",
+            v["messages"]
+        );
+    }
+    assert!(v["messages"]["/tf"].as_u64() > Some(0));
     assert!(server.wait().unwrap().success());
     let mut rest = String::new();
     std::io::Read::read_to_string(&mut err, &mut rest).unwrap();

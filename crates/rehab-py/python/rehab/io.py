@@ -33,6 +33,10 @@ ARM_JOINT_NAMES = ("shoulder_flexion", "elbow_flexion")
 WRENCH_COLUMNS = ("force.x", "force.y", "force.z", "torque.x", "torque.y", "torque.z")
 #: Columns of ``/ur/link`` rows (s, s, periods, s, counter, echo).
 LINK_COLUMNS = ("robot_time", "host_time", "round_trip", "compute_time", "counter", "echo")
+#: Columns of ``/patient/markers`` for a force patient: the hand's centre [m, base_link].
+HAND_COLUMNS = ("hand.x", "hand.y", "hand.z")
+#: And for the articulated arm: its shoulder, elbow and wrist centres [m, base_link].
+ARM_POINT_COLUMNS = tuple(f"{j}.{c}" for j in ("shoulder", "elbow", "wrist") for c in "xyz")
 
 #: Mode codes of the ``mode`` column (−1: unknown).
 MODE_NAMES = ("passive", "active-assisted", "resistive", "error-amplification", "counterbalance")
@@ -47,7 +51,8 @@ def read_mcap(path, *, frames=None):
     ``velocity.<joint>``, ``effort.<joint>`` for joint states [rad, rad/s, N·m];
     ``force.x`` … ``torque.z`` for wrenches [N, N·m]; :data:`CONTROLLER_STATE_COLUMNS` for
     ``/controller/state``, its ``mode`` and ``safety_state`` categorical and ``triggered``
-    a bool; :data:`LINK_COLUMNS` for ``/ur/link``. ``/safety/events`` is decoded: kind,
+    a bool; :data:`LINK_COLUMNS` for ``/ur/link``; :data:`HAND_COLUMNS` or
+    :data:`ARM_POINT_COLUMNS` for ``/patient/markers``. ``/safety/events`` is decoded: kind,
     reason, value, limit, index, from_state, to_state, stopping_time_s, stopping_distance_m.
     As dicts (``frames=False``) each topic has ``t_ns`` (log time [ns]), ``data`` (one float
     row per message) and ``columns`` (their names, None for topics with times only: tf, path);
@@ -93,6 +98,8 @@ def columns(topic, n):
         names = CONTROLLER_STATE_COLUMNS
     elif topic == "/ur/link":
         names = LINK_COLUMNS
+    elif topic == "/patient/markers":
+        names = HAND_COLUMNS if n == 3 else ARM_POINT_COLUMNS
     else:
         return None
     return names if len(names) == n else None

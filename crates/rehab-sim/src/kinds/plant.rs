@@ -279,12 +279,13 @@ pub fn session(
 }
 
 /// The articulated arm's state for the log (`/patient/arm`): shoulder and elbow angles,
-/// rates and the patient's torques.
+/// rates, the patient's torques, and where its joints are (`/patient/markers`).
 #[must_use]
 pub fn arm_sample(a: &crate::human_arm::HumanArm) -> crate::engine::ArmSample {
     crate::engine::ArmSample {
         q: a.q.into(),
         qd: a.qd.into(),
         tau: a.tau_patient.into(),
+        joints_m: a.joints_m(),
     }
 }
