@@ -224,6 +224,13 @@ impl std::io::Seek for Sink {
     }
 }
 
+/// zstd worker threads on a machine with `cores`: the cores beyond the session's thread and
+/// the writer's (0: the writer compresses on its own thread, as on 2 cores).
+#[must_use]
+pub fn zstd_workers(cores: usize) -> u32 {
+    u32::try_from(cores.saturating_sub(2)).unwrap_or(u32::MAX)
+}
+
 /// The log writer: a bounded queue and a thread.
 pub struct Logger {
     tx: Option<SyncSender<LogRecord>>,
@@ -270,10 +277,12 @@ impl Logger {
             // zstd level 1, as docs/logging.md says (0 would be zstd's default, level 3:
             // `ZSTD_compressBlock_doubleFast` was 14 % of a logged session's samples)
             .compression_level(1)
-            // compress on the writer thread itself: mcap's default starts zstd workers, one
-            // per physical core, which took the core the session steps on (+34 % to a 10 s
-            // session on 2 cores, against the writer thread alone)
-            .compression_threads(0);
+            // zstd workers only on cores the session and the writer leave free: mcap's
+            // default starts one per physical core, which on 2 cores took the core the
+            // session steps on (+34 % to a 10 s session, against the writer thread alone)
+            .compression_threads(zstd_workers(
+                std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get),
+            ));
         // a pipe cannot seek back to patch chunk headers: mcap then buffers each chunk
         let mut w = wopts.disable_seeking(pipe).create(sink)?;
         let mut ids = BTreeMap::new();
@@ -1230,4 +1239,15 @@ fn decode_numbers(topic: &str, d: &[u8]) -> Vec<f64> {
         _ => {}
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn zstd_works_in_parallel_only_on_cores_the_session_leaves_free() {
+        assert_eq!(super::zstd_workers(1), 0);
+        assert_eq!(super::zstd_workers(2), 0);
+        assert_eq!(super::zstd_workers(3), 1);
+        assert_eq!(super::zstd_workers(16), 14);
+    }
 }
