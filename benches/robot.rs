@@ -8,8 +8,13 @@ use rehab::core::robot::ur5::{self, UR5_DH};
 use rehab::core::robot::{Data, Model};
 
 fn bench(c: &mut Criterion) {
-    let m =
-        Model::<6>::from_urdf_str(include_str!("../urdf/ur5.urdf"), "base_link", "tool0").unwrap();
+    let m = Model::<6>::from_urdf_str_with(
+        include_str!("../urdf/ur5.urdf"),
+        "base_link",
+        "tool0",
+        rehab::core::robot::BeyondTip::Excluded,
+    )
+    .unwrap();
     let mut d = Data::new(&m);
     let q = SVector::<f64, 6>::from([0.31, -1.02, 1.24, -0.73, 1.13, 0.37]);
     let qd = SVector::<f64, 6>::from([0.21, -0.13, 0.32, 0.11, -0.24, 0.41]);

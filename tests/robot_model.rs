@@ -30,7 +30,13 @@ impl Rng {
 }
 
 fn ur5() -> Model<6> {
-    Model::from_urdf_str(UR5, "base_link", "tool0").unwrap()
+    Model::from_urdf_str_with(
+        UR5,
+        "base_link",
+        "tool0",
+        rehab::core::robot::BeyondTip::Excluded,
+    )
+    .unwrap()
 }
 
 #[test]
@@ -779,4 +785,34 @@ fn a_non_finite_origin_is_refused() {
         Model::<6>::from_urdf_str(&ur5, "base_link", "tool0"),
         Err(UrdfError::BadOrigin { .. }) | Err(UrdfError::Parse(_))
     ));
+}
+
+/// A URDF model carries what is rigidly attached beyond its tip as payload by default
+/// (issue #28, as Pinocchio's whole-tree model): the UR5 to its flange has the dynamics of the
+/// chain to the orthosis, its frames at the flange; the bare chain is asked for by name.
+#[test]
+fn a_urdf_model_carries_its_tooling_unless_asked_for_the_bare_chain() {
+    use rehab::core::robot::BeyondTip;
+    let whole = Model::<6>::from_urdf_str(UR5, "base_link", "tool0").unwrap();
+    let to_orthosis = Model::<6>::from_urdf_str(UR5, "base_link", "orthosis").unwrap();
+    let bare =
+        Model::<6>::from_urdf_str_with(UR5, "base_link", "tool0", BeyondTip::Excluded).unwrap();
+    assert_eq!(whole.payload_links, ["ft_sensor", "orthosis"]);
+    assert!(bare.payload_links.is_empty() && to_orthosis.payload_links.is_empty());
+    let mass = |m: &Model<6>| m.bodies().iter().map(|b| b.mass_kg).sum::<f64>();
+    assert!((mass(&whole) - mass(&bare) - 3.3).abs() < 1e-12);
+    let mut rng = Rng(11);
+    let dh = ur5::ur5_model().unwrap();
+    for _ in 0..20 {
+        let q = rng.q::<6>(3.0);
+        let g = |m: &Model<6>| m.gravity(&mut Data::new(m), &q);
+        assert!((g(&whole) - g(&to_orthosis)).amax() < 1e-12);
+        assert!((g(&bare) - g(&dh)).amax() < 1e-9);
+        // the tip chooses the frame: the flange, 37.5 mm short of the orthosis frame
+        let (a, b) = (
+            whole.tip_pose(&mut Data::new(&whole), &q),
+            to_orthosis.tip_pose(&mut Data::new(&to_orthosis), &q),
+        );
+        assert!(((a.translation.vector - b.translation.vector).norm() - 0.0375).abs() < 1e-12);
+    }
 }

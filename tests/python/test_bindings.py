@@ -87,7 +87,6 @@ def test_short_session_with_its_mcap(tmp_path):
         lambda: rehab.Robot.from_urdf(URDF).gravity(np.zeros(5)),
         lambda: rehab.Robot.from_urdf(URDF).gravity(np.array([0, 0, np.nan, 0, 0, 0.0])),
         lambda: rehab.Robot.from_urdf(URDF).gravity_batch(np.zeros((3, 4))),
-        lambda: rehab.Robot.from_urdf("/no/such.urdf"),
         lambda: rehab.sim.run(None, overrides={"session.tau_s": 0.0015}),
         lambda: rehab.sim.run("[session]\nduration_s = 'x'\n"),
     ],
@@ -98,6 +97,78 @@ def test_error_paths_are_rehab_errors_and_value_errors(call):
     assert isinstance(e.value, ValueError)
     assert isinstance(e.value, InvalidInputError)
     assert str(e.value)
+
+
+def test_a_missing_urdf_is_file_not_found():
+    with pytest.raises(FileNotFoundError, match="/no/such.urdf"):
+        rehab.Robot.from_urdf("/no/such.urdf")
+
+
+# --- right by default (issue #28): the whole tree, as Pinocchio's model carries it ----------
+
+Q_ISSUE = np.array([0.3, -1.2, 1.4, -1.6, -1.5, 0.2])
+
+
+def _pinocchio_model(text):
+    import pinocchio as pin  # a test dependency (scripts/test-all.sh): never skipped
+    model = pin.buildModelFromXML(text)
+    return pin, model, model.createData()
+
+
+def _strip_beyond_flange(text):
+    """The URDF without the links beyond tool0: the bare arm, for Pinocchio."""
+    import xml.etree.ElementTree as ET
+    robot = ET.fromstring(text)
+    for el in list(robot):
+        if (el.tag == "link" and el.get("name") in ("ft_sensor", "orthosis")) or (
+                el.tag == "joint" and el.get("name") in ("ft_sensor_mount", "safety_relaxer")):
+            robot.remove(el)
+    return ET.tostring(robot, encoding="unicode")
+
+
+@pytest.mark.parametrize("tip", ["tool0", "ft_sensor", "orthosis", "wrist_3_link"])
+def test_a_urdf_model_is_the_whole_tree_as_pinocchio_has_it(tip):
+    """Robot.from_urdf carries everything rigidly attached beyond its tip, for every tip:
+    gravity, the mass matrix, inverse dynamics and the tip's pose equal Pinocchio's on the
+    whole URDF."""
+    text = pathlib.Path(URDF).read_text()
+    pin, model, data = _pinocchio_model(text)
+    r = rehab.Robot.from_urdf(URDF, tip=tip)
+    beyond = {"tool0": ["ft_sensor", "orthosis"], "ft_sensor": ["orthosis"], "orthosis": [],
+              "wrist_3_link": ["tool0", "ft_sensor", "orthosis"]}[tip]
+    assert sorted(r.payload_links) == sorted(beyond)
+    rng = np.random.default_rng(7)
+    for q in [Q_ISSUE] + [rng.uniform(-np.pi, np.pi, 6) for _ in range(5)]:
+        qd, qdd = rng.uniform(-1, 1, 6), rng.uniform(-2, 2, 6)
+        np.testing.assert_allclose(r.gravity(q), pin.computeGeneralizedGravity(model, data, q), rtol=0, atol=1e-11)
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        np.testing.assert_allclose(r.mass_matrix(q), M, rtol=0, atol=1e-11)
+        np.testing.assert_allclose(r.rnea(q, qd, qdd), pin.rnea(model, data, q, qd, qdd), rtol=0, atol=1e-10)
+        pin.framesForwardKinematics(model, data, q)
+        np.testing.assert_allclose(r.forward_kinematics(q), data.oMf[model.getFrameId(tip)].homogeneous, atol=1e-12)
+    # the issue's figures: Pinocchio on the whole URDF, -49.6 / -30.9 / -3.27 N·m on joints 2-4
+    np.testing.assert_allclose(r.gravity(Q_ISSUE)[1:4], [-49.649, -30.919, -3.2726], atol=5e-3)
+
+
+def test_the_defaults_carry_the_tooling_and_the_bare_arm_is_asked_for():
+    text = pathlib.Path(URDF).read_text()
+    pin, bare_model, bare_data = _pinocchio_model(_strip_beyond_flange(text))
+    whole = rehab.Robot.ur5()
+    np.testing.assert_array_equal(whole.gravity(Q_ISSUE), rehab.Robot.from_urdf(URDF).gravity(Q_ISSUE))
+    assert whole.payload_links == ["ft_sensor", "orthosis"]
+    assert whole.mass_kg - rehab.Robot.ur5(bare=True).mass_kg == pytest.approx(3.3, abs=1e-12)
+    for bare in [rehab.Robot.ur5(bare=True), rehab.Robot.from_urdf(URDF, bare=True)]:
+        assert bare.payload_links == []
+        np.testing.assert_allclose(bare.gravity(Q_ISSUE), pin.computeGeneralizedGravity(bare_model, bare_data, Q_ISSUE),
+                                   atol=1e-9)
+    # the controllers given no robot use the same model: joint inverse dynamics holding a
+    # pose at rest commands the whole tree's gravity torques
+    z = np.zeros(6)
+    held = rehab.control.JointId(omega_rad_per_s=np.full(6, 10.0)).step(Q_ISSUE, z, Q_ISSUE, z, z)
+    np.testing.assert_allclose(held, whole.gravity(Q_ISSUE), atol=1e-12)
+    assert "payload ft_sensor, orthosis" in repr(whole)
+    assert "bare=True" in repr(rehab.Robot.ur5(bare=True))
 
 
 def test_dtype_is_converted_or_refused():

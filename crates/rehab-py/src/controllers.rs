@@ -13,7 +13,7 @@ use rehab_core::control::hybrid::{HybridOutput, ThesisHybridConfig};
 use rehab_core::control::impedance::{ImpedanceParams, MoughamirOutput};
 use rehab_core::control::inverse_dynamics::TaskReference;
 use rehab_core::control::Status;
-use rehab_core::robot::ur5::{ur5_model, UR5_DH};
+use rehab_core::robot::ur5::UR5_DH;
 use rehab_core::robot::Model;
 use rehab_core::safety::singularity::{RegionConfig, RobustOutput, SlidingImpedanceConfig};
 use rehab_core::safety::supervisor::{SafetyEvent, SafetyInput, SafetyOutput, SupervisorConfig};
@@ -31,7 +31,8 @@ const NEG_INF: f64 = f64::NEG_INFINITY;
 fn model_of(py: Python<'_>, robot: Option<PyRef<'_, Robot>>) -> PyResult<Model<6>> {
     match robot {
         Some(r) => Ok(r.model.clone()),
-        None => ur5_model().or_raise(py),
+        // the UR5 with its tooling, as `Robot.ur5()` (issue #28: right by default)
+        None => crate::ur5_with_tooling().map_err(|e| invalid(py, e.to_string())),
     }
 }
 

@@ -12,7 +12,7 @@ use rehab_core::analysis::chart::{Axis, Method, Param, TeachingInChart};
 use rehab_core::analysis::sim::simulate_teaching_in;
 use rehab_core::analysis::TeachingIn as CoreTeachingIn;
 use rehab_core::robot::ur5::{inverse_kinematics_of, Ur5Singularity, UR5_DH};
-use rehab_core::robot::{Data, Model};
+use rehab_core::robot::{BeyondTip, Data, Model};
 use rehab_core::RehabError;
 use std::sync::{atomic::AtomicBool, Arc};
 
@@ -259,6 +259,34 @@ fn chart<'py>(
 pub(crate) struct Robot {
     pub(crate) model: Model<6>,
     data: Data<6>,
+    /// Where it came from, to rebuild it (pickling) and to show it (`repr`).
+    source: Source,
+}
+
+/// A [`Robot`]'s source.
+#[derive(Clone)]
+enum Source {
+    /// URDF text, its chain and what it carries beyond the tip.
+    Urdf {
+        text: String,
+        root: String,
+        tip: String,
+        bare: bool,
+    },
+    /// The UR5's DH table (the bare arm to its flange).
+    Dh,
+}
+
+/// The UR5 with its tooling: the embedded `urdf/ur5.urdf`, base_link → tool0, with the F/T
+/// sensor and the orthosis beyond the flange as payload (the default of `Robot.ur5()` and of
+/// every controller given no robot).
+pub(crate) fn ur5_with_tooling() -> Result<Model<6>, rehab_core::robot::urdf::UrdfError> {
+    static UR5: std::sync::OnceLock<Model<6>> = std::sync::OnceLock::new();
+    if let Some(m) = UR5.get() {
+        return Ok(m.clone());
+    }
+    let m = Model::from_urdf_str(rehab_sim::session::UR5_URDF, "base_link", "tool0")?;
+    Ok(UR5.get_or_init(|| m).clone())
 }
 
 /// `NumericalError` when a result computed from finite inputs is not finite (overflow).
@@ -270,37 +298,165 @@ pub(crate) fn finite_result(py: Python<'_>, v: &[f64]) -> PyResult<()> {
 }
 
 impl Robot {
-    fn of(model: Model<6>) -> Self {
+    fn of(model: Model<6>, source: Source) -> Self {
         let data = Data::new(&model);
-        Self { model, data }
+        Self {
+            model,
+            data,
+            source,
+        }
+    }
+
+    fn urdf(py: Python<'_>, text: String, root: &str, tip: &str, bare: bool) -> PyResult<Self> {
+        let beyond = if bare {
+            BeyondTip::Excluded
+        } else {
+            BeyondTip::Payload
+        };
+        Model::from_urdf_str_with(&text, root, tip, beyond)
+            .map(|m| {
+                let source = Source::Urdf {
+                    text,
+                    root: root.to_string(),
+                    tip: tip.to_string(),
+                    bare,
+                };
+                Self::of(m, source)
+            })
+            .map_err(|e| invalid(py, e.to_string()))
     }
 }
 
 #[pymethods]
 impl Robot {
-    /// Load the chain `root` → `tip` from a URDF file.
+    /// Load a URDF file: the chain `root` → `tip`, with everything rigidly attached beyond
+    /// the tip (fixed joints: an F/T sensor, a tool, an orthosis) folded into the last body as
+    /// payload, as Pinocchio's whole-tree model carries it. `tip` chooses the frame that
+    /// forward kinematics, the Jacobian and IK speak of; it does not drop what hangs below it.
+    /// `bare=True` leaves the links beyond the tip out (the bare arm); `payload_links` lists
+    /// what was folded.
     #[staticmethod]
-    #[pyo3(signature = (path, *, tip="tool0", root="base_link"))]
-    fn from_urdf(py: Python<'_>, path: &str, tip: &str, root: &str) -> PyResult<Self> {
-        Model::from_urdf_file(path, root, tip)
-            .map(Self::of)
-            .map_err(|e| invalid(py, e.to_string()))
+    #[pyo3(signature = (path, *, tip="tool0", root="base_link", bare=false))]
+    fn from_urdf(py: Python<'_>, path: &str, tip: &str, root: &str, bare: bool) -> PyResult<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            let msg = format!("cannot read URDF {path}: {e}");
+            if e.kind() == std::io::ErrorKind::NotFound {
+                pyo3::exceptions::PyFileNotFoundError::new_err(msg)
+            } else {
+                invalid(py, msg)
+            }
+        })?;
+        Self::urdf(py, text, root, tip, bare)
     }
-    /// Load the chain `root` → `tip` from URDF text.
+    /// [`Robot.from_urdf`] on URDF text.
     #[staticmethod]
-    #[pyo3(signature = (text, *, tip="tool0", root="base_link"))]
-    fn from_urdf_str(py: Python<'_>, text: &str, tip: &str, root: &str) -> PyResult<Self> {
-        Model::from_urdf_str(text, root, tip)
-            .map(Self::of)
-            .map_err(|e| invalid(py, e.to_string()))
+    #[pyo3(signature = (text, *, tip="tool0", root="base_link", bare=false))]
+    fn from_urdf_str(
+        py: Python<'_>,
+        text: &str,
+        tip: &str,
+        root: &str,
+        bare: bool,
+    ) -> PyResult<Self> {
+        Self::urdf(py, text.to_string(), root, tip, bare)
     }
-    /// The UR5 from its DH table (base_link → tool0, the flange), with the reference
-    /// masses and inertias: the same model the controllers use by default.
+    /// The UR5 to its flange (tool0) with its tooling: the F/T sensor (0.3 kg) and the
+    /// orthosis (3 kg) of `urdf/ur5.urdf` as payload. This is the model the controllers use
+    /// when given no robot. `bare=True`: the arm alone, from UR's DH table and the reference
+    /// masses and inertias (equal to the URDF's chain to 1e-9).
     #[staticmethod]
-    fn ur5(py: Python<'_>) -> PyResult<Self> {
-        rehab_core::robot::ur5::ur5_model()
-            .map(Self::of)
-            .or_raise(py)
+    #[pyo3(signature = (*, bare=false))]
+    fn ur5(py: Python<'_>, bare: bool) -> PyResult<Self> {
+        if bare {
+            rehab_core::robot::ur5::ur5_model()
+                .map(|m| Self::of(m, Source::Dh))
+                .or_raise(py)
+        } else {
+            Self::urdf(
+                py,
+                rehab_sim::session::UR5_URDF.to_string(),
+                "base_link",
+                "tool0",
+                false,
+            )
+        }
+    }
+    /// The links rigidly attached beyond the tip that the model carries as payload (empty
+    /// for a bare arm).
+    #[getter]
+    fn payload_links(&self) -> Vec<String> {
+        self.model.payload_links.clone()
+    }
+    /// Its total mass [kg]: every body of the chain, the payload included (the base aside).
+    #[getter]
+    fn mass_kg(&self) -> f64 {
+        self.model.bodies().iter().map(|b| b.mass_kg).sum()
+    }
+    fn __repr__(&self) -> String {
+        let what = match &self.source {
+            Source::Dh => "Robot.ur5(bare=True)".to_string(),
+            Source::Urdf {
+                text,
+                root,
+                tip,
+                bare,
+            } => {
+                let ur5 = text == rehab_sim::session::UR5_URDF;
+                let head = if ur5 && root == "base_link" && tip == "tool0" && !bare {
+                    "Robot.ur5()".to_string()
+                } else {
+                    format!(
+                        "Robot.from_urdf_str(<{} URDF>, tip={tip:?}, root={root:?}, bare={})",
+                        if ur5 { "the UR5" } else { "a" },
+                        if *bare { "True" } else { "False" }
+                    )
+                };
+                head
+            }
+        };
+        let payload = if self.model.payload_links.is_empty() {
+            "no payload".to_string()
+        } else {
+            format!("payload {}", self.model.payload_links.join(", "))
+        };
+        format!(
+            "<{what}: {} joints, {:.3} kg, {payload}>",
+            self.model.joint_names.len(),
+            self.mass_kg()
+        )
+    }
+    /// Pickling: a Robot travels as its source (URDF text and chain, or the DH model), and
+    /// is rebuilt from it.
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        let py = slf.py();
+        let me = slf.borrow();
+        let state = match &me.source {
+            Source::Dh => (
+                "dh".to_string(),
+                String::new(),
+                String::new(),
+                String::new(),
+                true,
+            ),
+            Source::Urdf {
+                text,
+                root,
+                tip,
+                bare,
+            } => (
+                "urdf".to_string(),
+                text.clone(),
+                root.clone(),
+                tip.clone(),
+                *bare,
+            ),
+        };
+        let g = me.model.gravity_m_per_s2;
+        let rebuild = py.import("rehab._rehab")?.getattr("_robot_from_state")?;
+        Ok((
+            rebuild,
+            (state, (g.x, g.y, g.z)).into_pyobject(py)?.into_any(),
+        ))
     }
     /// Joint names.
     #[getter]
@@ -335,6 +491,23 @@ impl Robot {
 }
 
 record! { Ur5Singularity { shoulder_m, elbow, wrist } }
+
+/// Rebuild a pickled [`Robot`] (its `__reduce__`).
+#[pyfunction]
+fn _robot_from_state(
+    py: Python<'_>,
+    state: (String, String, String, String, bool),
+    gravity: (f64, f64, f64),
+) -> PyResult<Robot> {
+    let (kind, text, root, tip, bare) = state;
+    let mut r = if kind == "dh" {
+        Robot::ur5(py, true)?
+    } else {
+        Robot::urdf(py, text, &root, &tip, bare)?
+    };
+    r.model.gravity_m_per_s2 = nalgebra::Vector3::new(gravity.0, gravity.1, gravity.2);
+    Ok(r)
+}
 
 /// The dynamics of a [`Robot`], each as a per-configuration method and its `_batch` twin
 /// ((K, 6) arguments → results stacked, without the GIL, Ctrl-C honoured) from one body.
@@ -709,6 +882,7 @@ fn _rehab(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(certify, m)?)?;
     m.add_class::<TeachingIn>()?;
     m.add_class::<Robot>()?;
+    m.add_function(wrap_pyfunction!(_robot_from_state, m)?)?;
     m.add_function(wrap_pyfunction!(chart, m)?)?;
     m.add_function(wrap_pyfunction!(run_session, m)?)?;
     m.add_function(wrap_pyfunction!(default_scenario, m)?)?;

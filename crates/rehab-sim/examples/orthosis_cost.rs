@@ -12,8 +12,13 @@ use rehab_sim::plant::{OrthosisParams, Ur5World};
 use std::time::Instant;
 
 fn main() {
-    let arm =
-        Model::<6>::from_urdf_str(rehab_sim::session::UR5_URDF, "base_link", "tool0").unwrap();
+    let arm = Model::<6>::from_urdf_str_with(
+        rehab_sim::session::UR5_URDF,
+        "base_link",
+        "tool0",
+        rehab_core::robot::BeyondTip::Excluded,
+    )
+    .unwrap();
     let q0 = nalgebra::SVector::<f64, 6>::from([1.2, -1.6, 1.6, 0.0, 1.57, 0.0]);
     let g0 = arm.gravity(&mut Data::new(&arm), &q0);
     let n = 20_000;

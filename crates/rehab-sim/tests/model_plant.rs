@@ -13,8 +13,9 @@ use rehab_sim::plant::{
 };
 use rehab_sim::scenario::{Scenario, DEFAULT_SCENARIO};
 
+/// The bare arm the plants step (their sensor and orthosis are bodies of their own).
 fn arm() -> Model<6> {
-    Model::from_urdf_str(include_str!("../../../urdf/ur5.urdf"), "base_link", "tool0").unwrap()
+    rehab_sim::kinds::plant::arm_model().unwrap()
 }
 
 /// One step from the same state, the same torques and patient force: from rest the joint

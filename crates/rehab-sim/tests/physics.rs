@@ -5,8 +5,9 @@ use nalgebra::SVector;
 use rehab_core::robot::{Data, Model};
 use rehab_sim::plant::{OrthosisParams, Ur5World};
 
+/// The bare arm the plants step (their sensor and orthosis are bodies of their own).
 fn arm() -> Model<6> {
-    Model::from_urdf_str(include_str!("../../../urdf/ur5.urdf"), "base_link", "tool0").unwrap()
+    rehab_sim::kinds::plant::arm_model().unwrap()
 }
 
 fn detached() -> OrthosisParams {

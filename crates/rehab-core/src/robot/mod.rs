@@ -8,3 +8,5 @@ pub mod ur5;
 pub mod urdf;
 
 pub use model::{BodyInertia, Data, JointModel, Model};
+#[cfg(feature = "std")]
+pub use urdf::BeyondTip;

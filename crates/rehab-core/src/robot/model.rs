@@ -84,6 +84,10 @@ pub struct Model<const N: usize> {
     /// Named frames fixed to bodies: (name, body index or `None` for the base, body_from_frame).
     #[cfg(feature = "std")]
     pub frames: Vec<(String, Option<usize>, Isometry3<f64>)>,
+    /// The links rigidly attached beyond the tip that the last body carries as payload (a URDF
+    /// model's default, `BeyondTip`); empty for a bare chain.
+    #[cfg(feature = "std")]
+    pub payload_links: Vec<String>,
 }
 
 /// Everything the algorithms compute, sized once from the model.
@@ -513,6 +517,8 @@ impl<const N: usize> Model<N> {
             joint_names: (0..N).map(|i| format!("joint{}", i + 1)).collect(),
             #[cfg(feature = "std")]
             frames: Vec::new(),
+            #[cfg(feature = "std")]
+            payload_links: Vec::new(),
         })
     }
 

@@ -6,8 +6,11 @@
 //!   an error naming it;
 //! - the chain is the path from `root` to `tip`; its number of movable joints must equal N;
 //! - every link hanging off a chain link through fixed joints is folded into that body (mass,
-//!   centre of mass and inertia combined with the parallel-axis theorem), except what hangs
-//!   below the tip: choose the tip to include or leave out a payload;
+//!   centre of mass and inertia combined with the parallel-axis theorem);
+//! - what is rigidly attached beyond the tip (fixed joints, e.g. an F/T sensor and a tool) is
+//!   folded into the last body as payload by default, as Pinocchio's whole-tree model carries
+//!   it: the tip only chooses the frame FK, the Jacobian and IK speak of. The bare chain, without
+//!   it, is asked for by name ([`BeyondTip::Excluded`], [`Model::from_urdf_str_with`]);
 //! - fixed links become named frames ([`Model::frame`]), e.g. `ft_sensor`, `orthosis`.
 
 use std::collections::{HashMap, HashSet};
@@ -212,8 +215,22 @@ impl Accum {
     }
 }
 
+/// What a model loaded from a URDF carries of the links rigidly attached (fixed joints)
+/// beyond its tip.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BeyondTip {
+    /// Folded into the last body as payload, as Pinocchio's whole-tree model carries them
+    /// (the default): gravity and inverse dynamics include the tooling.
+    #[default]
+    Payload,
+    /// Left out: the bare chain `root` → `tip` (the UR5 arm alone, e.g. for a simulation that
+    /// models its tooling as bodies of their own).
+    Excluded,
+}
+
 impl<const N: usize> Model<N> {
-    /// Load the chain `root` → `tip` from a URDF file.
+    /// Load the chain `root` → `tip` from a URDF file, with what is rigidly attached beyond
+    /// the tip as payload ([`BeyondTip::Payload`]).
     ///
     /// # Errors
     /// [`UrdfError`] as described in the module docs.
@@ -222,20 +239,47 @@ impl<const N: usize> Model<N> {
         root: &str,
         tip: &str,
     ) -> Result<Self, UrdfError> {
+        Self::from_urdf_file_with(path, root, tip, BeyondTip::Payload)
+    }
+
+    /// [`Model::from_urdf_file`], choosing what it carries beyond the tip.
+    ///
+    /// # Errors
+    /// [`UrdfError`] as described in the module docs.
+    pub fn from_urdf_file_with(
+        path: impl AsRef<Path>,
+        root: &str,
+        tip: &str,
+        beyond: BeyondTip,
+    ) -> Result<Self, UrdfError> {
         let p = path.as_ref();
         let text = std::fs::read_to_string(p).map_err(|e| UrdfError::Io {
             path: p.display().to_string(),
             reason: e.to_string(),
         })?;
-        Self::from_urdf_str(&text, root, tip)
+        Self::from_urdf_str_with(&text, root, tip, beyond)
     }
 
-    /// Load the chain `root` → `tip` from URDF text.
+    /// Load the chain `root` → `tip` from URDF text, with what is rigidly attached beyond the
+    /// tip as payload ([`BeyondTip::Payload`]).
+    ///
+    /// # Errors
+    /// [`UrdfError`] as described in the module docs.
+    pub fn from_urdf_str(text: &str, root: &str, tip: &str) -> Result<Self, UrdfError> {
+        Self::from_urdf_str_with(text, root, tip, BeyondTip::Payload)
+    }
+
+    /// [`Model::from_urdf_str`], choosing what it carries beyond the tip.
     ///
     /// # Errors
     /// [`UrdfError`] as described in the module docs.
     #[allow(clippy::too_many_lines)]
-    pub fn from_urdf_str(text: &str, root: &str, tip: &str) -> Result<Self, UrdfError> {
+    pub fn from_urdf_str_with(
+        text: &str,
+        root: &str,
+        tip: &str,
+        beyond: BeyondTip,
+    ) -> Result<Self, UrdfError> {
         let robot = urdf_rs::read_from_string(text).map_err(|e| UrdfError::Parse(e.to_string()))?;
         let finite =
             |p: &urdf_rs::Pose| p.xyz.0.iter().chain(p.rpy.0.iter()).all(|v| v.is_finite());
@@ -327,16 +371,30 @@ impl<const N: usize> Model<N> {
             });
         }
         let chain_links: HashSet<&str> = chain.iter().map(|j| j.child.link.as_str()).collect();
-        // below-the-tip links are excluded from folding
-        let mut below_tip = HashSet::new();
-        let mut stack = vec![tip];
-        while let Some(l) = stack.pop() {
+        // the links beyond the tip: left out of the folding for the bare chain; for the
+        // payload, those rigidly attached are folded (the fold follows fixed joints only)
+        let mut beyond_tip = HashSet::new();
+        let mut payload_links = Vec::new();
+        let mut stack = vec![(tip, true)];
+        while let Some((l, rigid)) = stack.pop() {
             for j in children.get(l).map_or(&[][..], Vec::as_slice) {
-                if below_tip.insert(j.child.link.as_str()) {
-                    stack.push(j.child.link.as_str());
+                let c = j.child.link.as_str();
+                let rigid = rigid && j.joint_type == urdf_rs::JointType::Fixed;
+                if beyond_tip.insert(c) {
+                    if rigid {
+                        payload_links.push(c.to_string());
+                    }
+                    stack.push((c, rigid));
                 }
             }
         }
+        let below_tip = match beyond {
+            BeyondTip::Payload => HashSet::new(),
+            BeyondTip::Excluded => {
+                payload_links.clear();
+                beyond_tip
+            }
+        };
 
         let mut joints = Vec::with_capacity(N);
         let mut accums: Vec<Accum> = (0..N).map(|_| Accum::default()).collect();
@@ -475,6 +533,7 @@ impl<const N: usize> Model<N> {
             })?;
         model.joint_names = joint_names;
         model.frames = frames;
+        model.payload_links = payload_links;
         Ok(model)
     }
 

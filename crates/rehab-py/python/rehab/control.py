@@ -10,7 +10,9 @@ fields as keyword arguments; ``default_config()`` lists them, and :func:`from_di
 controller from a dict. Units are SI, angles in radians, frames are the base frame unless a
 name says otherwise (``wrench_in_sensor``).
 
-Model-based controllers use the DH model of the UR5 unless a ``robot=rehab.Robot`` is given.
+Model-based controllers use the UR5 with its tooling (``rehab.Robot.ur5()``: the F/T sensor and the
+orthosis beyond the flange as payload) unless a ``robot=rehab.Robot`` is given;
+``rehab.Robot.ur5(bare=True)`` is the arm alone.
 """
 from ._rehab import (
     Admittance,

@@ -6,7 +6,7 @@ use rehab_core::control::clock::SampleClock;
 use rehab_core::control::servo::{InnerServo, ServoConfig};
 use rehab_core::control::settings::TeachReplaySettings;
 use rehab_core::robot::ur5::{inverse_kinematics_nearest, UR5_DH};
-use rehab_core::robot::{Data, Model};
+use rehab_core::robot::{BeyondTip, Data, Model};
 use rehab_core::safety::supervisor::SupervisorConfig;
 
 pub use crate::limits::KindLimits;
@@ -24,21 +24,26 @@ use crate::setup::{SafetyCfg, SensorCfg, Setup};
 
 /// The embedded URDF's chain base_link → `tip`, parsed once per process (a session builds
 /// several models; parsing the XML was 7 % of a model-plant session).
-fn embedded(cell: &'static std::sync::OnceLock<Model<6>>, tip: &str) -> Result<Model<6>, SimError> {
+fn embedded(
+    cell: &'static std::sync::OnceLock<Model<6>>,
+    tip: &str,
+    beyond: BeyondTip,
+) -> Result<Model<6>, SimError> {
     if let Some(m) = cell.get() {
         return Ok(m.clone());
     }
-    let m = Model::<6>::from_urdf_str(UR5_URDF, "base_link", tip)?;
+    let m = Model::<6>::from_urdf_str_with(UR5_URDF, "base_link", tip, beyond)?;
     Ok(cell.get_or_init(|| m).clone())
 }
 
-/// The arm model (base_link → tool0), the plant's and the servo's.
+/// The bare arm (base_link → tool0, without the sensor and the orthosis, which the plants
+/// model as bodies of their own), the plant's and the servo's.
 ///
 /// # Errors
 /// [`SimError::Urdf`] (never, for the embedded URDF).
 pub fn arm_model() -> Result<Model<6>, SimError> {
     static ARM: std::sync::OnceLock<Model<6>> = std::sync::OnceLock::new();
-    embedded(&ARM, "tool0")
+    embedded(&ARM, "tool0", BeyondTip::Excluded)
 }
 
 /// The model with the orthosis frame as tip: the TCP the limits and the therapy laws use.
@@ -47,7 +52,7 @@ pub fn arm_model() -> Result<Model<6>, SimError> {
 /// [`SimError::Urdf`] (never, for the embedded URDF).
 pub fn tcp_model() -> Result<Model<6>, SimError> {
     static TCP: std::sync::OnceLock<Model<6>> = std::sync::OnceLock::new();
-    embedded(&TCP, "orthosis")
+    embedded(&TCP, "orthosis", BeyondTip::Payload)
 }
 
 /// The supervisor's model: the bare arm with the world's payload (sensor body and handle)
