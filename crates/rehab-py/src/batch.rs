@@ -13,7 +13,7 @@
 use crate::Exc;
 use nalgebra::{Matrix3, SMatrix, SVector};
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
+use numpy::{IntoPyArray, PyArray1, PyArrayDyn, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 use rehab_core::control::Status;
@@ -77,41 +77,82 @@ pub(crate) fn same_len(py: Python<'_>, lens: &[(&str, usize)]) -> PyResult<usize
     Ok(k)
 }
 
-/// A (K, N) float array as K fixed-size rows (copied, so the GIL can be released). Rows may
-/// hold NaN: the controller flags them.
+/// The one conversion of every array argument (issue #28): a float64 array as it is (views
+/// and non-contiguous arrays included); lists, tuples, ints, unsigned ints and float32 (any
+/// real dtype) converted to float64 by numpy; anything else (strings, bools, complex,
+/// objects, ragged lists) refused, naming the argument and the shape it wants (`want`, e.g.
+/// "(K, 6)"). The shape itself is the caller's to check, with [`shape_error`].
+pub(crate) fn float_array<'py>(
+    ob: &Bound<'py, PyAny>,
+    name: &str,
+    want: &str,
+) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    if let Ok(a) = ob.cast::<PyArrayDyn<f64>>() {
+        return Ok(a.clone());
+    }
+    let py = ob.py();
+    let refuse = |got: String| {
+        invalid(
+            py,
+            format!("`{name}` must be an array of numbers of shape {want}, got {got}"),
+        )
+    };
+    let a = py
+        .import("numpy")?
+        .call_method1("asarray", (ob,))
+        .map_err(|_| {
+            refuse(
+                ob.get_type()
+                    .name()
+                    .map_or_else(|_| "?".into(), |n| n.to_string()),
+            )
+        })?;
+    let dtype = a.getattr("dtype")?;
+    let kind: String = dtype.getattr("kind")?.extract()?;
+    if !matches!(kind.as_str(), "i" | "u" | "f") {
+        return Err(refuse(format!("dtype {}", dtype.str()?)));
+    }
+    a.call_method1("astype", ("float64",))?
+        .cast_into::<PyArrayDyn<f64>>()
+        .map_err(|_| refuse("an array numpy cannot make float64".into()))
+}
+
+/// "`name` must have shape (…), got (…)".
+pub(crate) fn shape_error(py: Python<'_>, name: &str, want: &str, got: &[usize]) -> PyErr {
+    invalid(py, format!("`{name}` must have shape {want}, got {got:?}"))
+}
+
+/// A (K, N) array of numbers as K fixed-size rows (copied, so the GIL can be released).
+/// Rows may hold NaN: the controller flags them.
 pub(crate) fn rows<const N: usize>(
     ob: &Bound<'_, PyAny>,
     name: &str,
 ) -> PyResult<Vec<SVector<f64, N>>> {
-    let a: numpy::PyReadonlyArray2<'_, f64> = ob.extract().map_err(|_| {
-        invalid(
-            ob.py(),
-            format!("`{name}` must be a float64 array of shape (K, {N})"),
-        )
-    })?;
-    let v = a.as_array();
-    if v.ncols() != N {
-        return Err(invalid(
-            ob.py(),
-            format!("`{name}` must have shape (K, {N}), got {:?}", v.shape()),
-        ));
+    let want = format!("(K, {N})");
+    let a = float_array(ob, name, &want)?;
+    let ro = a.readonly();
+    let v = ro.as_array();
+    if v.ndim() != 2 || v.shape()[1] != N {
+        return Err(shape_error(ob.py(), name, &want, v.shape()));
     }
-    Ok((0..v.nrows())
+    Ok((0..v.shape()[0])
         .map(|r| SVector::<f64, N>::from_fn(|i, _| v[[r, i]]))
         .collect())
 }
 
-/// An (R, C) matrix (a rotation, a pose) from a nested sequence or array, finite.
+/// An (R, C) matrix (a rotation, a pose) from any array-like of numbers, finite.
 pub(crate) fn fixed<const R: usize, const C: usize>(
     ob: &Bound<'_, PyAny>,
     name: &str,
 ) -> PyResult<SMatrix<f64, R, C>> {
-    let rows: Vec<Vec<f64>> = ob
-        .extract()
-        .ok()
-        .filter(|r: &Vec<Vec<f64>>| r.len() == R && r.iter().all(|r| r.len() == C))
-        .ok_or_else(|| invalid(ob.py(), format!("`{name}` must have shape ({R}, {C})")))?;
-    let m = SMatrix::<f64, R, C>::from_fn(|r, c| rows[r][c]);
+    let want = format!("({R}, {C})");
+    let a = float_array(ob, name, &want)?;
+    let ro = a.readonly();
+    let v = ro.as_array();
+    if v.shape() != [R, C] {
+        return Err(shape_error(ob.py(), name, &want, v.shape()));
+    }
+    let m = SMatrix::<f64, R, C>::from_fn(|r, c| v[[r, c]]);
     if m.iter().any(|x| !x.is_finite()) {
         return Err(invalid(ob.py(), format!("`{name}` must be finite")));
     }
@@ -120,22 +161,27 @@ pub(crate) fn fixed<const R: usize, const C: usize>(
 
 /// A (K, 3, 3) array of rotations.
 pub(crate) fn rotations(ob: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<Matrix3<f64>>> {
-    let a: numpy::PyReadonlyArray3<'_, f64> = ob.extract().map_err(|_| {
-        invalid(
-            ob.py(),
-            format!("`{name}` must be a float64 array of shape (K, 3, 3)"),
-        )
-    })?;
-    let v = a.as_array();
-    if v.shape()[1..] != [3, 3] {
-        return Err(invalid(
-            ob.py(),
-            format!("`{name}` must have shape (K, 3, 3), got {:?}", v.shape()),
-        ));
+    let want = "(K, 3, 3)";
+    let a = float_array(ob, name, want)?;
+    let ro = a.readonly();
+    let v = ro.as_array();
+    if v.ndim() != 3 || v.shape()[1..] != [3, 3] {
+        return Err(shape_error(ob.py(), name, want, v.shape()));
     }
     Ok((0..v.shape()[0])
         .map(|k| Matrix3::from_fn(|r, c| v[[k, r, c]]))
         .collect())
+}
+
+/// A 2-D array of numbers, any shape (R, C) (a state-space matrix), copied.
+pub(crate) fn matrix(ob: &Bound<'_, PyAny>, name: &str) -> PyResult<Array2<f64>> {
+    let a = float_array(ob, name, "(R, C)")?;
+    let ro = a.readonly();
+    let v = ro.as_array();
+    let shape = v.shape().to_vec();
+    v.into_dimensionality::<numpy::ndarray::Ix2>()
+        .map(|m| m.to_owned())
+        .map_err(|_| shape_error(ob.py(), name, "(R, C)", &shape))
 }
 
 /// An argument of a `step`: one sample, or K of them stacked by rows for `run`.
@@ -159,15 +205,13 @@ impl Arg for f64 {
             .map_err(|_| invalid(ob.py(), format!("`{name}` must be a number")))
     }
     fn many(ob: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<Self>> {
-        if let Ok(a) = ob.extract::<PyReadonlyArray1<'_, f64>>() {
-            return Ok(a.as_array().to_vec());
+        let a = float_array(ob, name, "(K,)")?;
+        let ro = a.readonly();
+        let v = ro.as_array();
+        if v.ndim() != 1 {
+            return Err(shape_error(ob.py(), name, "(K,)", v.shape()));
         }
-        ob.extract().map_err(|_| {
-            invalid(
-                ob.py(),
-                format!("`{name}` must be a 1-D sequence of numbers (shape (K,))"),
-            )
-        })
+        Ok(v.iter().copied().collect())
     }
 }
 
@@ -449,14 +493,71 @@ macro_rules! new {
         impl $cls {
             #[new]
             #[pyo3(signature = (*, $($arg $(= $def)?,)* $(**$kw)?))]
-            #[allow(clippy::too_many_arguments)]
+            // the body runs in a closure of its own, so that its `?` and `return` end the body
+            // only, and the recorded arguments are attached to what it built
+            #[allow(clippy::too_many_arguments, clippy::redundant_closure_call)]
             fn new(
                 $py: Python<'_>,
                 $($arg: $ty,)*
                 $($kw: Option<&Bound<'_, pyo3::types::PyDict>>)?
-            ) -> PyResult<Self> $body
+            ) -> PyResult<Self> {
+                // the constructor's arguments as given (defaults filled in): its repr and its
+                // pickle ([`crate::batch::init_repr`], [`crate::batch::rebuild`])
+                let init = pyo3::types::PyDict::new($py);
+                $(init.set_item(stringify!($arg), &$arg)?;)*
+                $(if let Some(k) = $kw {
+                    init.update(k.as_mapping())?;
+                })?
+                let mut me: Self = (|| -> PyResult<Self> { $body })()?;
+                me.init = Some(init.unbind());
+                Ok(me)
+            }
+            /// `Cls(field=value, …)`: the arguments it was built with.
+            fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+                $crate::batch::init_repr(py, stringify!($cls), self.init.as_ref())
+            }
+            /// Pickling through the configuration: the same arguments build it again, fresh
+            /// (a controller's running state, its integrators and delay lines, starts over).
+            fn __reduce__<'py>(
+                slf: &Bound<'py, Self>,
+            ) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyAny>, Bound<'py, PyAny>))> {
+                $crate::batch::rebuild(slf.py(), slf.get_type().into_any(), slf.borrow().init.as_ref())
+            }
         }
     };
+}
+
+/// `Cls(a=1.0, b='x', …)` from the arguments a class was built with.
+pub(crate) fn init_repr(
+    py: Python<'_>,
+    cls: &str,
+    init: Option<&Py<pyo3::types::PyDict>>,
+) -> PyResult<String> {
+    let mut parts = Vec::new();
+    if let Some(d) = init {
+        for (k, v) in d.bind(py).iter() {
+            parts.push(format!("{}={}", k.str()?, v.repr()?));
+        }
+    }
+    Ok(format!("{cls}({})", parts.join(", ")))
+}
+
+/// `(rehab._rehab._rebuild, (cls, kwargs))`: what `__reduce__` returns.
+pub(crate) fn rebuild<'py>(
+    py: Python<'py>,
+    cls: Bound<'py, PyAny>,
+    init: Option<&Py<pyo3::types::PyDict>>,
+) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyAny>, Bound<'py, PyAny>))> {
+    let f = py.import("rehab._rehab")?.getattr("_rebuild")?;
+    let kw = init.map_or_else(
+        || pyo3::types::PyDict::new(py).into_any(),
+        |d| {
+            d.bind(py)
+                .copy()
+                .map_or_else(|_| pyo3::types::PyDict::new(py).into_any(), Bound::into_any)
+        },
+    );
+    Ok((f, (cls, kw)))
 }
 
 /// Read-only properties that forward to `self.inner`, each with its docstring:

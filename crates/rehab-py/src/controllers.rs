@@ -62,6 +62,7 @@ macro_rules! binding {
                 Self {
                     inner,
                     status: Status::Ok,
+                    init: None,
                 }
             }
         }
@@ -78,6 +79,8 @@ macro_rules! binding {
         pub struct $cls {
             inner: $inner,
             status: Status,
+            /// The arguments it was built with (repr, pickling).
+            init: Option<Py<PyDict>>,
             $($extra: $et,)*
         }
     };
@@ -130,10 +133,11 @@ binding!(
     /// kp, ki [1/s], kd [s], derivative filter `tf_s` [s], period `dt_s` [s], output limits.
     Pid(rehab_core::control::blocks::Pid);
     new(py, kp: f64, ki: f64 = 0.0, kd: f64 = 0.0, tf_s: f64 = 0.05, dt_s: f64,
-        out_min: f64 = NEG_INF, out_max: f64 = INF) {
+        out_min: Option<f64> = None, out_max: Option<f64> = None) {
         let mut cfg = rehab_core::control::blocks::PidConfig::parallel(kp, ki, kd, tf_s, dt_s);
-        cfg.out_min = out_min;
-        cfg.out_max = out_max;
+        // None: unbounded
+        cfg.out_min = out_min.unwrap_or(NEG_INF);
+        cfg.out_max = out_max.unwrap_or(INF);
         rehab_core::control::blocks::Pid::new(cfg).wrapped(py)
     }
 );
@@ -144,7 +148,15 @@ impl Pid {
     fn set_gains(&mut self, py: Python<'_>, kp: f64, ki: f64, kd: f64) -> PyResult<()> {
         let ti = if ki == 0.0 { f64::INFINITY } else { kp / ki };
         let td = if kp == 0.0 { 0.0 } else { kd / kp };
-        self.inner.set_gains(kp, ti, td).or_raise(py)
+        self.inner.set_gains(kp, ti, td).or_raise(py)?;
+        // the repr and a pickle show the gains in use
+        if let Some(init) = &self.init {
+            let d = init.bind(py);
+            d.set_item("kp", kp)?;
+            d.set_item("ki", ki)?;
+            d.set_item("kd", kd)?;
+        }
+        Ok(())
     }
 }
 sampled! {
@@ -229,6 +241,7 @@ binding!(
         Ok(Self {
             inner,
             status: Status::Ok,
+            init: None,
             cfg,
         })
     }
@@ -301,6 +314,7 @@ binding!(
         Ok(Self {
             inner,
             status: Status::Ok,
+            init: None,
             cfg,
         })
     }
@@ -558,10 +572,30 @@ impl Moughamir {
         )
         .or_raise(py)?;
         let m = rehab_core::control::impedance::Moughamir::new(cfg).or_raise(py)?;
+        let init = PyDict::new(py);
+        init.set_item("trajectory", trajectory)?;
+        init.set_item("mass_kg", mass_kg)?;
+        init.set_item("max_force_n", max_force_n)?;
+        init.set_item("max_error_m", max_error_m)?;
         Ok(Self {
             inner: (m, traj),
             status: Status::Ok,
+            init: Some(init.unbind()),
         })
+    }
+    /// `Moughamir(trajectory=…, mass_kg=…, …)`: the arguments it was built with.
+    fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+        crate::batch::init_repr(py, "Moughamir", self.init.as_ref())
+    }
+    /// Pickling through the configuration (its running state starts over).
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyAny>, Bound<'py, PyAny>))> {
+        crate::batch::rebuild(
+            slf.py(),
+            slf.get_type().into_any(),
+            slf.borrow().init.as_ref(),
+        )
     }
 }
 sampled! {
@@ -711,6 +745,8 @@ sampled! {
 #[pyclass(module = "rehab._rehab")]
 pub struct Supervisor {
     inner: rehab_core::safety::supervisor::Supervisor,
+    /// The arguments it was built with (repr, pickling).
+    init: Option<Py<PyDict>>,
 }
 
 record! { SafetyOutput {
@@ -733,7 +769,7 @@ new!(Supervisor(py, dt_s: f64, robot: Option<PyRef<'_, Robot>> = None; **config)
     let (inner, _) = build(py, SupervisorConfig::ur5(dt_s), config, |c| {
         rehab_core::safety::supervisor::Supervisor::new(model, c)
     })?;
-    Ok(Self { inner })
+    Ok(Self { inner, init: None })
 });
 
 #[pymethods]

@@ -5,7 +5,7 @@
 
 use nalgebra::SVector;
 use numpy::ndarray::Array2;
-use numpy::{Complex64, IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2};
+use numpy::{Complex64, IntoPyArray, PyArray1, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use rehab_core::analysis::chart::{Axis, Method, Param, TeachingInChart};
@@ -30,32 +30,30 @@ pub(crate) fn invalid(py: Python<'_>, msg: String) -> PyErr {
     Exc::InvalidInput.err(py, msg)
 }
 
-/// A length-N float vector from any sequence or 1-D array (ints are converted), finite, or an
-/// error naming the field.
+/// A length-N float vector from any array-like of numbers ([`batch::float_array`]: lists,
+/// ints, float32, views), finite, or an error naming the field and the shape.
 pub(crate) fn vecn<const N: usize>(ob: &Bound<'_, PyAny>, name: &str) -> PyResult<SVector<f64, N>> {
     let py = ob.py();
-    let bad_len = |n: usize| invalid(py, format!("`{name}` must have shape ({N},), got ({n},)"));
+    let want = format!("({N},)");
     let v: SVector<f64, N> = if let Ok(a) = ob.cast::<PyArray1<f64>>() {
         // the fast path: a float64 array, read in place (strided views included).
         // SAFETY: the GIL is held and the values are copied out before returning; no Rust
         // code holds a mutable borrow of a Python array here (numpy's borrow tracking, which
         // `readonly()` would add, costs more than the copy).
         let view = unsafe { a.as_array() };
-        (view.len() == N)
-            .then(|| SVector::from_iterator(view.iter().copied()))
-            .ok_or(view.len())
+        if view.len() != N {
+            return Err(batch::shape_error(py, name, &want, view.shape()));
+        }
+        SVector::from_iterator(view.iter().copied())
     } else {
-        let list: Vec<f64> = ob.extract().map_err(|_| {
-            invalid(
-                py,
-                format!("`{name}` must be a sequence of {N} numbers (shape ({N},))"),
-            )
-        })?;
-        (list.len() == N)
-            .then(|| SVector::from_column_slice(&list))
-            .ok_or(list.len())
-    }
-    .map_err(bad_len)?;
+        let a = batch::float_array(ob, name, &want)?;
+        let ro = a.readonly();
+        let view = ro.as_array();
+        if view.shape() != [N] {
+            return Err(batch::shape_error(py, name, &want, view.shape()));
+        }
+        SVector::from_iterator(view.iter().copied())
+    };
     if v.iter().any(|x| !x.is_finite()) {
         return Err(invalid(
             py,
@@ -111,6 +109,8 @@ pub(crate) fn core_err_msg(py: Python<'_>, e: &RehabError, msg: String) -> PyErr
 #[pyclass(module = "rehab._rehab", frozen)]
 struct TeachingIn {
     inner: CoreTeachingIn,
+    /// The arguments it was built with (repr, pickling).
+    init: Option<Py<PyDict>>,
 }
 
 impl TeachingIn {
@@ -125,7 +125,7 @@ impl TeachingIn {
 
 new!(TeachingIn(py, m2: f64, s2: f64, tau: f64, s1: Option<f64> = None) {
     CoreTeachingIn::new(m2, s2, tau, s1)
-        .map(|inner| Self { inner })
+        .map(|inner| Self { inner, init: None })
         .or_raise(py)
 });
 
@@ -210,14 +210,58 @@ fn param(py: Python<'_>, name: &str) -> PyResult<Param> {
     })
 }
 
+/// A chart axis given as a tuple `(name, start, stop, n)`, checked by its argument's name.
+fn axis_spec(ob: &Bound<'_, PyAny>, arg: &str) -> PyResult<(String, f64, f64, i64)> {
+    let py = ob.py();
+    let form = "a tuple (name, start, stop, n), e.g. (\"kp\", 0.0, 0.05, 100)";
+    let items: Vec<Bound<'_, PyAny>> = if ob.is_instance_of::<pyo3::types::PyString>() {
+        return Err(invalid(py, format!("`{arg}` must be {form}, got a string")));
+    } else {
+        ob.try_iter()
+            .and_then(|it| it.collect::<PyResult<Vec<_>>>())
+            .map_err(|_| invalid(py, format!("`{arg}` must be {form}")))?
+    };
+    if items.len() != 4 {
+        return Err(invalid(
+            py,
+            format!("`{arg}` must be {form}, got {} items", items.len()),
+        ));
+    }
+    let name: String = items[0].extract().map_err(|_| {
+        invalid(
+            py,
+            format!("`{arg}[0]` (the parameter's name) must be a string"),
+        )
+    })?;
+    let num = |i: usize, what: &str| -> PyResult<f64> {
+        if items[i].is_instance_of::<pyo3::types::PyBool>() {
+            return Err(invalid(
+                py,
+                format!("`{arg}[{i}]` ({what}) must be a number, got bool"),
+            ));
+        }
+        items[i]
+            .extract()
+            .map_err(|_| invalid(py, format!("`{arg}[{i}]` ({what}) must be a number")))
+    };
+    let (lo, hi) = (num(1, "start")?, num(2, "stop")?);
+    let n: i64 = items[3].extract().map_err(|_| {
+        invalid(
+            py,
+            format!("`{arg}[3]` (n, the number of points) must be an integer"),
+        )
+    })?;
+    Ok((name, lo, hi, n))
+}
+
 /// A stability chart: dict with x, y (1-D), spectral_radius and stable (2-D, [y, x]).
 #[pyfunction]
 #[pyo3(signature = (x, y, *, m2=3.0, s2=1200.0, tau=0.03, kp=0.01, delay=1, method="closed-form"))]
 #[allow(clippy::too_many_arguments)]
 fn chart<'py>(
     py: Python<'py>,
-    x: (String, f64, f64, i64),
-    y: (String, f64, f64, i64),
+    x: &Bound<'_, PyAny>,
+    y: &Bound<'_, PyAny>,
     m2: f64,
     s2: f64,
     tau: f64,
@@ -226,6 +270,16 @@ fn chart<'py>(
     method: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
     let delay = count(py, delay, "delay")?;
+    let (x, y) = (axis_spec(x, "x")?, axis_spec(y, "y")?);
+    if x.0 == y.0 {
+        return Err(invalid(
+            py,
+            format!(
+                "`x` and `y` are both `{}`: a chart needs two different parameters",
+                x.0
+            ),
+        ));
+    }
     let base = CoreTeachingIn::new(m2, s2, tau, None).or_raise(py)?;
     let (xn, yn) = (count(py, x.3, "x.n")?, count(py, y.3, "y.n")?);
     let ax = Axis::new(param(py, &x.0)?, x.1, x.2, xn).or_raise(py)?;
@@ -491,6 +545,15 @@ impl Robot {
 }
 
 record! { Ur5Singularity { shoulder_m, elbow, wrist } }
+
+/// Rebuild a pickled controller or analysis object: `cls(**kwargs)` (their `__reduce__`).
+#[pyfunction]
+fn _rebuild<'py>(
+    cls: &Bound<'py, PyAny>,
+    kwargs: &Bound<'py, PyDict>,
+) -> PyResult<Bound<'py, PyAny>> {
+    cls.call((), Some(kwargs))
+}
 
 /// Rebuild a pickled [`Robot`] (its `__reduce__`).
 #[pyfunction]
@@ -761,15 +824,12 @@ fn dmat_out<'py>(py: Python<'py>, m: &nalgebra::DMatrix<f64>) -> Bound<'py, PyAr
     Array2::from_shape_fn(m.shape(), |(i, j)| m[(i, j)]).into_pyarray(py)
 }
 
-fn dmat(
-    py: Python<'_>,
-    a: &PyReadonlyArray2<'_, f64>,
-    name: &str,
-) -> PyResult<nalgebra::DMatrix<f64>> {
-    let v = a.as_array();
+/// A 2-D array-like of numbers ([`batch::matrix`]), finite, as a matrix.
+fn dmat(ob: &Bound<'_, PyAny>, name: &str) -> PyResult<nalgebra::DMatrix<f64>> {
+    let v = batch::matrix(ob, name)?;
     let (r, c) = (v.nrows(), v.ncols());
     if v.iter().any(|x| !x.is_finite()) {
-        return Err(invalid(py, format!("`{name}` must be finite")));
+        return Err(invalid(ob.py(), format!("`{name}` must be finite")));
     }
     Ok(nalgebra::DMatrix::from_fn(r, c, |i, j| v[[i, j]]))
 }
@@ -782,10 +842,10 @@ fn dmat(
 #[allow(clippy::too_many_arguments)]
 fn sampled_loop<'py>(
     py: Python<'py>,
-    a: PyReadonlyArray2<'_, f64>,
-    b: PyReadonlyArray2<'_, f64>,
-    c: PyReadonlyArray2<'_, f64>,
-    e: Option<PyReadonlyArray2<'_, f64>>,
+    a: &Bound<'_, PyAny>,
+    b: &Bound<'_, PyAny>,
+    c: &Bound<'_, PyAny>,
+    e: Option<&Bound<'_, PyAny>>,
     law: &str,
     kp: f64,
     ki: f64,
@@ -800,13 +860,12 @@ fn sampled_loop<'py>(
         count(py, free_modes, "free_modes")?,
     );
     use rehab_core::analysis::sampled::{ContinuousPlant, ControlLaw, SampledLoop};
-    let am = dmat(py, &a, "a")?;
-    let em = match &e {
-        Some(x) => dmat(py, x, "e")?,
+    let am = dmat(a, "a")?;
+    let em = match e {
+        Some(x) => dmat(x, "e")?,
         None => nalgebra::DMatrix::zeros(am.nrows(), 0),
     };
-    let mut plant =
-        ContinuousPlant::new(am, dmat(py, &b, "b")?, dmat(py, &c, "c")?, em).or_raise(py)?;
+    let mut plant = ContinuousPlant::new(am, dmat(b, "b")?, dmat(c, "c")?, em).or_raise(py)?;
     plant.free_modes = free_modes;
     let l = ControlLaw::from_name(law, kp, ki, kd, tf_s).ok_or_else(|| {
         invalid(
@@ -836,7 +895,7 @@ fn sampled_loop<'py>(
 /// Robust certificate of the teaching-in loop over an interval of s2 [N/m] (clarabel SDP):
 /// dict(certified, decay_rate, worst_frozen_radius, lyapunov, maps).
 #[pyfunction]
-#[pyo3(signature = (*, m2, kp, tau, s2_range, tau_range=None, delays=vec![1], points=12))]
+#[pyo3(signature = (*, m2, kp, tau, s2_range, tau_range=None, delays=vec![1], points=12), text_signature = "(*, m2, kp, tau, s2_range, tau_range=None, delays=[1], points=12)")]
 #[allow(clippy::too_many_arguments)]
 fn certify<'py>(
     py: Python<'py>,
@@ -881,8 +940,10 @@ fn _rehab(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sampled_loop, m)?)?;
     m.add_function(wrap_pyfunction!(certify, m)?)?;
     m.add_class::<TeachingIn>()?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<Robot>()?;
     m.add_function(wrap_pyfunction!(_robot_from_state, m)?)?;
+    m.add_function(wrap_pyfunction!(_rebuild, m)?)?;
     m.add_function(wrap_pyfunction!(chart, m)?)?;
     m.add_function(wrap_pyfunction!(run_session, m)?)?;
     m.add_function(wrap_pyfunction!(default_scenario, m)?)?;

@@ -13,7 +13,7 @@ Thin bindings over the Rust crates rehab-core and rehab-sim:
 Units are SI, angles in radians.
 """
 from . import analysis, control, io, plot, sim, sweeps
-from ._rehab import Robot
+from ._rehab import Robot, __version__
 from .errors import (
     InvalidInputError,
     NumericalError,
@@ -21,9 +21,10 @@ from .errors import (
     SimulationError,
     UnreachableError,
 )
-from .sweeps import RayExecutor, grid, sweep
+from .sweeps import RayExecutor, grid, sweep, to_frame
 
 __all__ = [
+    "__version__",
     "analysis",
     "control",
     "io",
@@ -32,6 +33,7 @@ __all__ = [
     "sweeps",
     "sweep",
     "grid",
+    "to_frame",
     "RayExecutor",
     "Robot",
     "RehabError",

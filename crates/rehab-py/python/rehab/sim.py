@@ -10,22 +10,23 @@ from ._rehab import default_scenario, run_session
 
 def _scenario(scenario):
     """(TOML text or dict, name for messages) of a path, TOML text, dict or None. A dict is
-    read by serde as the typed scenario (numpy scalars and arrays are accepted)."""
+    read by serde as the typed scenario (numpy scalars and arrays are accepted). A string that
+    names an existing file is a path, whatever its suffix; a path-like, or a one-line string
+    ending in ``.toml`` (any case), that names no file raises :class:`FileNotFoundError`."""
     if scenario is None:
         return default_scenario(), "<embedded default>"
     if isinstance(scenario, dict):
         return scenario, "<dict>"
-    if isinstance(scenario, os.PathLike) or (
-        isinstance(scenario, str) and "\n" not in scenario and scenario.endswith(".toml")
-    ):
+    one_line = isinstance(scenario, str) and "\n" not in scenario
+    if isinstance(scenario, os.PathLike) or (one_line and os.path.isfile(scenario)):
         p = pathlib.Path(scenario)
-        if not p.exists():
-            from .errors import InvalidInputError
-
-            raise InvalidInputError(f"scenario file {p} does not exist")
+        if not p.is_file():
+            raise FileNotFoundError(2, "No such scenario file", str(p))
         return p.read_text(), str(p)
+    if one_line and scenario.strip().lower().endswith(".toml"):
+        raise FileNotFoundError(2, "No such scenario file", scenario)
     if not isinstance(scenario, str):
-        raise TypeError("`scenario`: a path, TOML text, a dict or None")
+        raise TypeError(f"`scenario`: a path, TOML text, a dict or None, got {type(scenario).__name__}")
     return scenario, "<text>"
 
 
