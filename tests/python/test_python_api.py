@@ -300,3 +300,35 @@ def test_a_scenario_sweep_is_one_row_per_session():
     assert len(df) == 2 and list(df["controller.reference_n"]) == [5.0, 10.0]
     assert {"simulated_s", "safety_state", "kind"} <= set(df.columns)
     np.testing.assert_allclose(df["simulated_s"], 0.1)
+
+
+# --- the summary's schema -------------------------------------------------------------------
+
+def _keys(d, prefix=""):
+    out = set()
+    for k, v in d.items():
+        out.add(prefix + k)
+        if isinstance(v, dict) and k != "messages":
+            out |= _keys(v, prefix + k + ".")
+    return out
+
+
+@pytest.mark.parametrize("scenario", sorted(p.name for p in (ROOT / "scenarios").glob("*.toml") if not p.name.startswith("ur_")))
+def test_every_summary_key_is_documented_and_every_documented_key_is_there(scenario):
+    # short sessions, but the ones whose protocol needs its length (the isometric pushes, a
+    # teaching-in before its replay) run as shipped
+    long = scenario.startswith(("isometric", "teaching_then"))
+    s = rehab.sim.summary(str(ROOT / "scenarios" / scenario), overrides=None if long else {"session.duration_s": 0.3})
+    documented = {f["name"] for f in rehab.sim.fields(s["kind"])}
+    keys = _keys(s)
+    assert keys - documented == set(), scenario
+    # what a simulated session leaves out: the robot's section, and a guard not enabled
+    missing = documented - keys
+    assert all(m == "robot" or m.startswith("robot.") or m.startswith("guard") for m in missing), missing
+
+
+def test_fields_explain_the_score():
+    score = next(f for f in rehab.sim.fields("thesis-hybrid") if f["name"] == "score")
+    assert "scores 0" in score["description"] and "[points, 0–100]" in score["description"]
+    with pytest.raises(InvalidInputError, match="thesis-hybrid"):
+        rehab.sim.fields("no-such-kind")

@@ -713,6 +713,13 @@ fn run_session(
     serde_json::to_string(&summary).map_err(|e| Exc::Numerical.err(py, e.to_string()))
 }
 
+/// The summary's fields as JSON: [{name, kind, json_type, description}] (`rehab-sim fields`).
+#[pyfunction]
+fn summary_fields() -> PyResult<String> {
+    serde_json::to_string(&rehab_sim::summary::fields())
+        .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))
+}
+
 /// The embedded default scenario (TOML text).
 #[pyfunction]
 fn default_scenario() -> &'static str {
@@ -947,6 +954,7 @@ fn _rehab(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(chart, m)?)?;
     m.add_function(wrap_pyfunction!(run_session, m)?)?;
     m.add_function(wrap_pyfunction!(default_scenario, m)?)?;
+    m.add_function(wrap_pyfunction!(summary_fields, m)?)?;
     m.add_function(wrap_pyfunction!(read_mcap, m)?)?;
     Ok(())
 }

@@ -44,6 +44,17 @@ enum Cmd {
     /// The session kinds (`controller.kind`): each one's path, the patients it takes, its
     /// settings and what it does, from the one table that registers them.
     Kinds,
+    /// The summary's fields: each one's key, type, unit, meaning and when it is null, the
+    /// common ones and then each kind's, from the summary's own doc comments (as
+    /// `docs/summary.md` and Python's `rehab.sim.fields()` give them).
+    Fields {
+        /// A JSON array in place of the Markdown tables.
+        #[arg(long, conflicts_with = "markdown")]
+        json: bool,
+        /// Markdown tables, one per section (the default).
+        #[arg(long)]
+        markdown: bool,
+    },
     /// Validate a scenario without running it.
     Check {
         /// Scenario file.
@@ -972,6 +983,16 @@ fn main() -> ExitCode {
                 }
             }
             Ok(())
+        }
+        Cmd::Fields { json, .. } => {
+            if *json {
+                serde_json::to_string_pretty(&rehab_sim::summary::fields())
+                    .map(|t| println!("{t}"))
+                    .map_err(Into::into)
+            } else {
+                print!("{}", rehab_sim::summary::fields_markdown());
+                Ok(())
+            }
         }
         Cmd::Check { scenario } => {
             load_scenario(Some(scenario), &[]).map(|_| println!("{}: ok", scenario.display()))

@@ -40,3 +40,20 @@ fn the_readme_tables_are_the_reports_output() {
         "a scenario added or removed: refresh the README's table"
     );
 }
+
+/// docs/summary.md's field tables are `rehab-sim fields --markdown` (issue #28: the summary's
+/// schema written once, in its doc comments).
+#[test]
+fn the_summary_page_is_the_fields_output() {
+    let root = format!("{}/../..", env!("CARGO_MANIFEST_DIR"));
+    let page = std::fs::read_to_string(format!("{root}/docs/summary.md")).unwrap();
+    let open = page.find("<!-- rehab-sim fields ").unwrap();
+    let body = &page[open..];
+    let body = &body[body.find('\n').unwrap() + 1..];
+    let body = &body[..body.find("<!-- end of rehab-sim fields -->").unwrap()];
+    assert_eq!(
+        body,
+        rehab_sim::summary::fields_markdown(),
+        "docs/summary.md differs: paste `rehab-sim fields --markdown` between its markers"
+    );
+}

@@ -5,7 +5,7 @@ import pathlib
 import tempfile
 
 from . import io
-from ._rehab import default_scenario, run_session
+from ._rehab import default_scenario, run_session, summary_fields
 
 
 def _scenario(scenario):
@@ -28,6 +28,24 @@ def _scenario(scenario):
     if not isinstance(scenario, str):
         raise TypeError(f"`scenario`: a path, TOML text, a dict or None, got {type(scenario).__name__}")
     return scenario, "<text>"
+
+
+def fields(kind=None):
+    """The summary's fields: a list of dicts ``name`` (the key; nested ones dotted, such as
+    ``robot.packages``), ``kind`` (the ``controller.kind`` whose section it is; None: every
+    session has it), ``json_type`` (``"number | null"`` where it can be None) and
+    ``description`` (what it is, its unit in brackets, when it is None). ``kind="..."``: the
+    common fields and that kind's only. The same list as ``rehab-sim fields`` and
+    ``docs/summary.md``, from the summary's doc comments."""
+    out = json.loads(summary_fields())
+    if kind is not None:
+        kinds = {f["kind"] for f in out if f["kind"]}
+        if kind not in kinds:
+            from .errors import InvalidInputError
+
+            raise InvalidInputError(f"kind = {kind!r}: expected one of {', '.join(sorted(kinds))}")
+        out = [f for f in out if f["kind"] in (None, kind)]
+    return out
 
 
 def summary(scenario=None, *, overrides=None):

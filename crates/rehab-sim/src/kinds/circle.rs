@@ -279,11 +279,15 @@ pub fn path_points(p: &CirclePath) -> Vec<[f64; 3]> {
 }
 
 /// The therapy circle (Blokkum §2.6 and ch. 6).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct CircleSummary {
-    /// Path score (0–100), Blokkum §2.6.
+    /// Path score [points, 0–100], Blokkum §2.6: the circle in 10 segments, each worth
+    /// 10·max(0, 1 − ē/2 cm), ē its mean radial error; a segment where the robot helped (the
+    /// trigger on and the robot pushing along the path) or that was never reached scores 0.
+    /// The score counts what the patient did unaided: a weak or spastic patient whom the
+    /// robot assists on every segment scores 0, however well the circle is followed.
     pub score: f64,
-    /// Turns around the circle.
+    /// Turns around the circle [1].
     pub turns: f64,
     /// Force error F_ref − total, mean [N], while triggered after the first 2 s (None: no
     /// such sample, e.g. a session of 2 s or less, or a patient who never triggers).
@@ -292,19 +296,21 @@ pub struct CircleSummary {
     pub force_error_rms_n: Option<f64>,
     /// Its peak [N].
     pub force_error_peak_n: Option<f64>,
-    /// Variance of the total force along the path [N²], as the force error.
+    /// Variance of the total force along the path [N²], over the force error's samples (None
+    /// as the force error).
     pub total_force_variance_n2: Option<f64>,
-    /// Mean total force along the path [N], as the force error.
+    /// Mean total force along the path [N], over the force error's samples (None as the force
+    /// error).
     pub total_force_mean_n: Option<f64>,
-    /// Mean robot force along the path [N].
+    /// Mean robot force along the path [N] (None: no controller sample).
     pub control_force_mean_n: Option<f64>,
-    /// Share of the positive work done by the robot.
+    /// Share of the positive work done by the robot [1] (0: the patient did all of it).
     pub assistance_ratio: f64,
-    /// Radial error RMS [m].
+    /// Radial error RMS [m] (None: no controller sample).
     pub radial_error_rms_m: Option<f64>,
-    /// Peak radial error [m].
+    /// Peak radial error [m] (None: no controller sample).
     pub radial_error_peak_m: Option<f64>,
-    /// Fraction of controller samples with the trigger on.
+    /// Fraction of controller samples with the trigger on [1] (None: no controller sample).
     pub triggered_fraction: Option<f64>,
 }
 

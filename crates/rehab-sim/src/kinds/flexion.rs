@@ -216,9 +216,9 @@ pub fn path_points(path: &FlexionPath) -> Vec<[f64; 3]> {
 }
 
 /// Moughamir et al.'s flexion.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct FlexionSummary {
-    /// Mean α index, 1 − ‖x̃‖/x̃max.
+    /// Mean α index, 1 − ‖x̃‖/x̃max [1].
     pub alpha_index: f64,
     /// Mean distance of the flange to the desired point [m].
     pub mean_position_error_m: f64,

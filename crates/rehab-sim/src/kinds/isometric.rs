@@ -434,7 +434,7 @@ pub const LIMITS: KindLimits = KindLimits {
 };
 
 /// The isometric assessment's section: one entry per direction, in the protocol's order.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct IsometricSummary {
     /// The push directions, base xz plane, from +x toward +z [rad].
     pub directions_rad: Vec<f64>,

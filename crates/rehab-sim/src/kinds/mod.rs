@@ -29,7 +29,12 @@ pub trait Kind {
     type Settings: Serialize + DeserializeOwned + Default + Clone + std::fmt::Debug + PartialEq;
     /// The kind's section of the summary (flattened into it: named fields, None where a
     /// figure has nothing behind it).
-    type Section: Serialize + Clone + std::fmt::Debug + PartialEq + SectionText;
+    type Section: Serialize
+        + schemars::JsonSchema
+        + Clone
+        + std::fmt::Debug
+        + PartialEq
+        + SectionText;
     /// One line: what the kind does, and after whom.
     const ABOUT: &'static str;
     /// The `path.kind` it runs on (None: it takes no `[path]`).
@@ -131,6 +136,9 @@ pub struct KindInfo {
     pub accepts: fn(PatientKind) -> bool,
     /// [`Kind::patient_fields`].
     pub patient_fields: fn(PatientKind) -> &'static [&'static str],
+    /// The JSON schema of [`Kind::Section`], its doc comments as descriptions (the summary's
+    /// fields, [`crate::summary::fields`]).
+    pub section_schema: fn() -> schemars::Schema,
 }
 
 fn read_error<T: DeserializeOwned>(t: &toml::Table) -> Option<String> {
@@ -154,8 +162,13 @@ impl KindInfo {
             read_error: read_error::<K::Settings>,
             accepts: K::accepts,
             patient_fields: K::patient_fields,
+            section_schema: section_schema::<K::Section>,
         }
     }
+}
+
+fn section_schema<T: schemars::JsonSchema>() -> schemars::Schema {
+    schemars::schema_for!(T)
 }
 
 /// The kind named `name`.

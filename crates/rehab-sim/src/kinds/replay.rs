@@ -369,7 +369,7 @@ pub fn build(sc: &Setup, c: &TeachReplaySettings) -> Result<Session, SimError> {
 }
 
 /// A tracked path (the replay).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct TrackingSummary {
     /// Mean distance of the flange to the commanded point in force [m].
     pub mean_position_error_m: f64,
@@ -381,7 +381,7 @@ pub struct TrackingSummary {
 
 /// The replay's section: teaching-in's, then the tracking of the path it taught (None: a
 /// stop ended the session before the replay began).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct ReplaySummary {
     /// The teaching phase.
     #[serde(flatten)]

@@ -168,13 +168,13 @@ pub fn build(
 }
 
 /// The singularity pass (Sharifi et al.).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct PassSummary {
     /// Mean position error of the orthosis frame to the line [m].
     pub mean_position_error_m: f64,
     /// Its peak [m].
     pub radial_error_peak_m: f64,
-    /// Singularity-robust region switches.
+    /// Singularity-robust region switches [count].
     pub region_switches: u32,
 }
 

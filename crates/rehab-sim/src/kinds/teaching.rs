@@ -625,33 +625,35 @@ pub fn run(r: &TeachingInRun) -> Result<(Vec<f64>, Vec<f64>), SimError> {
 }
 
 /// Teaching-in (Kovács & Stépán).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct TeachingSummary {
     /// The sensed force error over the steady phase, mean [N] (None when a stop cut it).
     pub force_error_mean_n: Option<f64>,
     /// Its RMS [N].
     pub force_error_rms_n: Option<f64>,
-    /// The largest sensed force error over the run [N].
+    /// The largest sensed force error over the run [N] (None: no controller sample).
     pub force_error_peak_n: Option<f64>,
-    /// The steady force-error ratio |ΔF/F0| measured (Kovács & Stépán eq. 7).
+    /// The steady force-error ratio |ΔF/F0| measured [1] (Kovács & Stépán eq. 7; None: no
+    /// steady phase, or no final force to divide by).
     pub force_error_ratio: Option<f64>,
     /// The frequency of the sensed force's vibration [Hz], reported only when the
     /// oscillation grows (a self-excited vibration, Kovács & Stépán §4); a decaying
     /// oscillation is no vibration (None).
     pub vibration_hz: Option<f64>,
-    /// The measured growth of the sensed force's oscillation per controller sample, before
-    /// any stop (None: too few samples to measure).
+    /// The measured growth of the sensed force's oscillation per controller sample [1] (> 1:
+    /// growing), before any stop (None: too few samples to measure).
     pub growth_per_sample: Option<f64>,
-    /// The spectral radius ρ the analysis gives for the same m2, s2, s1, τ and kp (Kovács &
+    /// The spectral radius ρ [1] the analysis gives for the same m2, s2, s1, τ and kp (Kovács &
     /// Stépán eq. (17)); None where the analysis does not describe the session (d ≠ 1, a
     /// damped relaxer, the guard scheduling kp, or an arm in the cuff).
     pub spectral_radius: Option<f64>,
-    /// With the stability guard on: what it estimated and scheduled.
+    /// With the stability guard on: what it estimated and scheduled (None: `guard.enabled`
+    /// false).
     pub guard: Option<GuardSummary>,
 }
 
 /// The stability guard's record over a session (`rehab_core::control::guard`).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct GuardSummary {
     /// Its stiffness estimate ŝ at the end [N/m].
     pub stiffness_n_per_m: f64,
@@ -662,7 +664,7 @@ pub struct GuardSummary {
     pub kp_s_per_kg: f64,
     /// The gain asked for, `controller.kp_s_per_kg` [s/kg].
     pub kp_nominal_s_per_kg: f64,
-    /// The smallest margin 1 − kp/kp_crit over the second half of the session.
+    /// The smallest margin 1 − kp/kp_crit over the second half of the session [1].
     pub margin_min: f64,
     /// The delay its kp_crit was for at the end [samples]: the scenario's d, or on a robot
     /// the delay measured (d plus the link's round trip beyond one period, rounded up).
