@@ -89,11 +89,11 @@ def test_session_overview_takes_what_read_mcap_returns(session_log):
     channels = rehab.io.read_mcap(str(session_log["path"]))
     for given in (channels, {"channels": channels}):
         fig = rehab.plot.session_overview(given)
-        # four panels, the mode/safety one with its twin axis for the safety state
-        assert len(fig.axes) == 5 and fig._suptitle is not None
-        assert [a.get_title() for a in fig.axes[:4]] == [
-            "flange path (base frame)", "forces", "triggered assistance",
-            "mode (left) and safety state (right)"]
+        # the circle's panels: its mode never changes, so the safety state has no twin axis
+        assert fig._suptitle is not None
+        assert [a.get_title() for a in fig.axes] == [
+            "flange path (base frame)", "forces", "radial error", "triggered assistance",
+            "safety state"]
     with pytest.raises(InvalidInputError, match="read_mcap"):
         rehab.plot.session_overview({"summary": {}})
 

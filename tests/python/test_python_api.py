@@ -332,3 +332,67 @@ def test_fields_explain_the_score():
     assert "scores 0" in score["description"] and "[points, 0–100]" in score["description"]
     with pytest.raises(InvalidInputError, match="thesis-hybrid"):
         rehab.sim.fields("no-such-kind")
+
+
+# --- plots -----------------------------------------------------------------------------------
+
+OVERVIEWS = {  # scenario (None: the default), seconds, the panels the kind shows
+    None: (3.0, ["flange path (base frame)", "forces", "radial error", "triggered assistance", "safety state"]),
+    "teaching_in_oscillating.toml": (2.0, ["flange path (base frame)", "forces", "teaching-in speed", "safety state"]),
+    "moughamir_flexion_10cm.toml": (1.0, ["flange path (base frame)", "distance to x_d", "safety state"]),
+    "isometric_8_directions.toml": (None, ["flange path (base frame)", "forces", "safety state"]),
+    "teaching_then_replay.toml": (None, ["flange path (base frame)", "forces", "tracking error", "safety state"]),
+}
+
+
+@pytest.mark.parametrize("scenario", list(OVERVIEWS), ids=lambda s: s or "default")
+def test_the_overview_shows_the_kinds_panels_and_no_empty_one(scenario):
+    """Every panel draws finite data, every legend entry is a drawn line, no tick label is
+    under 8 pt, and the panels are the kind's (issue #28)."""
+    matplotlib = pytest.importorskip("matplotlib")
+    matplotlib.use("Agg")
+    seconds, titles = OVERVIEWS[scenario]
+    path = str(ROOT / "scenarios" / scenario) if scenario else None
+    r = rehab.sim.run(path, overrides={"session.duration_s": seconds} if seconds else None)
+    fig = rehab.plot.session_overview(r)
+    main = [a for a in fig.axes if a.get_title()]
+    assert [a.get_title() for a in main] == titles
+    for ax in fig.axes:
+        lines = [ln for ln in ax.get_lines() if np.isfinite(np.asarray(ln.get_ydata(), float)).any()]
+        assert lines or not ax.get_title(), ax.get_title()
+        legend = ax.get_legend()
+        if legend is not None:
+            drawn = {ln.get_label() for ln in lines}
+            assert {t.get_text() for t in legend.get_texts()} <= drawn
+        for label in ax.get_xticklabels() + ax.get_yticklabels():
+            assert label.get_fontsize() >= 8
+    if scenario == "teaching_in_oscillating.toml":
+        forces = next(a for a in main if a.get_title() == "forces")
+        assert [t.get_text() for t in forces.get_legend().get_texts()] == ["sensed axial force"]
+        assert "along the sensor's axis" in forces.get_ylabel()
+    if scenario is None:
+        forces = next(a for a in main if a.get_title() == "forces")
+        ref = next(ln for ln in forces.get_lines() if ln.get_label() == "reference")
+        total = next(ln for ln in forces.get_lines() if ln.get_label().startswith("total"))
+        # the reference is drawn dashed over the broader total: neither hides the other
+        assert ref.get_linestyle() == "--" and ref.get_zorder() > total.get_zorder()
+        assert total.get_linewidth() > ref.get_linewidth()
+    matplotlib.pyplot.close(fig)
+
+
+@pytest.mark.parametrize("x,y", [(("gamma", 0.05, 2.0, 40), ("p", -1.0, 1.5, 40)),
+                                 (("tau", 0.002, 0.05, 40), ("kp", 0.0005, 0.05, 40))])
+def test_the_stability_chart_draws_any_chart_with_labelled_contours(x, y):
+    matplotlib = pytest.importorskip("matplotlib")
+    matplotlib.use("Agg")
+    fig, ax, c = rehab.plot.stability_chart(x, y)
+    assert (c["x_name"], c["y_name"]) == (x[0], y[0])
+    assert ax.get_xlabel() == rehab.plot.AXIS_LABELS[x[0]] and ax.get_ylabel() == rehab.plot.AXIS_LABELS[y[0]]
+    assert any(t.get_text().startswith("ρ = ") for t in ax.texts), "contours unlabelled"
+    # the same drawing from a chart computed beforehand
+    fig2, ax2, c2 = rehab.plot.stability_chart(chart=rehab.analysis.chart(x, y))
+    np.testing.assert_array_equal(c2["spectral_radius"], c["spectral_radius"])
+    for label in ax.get_xticklabels() + ax.get_yticklabels():
+        assert label.get_fontsize() >= 8
+    matplotlib.pyplot.close(fig)
+    matplotlib.pyplot.close(fig2)

@@ -254,7 +254,8 @@ fn axis_spec(ob: &Bound<'_, PyAny>, arg: &str) -> PyResult<(String, f64, f64, i6
     Ok((name, lo, hi, n))
 }
 
-/// A stability chart: dict with x, y (1-D), spectral_radius and stable (2-D, [y, x]).
+/// A stability chart: dict with x, y (1-D), x_name, y_name (the parameters), spectral_radius
+/// and stable (2-D, [y, x]).
 #[pyfunction]
 #[pyo3(signature = (x, y, *, m2=3.0, s2=1200.0, tau=0.03, kp=0.01, delay=1, method="closed-form"))]
 #[allow(clippy::too_many_arguments)]
@@ -303,6 +304,8 @@ fn chart<'py>(
     let d = PyDict::new(py);
     d.set_item("x", ax.values().into_pyarray(py))?;
     d.set_item("y", ay.values().into_pyarray(py))?;
+    d.set_item("x_name", &x.0)?;
+    d.set_item("y_name", &y.0)?;
     d.set_item("spectral_radius", rho.into_pyarray(py))?;
     d.set_item("stable", stable.into_pyarray(py))?;
     Ok(d)
