@@ -59,9 +59,11 @@ export REHAB_SIM_BIN="$PWD/target/debug/rehab-sim"
 # test dependencies: MCAP readers (log checks), matplotlib (plots, examples), Dask (the
 # sweep on a LocalCluster), Ray (the sweep through rehab.RayExecutor on a local Ray), mypy
 # (stubtest of the .pyi), pandas (read_mcap's DataFrames), ur_rtde (an RTDE client that is
-# not ours, against serve-ur), pin (Pinocchio: the whole-tree model the Robot is checked against)
+# not ours, against serve-ur), pin (Pinocchio: the whole-tree model the Robot is checked against),
+# pdoc (the API reference, built with warnings as errors), nbclient, nbformat and ipykernel (the
+# tutorial notebook, executed)
 # (installed once, into the wheel stage's venv)
-test_deps=(numpy mcap mcap-ros2-support pytest hypothesis matplotlib "dask[distributed]" ray mypy pandas ur_rtde pin)
+test_deps=(numpy mcap mcap-ros2-support pytest hypothesis matplotlib "dask[distributed]" ray mypy pandas ur_rtde pin pdoc nbclient nbformat ipykernel)
 # `pip install .` from the source tree
 python3 -m pip install -q --disable-pip-version-check .
 (cd /tmp && python3 -c "import rehab; assert rehab.analysis.TeachingIn(m2=3.0, s2=1200.0, tau=0.03).critical_gain > 0")

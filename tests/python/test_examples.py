@@ -10,7 +10,7 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
-@pytest.mark.parametrize("name", ["stability_chart.py", "four_patients.py", "teaching_in.py"])
+@pytest.mark.parametrize("name", ["stability_chart.py", "four_patients.py", "teaching_in.py", "overview.py"])
 def test_example_runs(name, tmp_path):
     pytest.importorskip("matplotlib")
     env = {**os.environ, "MPLBACKEND": "Agg", "REHAB_QUICK": "1"}

@@ -118,7 +118,7 @@ enum Cmd {
     /// `rearm` and Enter to re-arm the program after a stop (the next connection finds it
     /// playing).
     ServeUr(ServeUrArgs),
-    /// The README's tables, as Markdown: every shipped scenario run with its figures, and the
+    /// The tables of docs/sessions.md, as Markdown: every shipped scenario run with its figures, and the
     /// Kovács & Stépán case study computed (`tests/readme_figures.rs` holds the README to
     /// this output).
     Report {

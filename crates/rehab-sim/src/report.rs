@@ -129,9 +129,9 @@ pub fn teaching_in_text(ti: &TeachingIn, kp: Option<f64>) -> String {
     s
 }
 
-/// The README's scenario table (`rehab-sim report scenarios`): every shipped
+/// The scenario table of docs/sessions.md (`rehab-sim report scenarios`): every shipped
 /// scenario of `dir` run as `rehab-sim run` runs it (its own duration, no log), one row each
-/// with its first comment line and the figures of its kind, at the digits the README prints.
+/// with its first comment line and the figures of its kind, at the digits the page prints.
 /// A scenario on a real robot (`session.plant = "ur"`) is listed, not run. Sessions run in
 /// parallel; each is deterministic, so the table is too.
 ///
@@ -223,7 +223,7 @@ fn figures(s: &crate::summary::Summary) -> String {
     parts.join("; ")
 }
 
-/// The README's table of the Kovács & Stépán case study (eqs. (37)–(41)): the paper's
+/// The case-study table of docs/sessions.md, Kovács & Stépán eqs. (37)–(41): the paper's
 /// figures beside rehab's, computed here.
 ///
 /// # Errors

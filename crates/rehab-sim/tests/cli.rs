@@ -523,7 +523,7 @@ fn chart_writes_npy_arrays_equal_to_the_chart() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-/// The two commands of the README's UR section, as a newcomer types them: `serve-ur` on a
+/// The two commands of docs/ur.md's quick start, as a newcomer types them: `serve-ur` on a
 /// port, `run` against it; the session's summary names the robot and its link, the
 /// server reports the connection and the program's stop at the session's end.
 #[test]

@@ -47,7 +47,7 @@ fn flexion_on_the_ur5_matches_the_paper() {
         assert_eq!((s.safety_events, s.safety_state.as_str()), (0, "normal"));
     }
     // the 5 cm case, where the impedance part dominates, reproduces the paper's 1.61 cm /
-    // 0.678 (measured 1.64 cm / 0.672): within 3 % and 0.01 (the README's table has the
+    // 0.678 (measured 1.64 cm / 0.672): within 3 % and 0.01 (docs/sessions.md's table has the
     // figures, held to the code by tests/readme_figures.rs)
     assert!((e5 - 0.0161).abs() < 0.03 * 0.0161, "{e5}");
     assert!(

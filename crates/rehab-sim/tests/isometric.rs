@@ -154,7 +154,7 @@ fn a_push_the_robot_cannot_hold_is_not_reported_as_the_patients() {
         .iter()
         .position(|a| (a - std::f64::consts::PI).abs() < 1e-9)
         .unwrap();
-    // the README's and the scenario's 134 N: the arm's capacity pulling back at strength 0.5
+    // docs/sessions.md's and the scenario's 134 N: the arm's capacity pulling back at strength 0.5
     let cap = iso.model_capacity_n[back].unwrap();
     assert!((cap - 134.0).abs() < 1.0, "{cap}");
     let moved = iso.hold_moved_m[back].unwrap();

@@ -1,14 +1,15 @@
-//! The README's figures cannot drift (issue #29): its scenario table and its case-study
-//! table are the output of `rehab-sim report`, and this test fails when the copy in the
-//! README differs from what the code computes now, at the printed digits. To refresh them:
-//! `cargo run --release -p rehab-sim -- report`, and paste each table between its markers.
+//! The documented figures cannot drift (issue #29): the scenario table and the case-study
+//! table of `docs/sessions.md` (moved there from the README, issue #28) are the output of
+//! `rehab-sim report`, and this test fails when the copy differs from what the code computes
+//! now, at the printed digits. To refresh them: `cargo run --release -p rehab-sim -- report`,
+//! and paste each table between its markers.
 #![allow(clippy::unwrap_used, missing_docs)]
 
 fn block<'a>(readme: &'a str, name: &str) -> &'a str {
     let open = format!("<!-- rehab-sim report: {name} ");
     let start = readme
         .find(&open)
-        .unwrap_or_else(|| panic!("no {name} block in README.md"));
+        .unwrap_or_else(|| panic!("no {name} block in docs/sessions.md"));
     let body = &readme[start..];
     let body = &body[body.find('\n').unwrap() + 1..];
     &body[..body.find("<!-- end of rehab-sim report -->").unwrap()]
@@ -17,12 +18,12 @@ fn block<'a>(readme: &'a str, name: &str) -> &'a str {
 #[test]
 fn the_readme_tables_are_the_reports_output() {
     let root = format!("{}/../..", env!("CARGO_MANIFEST_DIR"));
-    let readme = std::fs::read_to_string(format!("{root}/README.md")).unwrap();
+    let readme = std::fs::read_to_string(format!("{root}/docs/sessions.md")).unwrap();
     let cs = rehab_sim::report::case_study_markdown().unwrap();
     assert_eq!(
         block(&readme, "case study"),
         cs,
-        "README's case-study table: refresh it from `rehab-sim report`"
+        "docs/sessions.md's case-study table: refresh it from `rehab-sim report`"
     );
     let sc =
         rehab_sim::report::scenarios_markdown(std::path::Path::new(&format!("{root}/scenarios")))
@@ -31,13 +32,13 @@ fn the_readme_tables_are_the_reports_output() {
     for (a, b) in got.lines().zip(sc.lines()) {
         assert_eq!(
             a, b,
-            "README's scenario table differs: refresh it from `rehab-sim report`"
+            "docs/sessions.md's scenario table differs: refresh it from `rehab-sim report`"
         );
     }
     assert_eq!(
         got.lines().count(),
         sc.lines().count(),
-        "a scenario added or removed: refresh the README's table"
+        "a scenario added or removed: refresh the table of docs/sessions.md"
     );
 }
 

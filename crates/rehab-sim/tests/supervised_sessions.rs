@@ -4,7 +4,7 @@
 //! speed limit (the step that crosses it, then the stop), the arm at rest (every joint below
 //! 0.02 rad/s) within 1 s of a stop and staying so, the events on `/safety/events` equal to
 //! the summary's count, monotonic times, the full TF tree and QoS on every channel. The rows
-//! are the README's per-kind table (`cargo test -p rehab-sim --test supervised_sessions --
+//! are docs/safety.md's per-kind table (`cargo test -p rehab-sim --test supervised_sessions --
 //! --nocapture` prints them).
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 

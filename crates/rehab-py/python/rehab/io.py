@@ -5,6 +5,8 @@ import numpy as np
 
 from ._rehab import read_mcap as _read_mcap
 
+__all__ = ["read_mcap", "to_frames", "to_arrays", "columns", "TruncatedLogWarning", "CONTROLLER_STATE_COLUMNS", "JOINT_NAMES", "ARM_JOINT_NAMES", "WRENCH_COLUMNS", "LINK_COLUMNS", "HAND_COLUMNS", "ARM_POINT_COLUMNS", "MODE_NAMES", "SAFETY_NAMES"]
+
 
 class TruncatedLogWarning(UserWarning):
     """A log cut short (a killed session), read up to its last complete chunk."""

@@ -13,6 +13,8 @@ import contextlib
 
 import numpy as np
 
+__all__ = ["stability_chart", "session_overview", "AXIS_LABELS", "STYLE"]
+
 #: Axis labels of the chart parameters (``rehab.analysis.chart``'s names).
 AXIS_LABELS = {
     "gamma": r"$\gamma = \omega_n \tau$",

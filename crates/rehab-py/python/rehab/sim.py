@@ -7,6 +7,8 @@ import tempfile
 from . import io
 from ._rehab import default_scenario, run_session, summary_fields
 
+__all__ = ["run", "summary", "fields"]
+
 
 def _scenario(scenario):
     """(TOML text or dict, name for messages) of a path, TOML text, dict or None. A dict is

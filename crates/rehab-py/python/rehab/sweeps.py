@@ -32,6 +32,8 @@ from typing import Any, Callable, Iterable, Mapping
 
 from .errors import InvalidInputError
 
+__all__ = ["sweep", "grid", "to_frame", "RayExecutor"]
+
 
 def grid(**axes: Iterable[Any]) -> list[dict[str, Any]]:
     """The cartesian product of named axes: ``grid(a=[1, 2], b=[3])`` → ``[{a:1,b:3}, {a:2,b:3}]``."""
