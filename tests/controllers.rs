@@ -672,3 +672,75 @@ fn raibert_craig_takes_the_theses_force_selection() {
     .to_string()
     .contains("force_select"));
 }
+
+/// Blokkum §6.2.1, Figs. 6.13–6.14: the hybrid controller on the 2-link planar arm of
+/// appendix B (`urdf/planar2.urdf`): joint 2 held by joint-space inverse dynamics with the
+/// appendix's K0 = K1 = diag(20, 20) (`JointId::with_gains`) at its reference 2π/3, joint 1
+/// left free and driven by the force law's total force at the tip (patient 1 and the PID of
+/// table 9.3, which tracks 5 N) against a viscous joint friction. The thesis's figures: joint 2
+/// converges to 2π/3; joint 1, with no reference, turns at a constant speed once the force
+/// balances the friction, its angle rising linearly. The friction, 20 N·m·s/rad, is ours (the
+/// thesis gives none); joint 1 settles in a few seconds, so the speed is judged over 12–15 s.
+#[test]
+fn the_two_link_run_of_section_6_2_1() {
+    let arm = Model::<2>::from_urdf_str(include_str!("../urdf/planar2.urdf"), "base_link", "tip")
+        .unwrap();
+    let k = SVector::<f64, 2>::from([20.0, 20.0]);
+    let mut pos = JointId::with_gains(arm.clone(), k, k).unwrap();
+    let mut force = TangentialForceLaw::new(pid_law(), TriggerConfig::thesis(DT)).unwrap();
+    let friction = 20.0;
+    let target = 2.0 * std::f64::consts::PI / 3.0;
+    let (mut q, mut qd) = (
+        SVector::<f64, 2>::from([0.0, 0.5]),
+        SVector::<f64, 2>::zeros(),
+    );
+    let mut data = Data::new(&arm);
+    let (mut speeds, mut angles) = (Vec::new(), Vec::new());
+    let physics = 10; // physics steps per controller sample (0.2 ms)
+    for i in 0..7500 {
+        let t = f64::from(i) * DT;
+        // joint 1 has no reference: its row of the position law asks for no acceleration
+        let q_ref = SVector::<f64, 2>::from([q[0], target]);
+        let qd_ref = SVector::<f64, 2>::from([qd[0], 0.0]);
+        let (u, st) = pos.step(&q, &qd, &q_ref, &qd_ref, &SVector::zeros());
+        assert_eq!(st, Status::Ok);
+        // the total tangential force at the tip, about joint 1 with the tip's radius as lever
+        let p = patient(1, t);
+        let (f_robot, _, _) = force.step(p);
+        arm.forward_kinematics(&mut data, &q);
+        let lever = data.tip_pos.xy().norm();
+        let tau = SVector::<f64, 2>::from([(p + f_robot) * lever, u[1]]);
+        for _ in 0..physics {
+            let applied = tau - SVector::<f64, 2>::from([friction * qd[0], 0.0]);
+            let qdd = arm.forward_dynamics(&mut data, &q, &qd, &applied).unwrap();
+            qd += qdd * (DT / f64::from(physics));
+            q += qd * (DT / f64::from(physics));
+        }
+        if t >= 12.0 {
+            speeds.push(qd[0]);
+            angles.push((t, q[0]));
+        }
+    }
+    // joint 2 at 2π/3 (the appendix's gains put its poles at −1.06 and −18.9 1/s)
+    assert!(
+        (q[1] - target).abs() < 1e-4,
+        "q2 = {} against {target}",
+        q[1]
+    );
+    // joint 1 at a constant speed: 5 N at the tip's radius (0.5 m at q2 = 2π/3) over the friction
+    #[allow(clippy::cast_precision_loss)]
+    let mean = speeds.iter().sum::<f64>() / speeds.len() as f64;
+    let spread = speeds.iter().fold(0.0f64, |a, v| a.max((v - mean).abs()));
+    assert!(
+        mean > 0.0 && spread < 0.01 * mean,
+        "speed {mean} ± {spread}"
+    );
+    assert!(
+        (mean - 5.0 * 0.5 / friction).abs() < 0.01 * mean,
+        "speed {mean}"
+    );
+    // its angle rises linearly: the slope over the last 3 s is that speed
+    let (t0, a0) = angles[0];
+    let (t1, a1) = *angles.last().unwrap();
+    assert!(((a1 - a0) / (t1 - t0) - mean).abs() < 0.01 * mean);
+}

@@ -60,6 +60,33 @@ impl<const N: usize> JointId<N> {
         })
     }
 
+    /// Configure with the gains of eq. (4.35) themselves, K0 [1/s²] and K1 [1/s] per joint
+    /// (Blokkum appendix B.2 gives K0 = K1 = diag(20, 20) for the 2-link arm: not of the
+    /// critically damped form (ω², 2ω) of [`JointId::new`]).
+    ///
+    /// # Errors
+    /// [`RehabError::OutOfRange`] naming `k0` or `k1` for a value ≤ 0 or non-finite.
+    pub fn with_gains(
+        model: Model<N>,
+        k0: SVector<f64, N>,
+        k1: SVector<f64, N>,
+    ) -> Result<Self, RehabError> {
+        for v in k0.iter() {
+            positive("k0", *v)?;
+        }
+        for v in k1.iter() {
+            positive("k1", *v)?;
+        }
+        let data = Data::new(&model);
+        Ok(Self {
+            model,
+            data,
+            k0,
+            k1,
+            last: SVector::zeros(),
+        })
+    }
+
     /// One sample: state (q [rad], q̇ [rad/s]) and reference (q_d, q̇_d, q̈_d); joint torques
     /// [N·m] out.
     pub fn step(
