@@ -50,14 +50,7 @@ impl<const N: usize> JointId<N> {
     /// As [`gains_from_omega`].
     pub fn new(model: Model<N>, omega_rad_per_s: SVector<f64, N>) -> Result<Self, RehabError> {
         let (k0, k1) = gains_from_omega(&omega_rad_per_s)?;
-        let data = Data::new(&model);
-        Ok(Self {
-            model,
-            data,
-            k0,
-            k1,
-            last: SVector::zeros(),
-        })
+        Self::with_gains(model, k0, k1)
     }
 
     /// Configure with the gains of eq. (4.35) themselves, K0 [1/s²] and K1 [1/s] per joint
