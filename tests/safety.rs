@@ -9,7 +9,7 @@ use rehab::core::control::Status;
 use rehab::core::robot::ur5::UR5_DH;
 use rehab::core::robot::{Data, Model};
 use rehab::core::safety::singularity::{
-    Region, RegionConfig, SingularityRobust, SingularityRobustRate, SlidingImpedance,
+    ModelBounds, Region, RegionConfig, SingularityRobust, SingularityRobustRate, SlidingImpedance,
     SlidingImpedanceConfig,
 };
 use rehab::core::safety::supervisor::{
@@ -721,4 +721,57 @@ fn a_torque_that_would_pass_the_tcp_speed_limit_within_the_step_is_stopped_befor
         ))
     );
     assert_ne!(o.tau_nm, push);
+}
+
+/// Sharifi et al.'s Property 3 bounds for the UR5 with its tooling (the whole URDF), which the
+/// switching gains must cover (eq. (22), issue #29): sampled over the joint ranges, they hold
+/// on configurations the sampling never saw. Printed beside the default gains with
+/// `cargo test --test safety sharifi -- --nocapture`.
+#[test]
+fn sharifi_eq_22_bounds_of_the_ur5_with_its_tooling() {
+    let arm =
+        Model::<6>::from_urdf_str(include_str!("../urdf/ur5.urdf"), "base_link", "tool0").unwrap();
+    // a xorshift over ±π on every joint, and unit joint-velocity directions
+    let mut state = 0x2545_f491_4f6c_dd1d_u64;
+    let mut uniform = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        #[allow(clippy::cast_precision_loss)]
+        let u = (state >> 11) as f64 / (1u64 << 53) as f64;
+        2.0 * u - 1.0
+    };
+    let mut draw = |n: usize, scale: f64| -> Vec<SVector<f64, 6>> {
+        (0..n)
+            .map(|_| SVector::<f64, 6>::from_fn(|_, _| scale * uniform()))
+            .collect()
+    };
+    let (qs, us) = (draw(1500, std::f64::consts::PI), draw(40, 1.0));
+    let b = ModelBounds::sampled(&arm, &qs, &us, 1.0).unwrap();
+    let d = SlidingImpedanceConfig::joint_default(0.001);
+    println!(
+        "Sharifi eq. (22) for the UR5 with its F/T sensor and orthosis: k_M = {:.3} kg·m², \
+         k_C = {:.3} kg·m², k_G = {:.2} N·m; the default gains K1 = {}, K2 = {}, K3 = {} N·m",
+        b.k_m, b.k_c, b.k_g, d.k1[0], d.k2[0], d.k3[0]
+    );
+    // the issue's pose: Pinocchio's whole-tree gravity there is (.., −49.6, −30.9, −3.27, ..)
+    let q = SVector::<f64, 6>::from([0.3, -1.2, 1.4, -1.6, -1.5, 0.2]);
+    assert!(b.k_g >= arm.gravity(&mut Data::new(&arm), &q).norm() && b.k_g > 49.6);
+    // the sampled bounds, with a 10 % margin, hold on 3000 configurations not sampled
+    let cover = ModelBounds::sampled(&arm, &qs, &us, 1.1).unwrap();
+    let mut data = Data::new(&arm);
+    let (fresh, dirs) = (draw(3000, std::f64::consts::PI), draw(20, 1.0));
+    for q in &fresh {
+        assert!(arm.crba(&mut data, q).symmetric_eigenvalues().amax() <= cover.k_m);
+        assert!(arm.gravity(&mut data, q).norm() <= cover.k_g);
+    }
+    for q in fresh.iter().take(300) {
+        for u in &dirs {
+            let c = *arm.coriolis(&mut data, q, &u.normalize());
+            assert!(c.singular_values().max() <= cover.k_c);
+        }
+    }
+    // and refuse what is no bound
+    assert!(ModelBounds::sampled(&arm, &qs, &us, 0.9).is_err());
+    assert!(ModelBounds::sampled(&arm, &[], &us, 1.0).is_err());
 }

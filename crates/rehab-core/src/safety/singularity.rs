@@ -511,6 +511,69 @@ pub struct SlidingImpedanceConfig {
     pub dt_s: f64,
 }
 
+/// The model bounds of Sharifi et al. Property 3 that the switching gains must cover
+/// (eq. (22): k1 ≥ k_M, k2 ≥ k_C, k3 ≥ k_G + k_d): ‖M(q)‖ ≤ k_M, ‖C(q, q̇)‖ ≤ k_C ‖q̇‖ (C in
+/// Christoffel form, as eq. (35) uses it) and ‖G(q)‖ ≤ k_G, norms the spectral and the
+/// Euclidean.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ModelBounds {
+    /// k_M [kg·m²].
+    pub k_m: f64,
+    /// k_C [kg·m²] (per rad/s of ‖q̇‖, giving N·m per (rad/s)²).
+    pub k_c: f64,
+    /// k_G [N·m].
+    pub k_g: f64,
+}
+
+impl ModelBounds {
+    /// For a 6-joint arm (the sliding impedance's): the largest ‖M(q)‖₂, ‖C(q, u)‖₂ and
+    /// ‖G(q)‖ over the configurations `qs` [rad] and, for
+    /// k_C, the unit joint-velocity directions `us` (normalised here), times `margin` (≥ 1):
+    /// a sampled maximum estimates the bound from below, the margin covers what the samples
+    /// missed. Non-finite samples are skipped.
+    ///
+    /// # Errors
+    /// [`RehabError::OutOfRange`] naming `margin` (below 1 or not finite), `qs` or `us` (empty).
+    pub fn sampled(
+        model: &Model<6>,
+        qs: &[SVector<f64, 6>],
+        us: &[SVector<f64, 6>],
+        margin: f64,
+    ) -> Result<Self, RehabError> {
+        if !(margin.is_finite() && margin >= 1.0) {
+            return Err(RehabError::out_of_range("margin", margin, ">= 1"));
+        }
+        for (name, n) in [("qs", qs.len()), ("us", us.len())] {
+            if n == 0 {
+                return Err(RehabError::out_of_range(name, 0.0, "at least one sample"));
+            }
+        }
+        let mut data = Data::new(model);
+        let mut b = Self {
+            k_m: 0.0,
+            k_c: 0.0,
+            k_g: 0.0,
+        };
+        for q in qs.iter().filter(|q| all_finite(q.as_slice())) {
+            let m = *model.crba(&mut data, q);
+            b.k_m = b.k_m.max(m.symmetric_eigenvalues().amax());
+            b.k_g = b.k_g.max(model.gravity(&mut data, q).norm());
+            for u in us
+                .iter()
+                .filter(|u| u.norm() > 0.0 && all_finite(u.as_slice()))
+            {
+                let c = *model.coriolis(&mut data, q, &u.normalize());
+                b.k_c = b.k_c.max(c.singular_values().max());
+            }
+        }
+        Ok(Self {
+            k_m: b.k_m * margin,
+            k_c: b.k_c * margin,
+            k_g: b.k_g * margin,
+        })
+    }
+}
+
 impl SlidingImpedanceConfig {
     /// The default tuning at period `dt_s` [s], the same on every joint: a critically damped
     /// desired impedance K_d = 30 1/s, K_p = 100 1/s² (K_d² ≥ 4K_p, Sharifi et al. eq. (10)),
