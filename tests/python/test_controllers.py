@@ -297,3 +297,21 @@ def test_configs_patch_their_preset_through_serde():
         with pytest.raises(InvalidInputError) as e:
             call()
         assert field in str(e.value), str(e.value)
+
+
+def test_time_and_speed_triggers_from_python():
+    """Blokkum §2.3.2's time trigger through Trigger's keywords; the speed trigger, which
+    needs the speed along the path, is refused by Trigger (its step takes the force) and by
+    ForceLaw, and runs in ThesisHybrid (issue #29)."""
+    import rehab
+
+    t = rehab.control.Trigger(dt_s=0.002, source={"kind": "time", "after_s": 1.0})
+    active, ref, _ = t.run(np.zeros(1000))
+    assert not active[:499].any() and active[499:].all() and ref[-1] == 5.0
+    assert "source" in repr(t) and t.config["source"] == {"kind": "time", "after_s": 1.0}
+    with pytest.raises(rehab.InvalidInputError, match="speed"):
+        rehab.control.Trigger(dt_s=0.002, source={"kind": "speed", "threshold_m_per_s": 0.1})
+    with pytest.raises(rehab.InvalidInputError, match="source"):
+        rehab.control.Trigger(dt_s=0.002, source={"kind": "time", "after_s": -1.0})
+    h = rehab.control.ThesisHybrid(dt_s=0.002, trigger={"source": {"kind": "speed", "threshold_m_per_s": 0.1}})
+    assert h.config["trigger"]["source"]["kind"] == "speed"

@@ -231,13 +231,23 @@ sampled! {
 binding!(
     /// Triggered assistance (Blokkum §2.3, §5.1): the robot engages once the patient's force
     /// along the path exceeds the trigger threshold; below it (patient 4) it does nothing.
-    /// Keyword arguments patch `TriggerConfig::thesis(dt_s)`.
+    /// Keyword arguments patch `TriggerConfig::thesis(dt_s)`; `source={"kind": "time",
+    /// "after_s": 2.0}` triggers on time instead (§2.3.2).
     Trigger(rehab_core::control::assist::Trigger),
     cfg: TriggerConfig;
     new(py, dt_s: f64; **config) {
         let (inner, cfg) = build(py, TriggerConfig::thesis(dt_s), config, |c| {
             rehab_core::control::assist::Trigger::new(c)
         })?;
+        if matches!(cfg.source, rehab_core::control::assist::TriggerSource::Speed { .. }) {
+            // its `step` takes the force only: a speed trigger would never see a speed
+            return Err(invalid(
+                py,
+                "`source` = speed: Trigger.step takes the force only; a speed trigger runs in \
+                 ThesisHybrid, which gives it the speed along the path"
+                    .to_string(),
+            ));
+        }
         Ok(Self {
             inner,
             status: Status::Ok,

@@ -901,3 +901,30 @@ fn a_killed_log_reads_up_to_its_last_chunk() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Blokkum §2.3.2's other triggers on the UR5 (issue #29): the too-weak patient (0.3 N,
+/// under the 0.5 N force trigger) gets no help from the force trigger, help from 1 s on with
+/// the time trigger (three quarters of a 4 s session, to the sample), and help once the
+/// handle moves faster than 1 cm/s with the speed trigger.
+#[test]
+fn time_and_speed_triggers_on_the_ur5() {
+    let triggered = |source: &str| {
+        let set = format!("controller.trigger_source={source}");
+        let s = run_set(
+            "too_weak_circle_pid.toml",
+            &["session.duration_s=4.0", &set],
+        );
+        let c = *s.section.circle().unwrap();
+        (c.triggered_fraction.unwrap(), c.turns)
+    };
+    let (force, turns_alone) = triggered("{kind=\"force\"}");
+    assert_eq!(force, 0.0);
+    let (time, turns_helped) = triggered("{kind=\"time\", after_s=1.0}");
+    assert!((time - 0.75).abs() < 1e-3, "{time}");
+    assert!(
+        turns_helped > 5.0 * turns_alone,
+        "{turns_helped} against {turns_alone}"
+    );
+    let (speed, _) = triggered("{kind=\"speed\", threshold_m_per_s=0.01}");
+    assert!(speed > 0.3 && speed < 1.0, "{speed}");
+}

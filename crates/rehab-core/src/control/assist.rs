@@ -8,6 +8,36 @@ use nalgebra::ComplexField as _;
 #[allow(unused_imports)]
 use nalgebra::RealField as _;
 
+/// What the triggered assistance watches. Blokkum §2.3.2: the assistance "is not triggered
+/// until a certain variable is reached. The variable might be time, force, joint velocity or
+/// muscle activity"; a patient "able to move faster than a pre-defined speed" may meet the
+/// robot as a resistance.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)
+)]
+pub enum TriggerSource {
+    /// The patient's force along the path, its moving mean above `threshold_n` (§5.1.3, the
+    /// default).
+    #[default]
+    Force,
+    /// Time: the assistance comes `after_s` [s] after the start, whatever the patient does
+    /// (the time they are given to start unaided).
+    Time {
+        /// Delay [s], ≥ 0.
+        after_s: f64,
+    },
+    /// Speed: on while the moving mean of the speed along the path exceeds
+    /// `threshold_m_per_s` [m/s] (with a negative `reference_n`, a resistance to a patient who
+    /// moves faster than that).
+    Speed {
+        /// Threshold [m/s], > 0.
+        threshold_m_per_s: f64,
+    },
+}
+
 /// How the trigger decides, against the chatter of a spastic patient near the threshold
 /// (Blokkum §7: the reference chatters between 0 and 5 N).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -36,6 +66,11 @@ pub struct TriggerConfig {
     pub adapt_max_n: f64,
     /// Sample time [s].
     pub dt_s: f64,
+    /// What it watches (§2.3.2; default: the force, the fields above). Time and speed use
+    /// `mean_window` and `dwell_s`; `threshold_n`, `hysteresis_n` and the adaptive memory are
+    /// the force's.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub source: TriggerSource,
 }
 
 impl TriggerConfig {
@@ -72,6 +107,15 @@ impl TriggerConfig {
             ));
         }
         positive("dt_s", self.dt_s)?;
+        match self.source {
+            TriggerSource::Force => {}
+            TriggerSource::Time { after_s } => {
+                non_negative("source.after_s", after_s)?;
+            }
+            TriggerSource::Speed { threshold_m_per_s } => {
+                positive("source.threshold_m_per_s", threshold_m_per_s)?;
+            }
+        }
         Ok(())
     }
 
@@ -88,6 +132,7 @@ impl TriggerConfig {
             adapt_fraction: 0.0,
             adapt_max_n: 5.0,
             dt_s,
+            source: TriggerSource::Force,
         }
     }
 }
@@ -105,6 +150,11 @@ pub struct Trigger {
     threshold_n: f64,
     peak_n: f64,
     switches: u32,
+    /// Time since the start [s] (the time source's clock).
+    elapsed_s: f64,
+    /// The speed's moving mean (the speed source's).
+    speed_window: [f64; 256],
+    speed_sum: f64,
 }
 
 /// Output of [`Trigger::step`].
@@ -128,7 +178,8 @@ impl Trigger {
     /// # Errors
     /// [`RehabError::OutOfRange`] naming the field: `threshold_n` (< 0), `reference_n`
     /// (not finite), `mean_window` (0 or > 256), `dwell_s` (< 0), `hysteresis_n` (< 0 or
-    /// > threshold), `adapt_fraction` (< 0), `adapt_max_n` (< threshold), `dt_s` (≤ 0).
+    /// > threshold), `adapt_fraction` (< 0), `adapt_max_n` (< threshold), `dt_s` (≤ 0),
+    /// `source.after_s` (< 0), `source.threshold_m_per_s` (≤ 0).
     pub fn new(cfg: TriggerConfig) -> Result<Self, RehabError> {
         cfg.validate()?;
         Ok(Self {
@@ -142,6 +193,9 @@ impl Trigger {
             threshold_n: cfg.threshold_n,
             peak_n: 0.0,
             switches: 0,
+            elapsed_s: 0.0,
+            speed_window: [0.0; 256],
+            speed_sum: 0.0,
         })
     }
 
@@ -159,12 +213,27 @@ impl Trigger {
         self.switches
     }
 
-    /// One sample of the patient's force along the path [N].
+    /// One sample of the patient's force along the path [N] (a speed source sees no speed:
+    /// use [`Trigger::step_with_speed`]).
     pub fn step(&mut self, patient_force_n: f64) -> TriggerOutput {
-        let status = if patient_force_n.is_finite() {
+        self.step_with_speed(patient_force_n, f64::NAN)
+    }
+
+    /// One sample: the patient's force [N] and the speed [m/s] along the path. A source's
+    /// signal that is not finite holds the decision and flags `non-finite-input` (the force
+    /// is always read; the speed only by the speed source).
+    pub fn step_with_speed(&mut self, patient_force_n: f64, speed_m_per_s: f64) -> TriggerOutput {
+        let speed_ok =
+            !matches!(self.cfg.source, TriggerSource::Speed { .. }) || speed_m_per_s.is_finite();
+        let status = if patient_force_n.is_finite() && speed_ok {
             Status::Ok
         } else {
             Status::NonFiniteInput
+        };
+        let v = if speed_m_per_s.is_finite() {
+            speed_m_per_s
+        } else {
+            0.0
         };
         let f = if patient_force_n.is_finite() {
             patient_force_n
@@ -175,10 +244,15 @@ impl Trigger {
         let w = self.cfg.mean_window;
         self.sum += f - self.window[self.idx];
         self.window[self.idx] = f;
+        self.speed_sum += v - self.speed_window[self.idx];
+        self.speed_window[self.idx] = v;
         self.idx = (self.idx + 1) % w;
         self.filled = (self.filled + 1).min(w);
         #[allow(clippy::cast_precision_loss)]
         let mean = self.sum / self.filled as f64;
+        #[allow(clippy::cast_precision_loss)]
+        let mean_speed = self.speed_sum / self.filled as f64;
+        self.elapsed_s += self.cfg.dt_s;
         // adaptive memory (thesis §5.1.3)
         if self.cfg.adapt_fraction > 0.0 {
             self.peak_n = self.peak_n.max(mean);
@@ -188,12 +262,20 @@ impl Trigger {
         }
         self.since_switch_s += self.cfg.dt_s;
         if self.cfg.enabled && status == Status::Ok {
-            let on_level = self.threshold_n;
-            let off_level = self.threshold_n - self.cfg.hysteresis_n;
-            let want = if self.active {
-                mean >= off_level && mean > 0.0
-            } else {
-                mean > on_level
+            let want = match self.cfg.source {
+                TriggerSource::Force => {
+                    let on_level = self.threshold_n;
+                    let off_level = self.threshold_n - self.cfg.hysteresis_n;
+                    if self.active {
+                        mean >= off_level && mean > 0.0
+                    } else {
+                        mean > on_level
+                    }
+                }
+                // the elapsed time of this sample's end: on at the first sample ending at or
+                // after the delay
+                TriggerSource::Time { after_s } => self.elapsed_s >= after_s - 1e-9 * self.cfg.dt_s,
+                TriggerSource::Speed { threshold_m_per_s } => mean_speed > threshold_m_per_s,
             };
             if want != self.active && self.since_switch_s >= self.cfg.dwell_s {
                 self.active = want;
@@ -434,6 +516,82 @@ mod tests {
             assert!(!o.active && o.reference_n == 0.0);
         }
         assert!(t.step(0.6).active);
+    }
+
+    /// Blokkum §2.3.2's time trigger: on `after_s` after the start, whatever the force.
+    #[test]
+    fn a_time_trigger_comes_after_its_delay_whatever_the_force() {
+        let dt = 0.002;
+        let mut t = Trigger::new(TriggerConfig {
+            source: TriggerSource::Time { after_s: 1.0 },
+            ..TriggerConfig::thesis(dt)
+        })
+        .unwrap();
+        let on = (1..=1000)
+            .find(|_| t.step(0.0).active)
+            .map(|k| f64::from(k) * dt)
+            .unwrap();
+        assert!((on - 1.0).abs() < 1e-12, "{on}");
+        // and stays on: a force below the threshold does not switch it off
+        assert!((0..100).all(|_| t.step(0.0).active));
+        assert_eq!(t.switches(), 1);
+    }
+
+    /// Its speed trigger: on while the mean speed along the path is above the threshold,
+    /// off below it, with the dwell; a speed that is not finite holds and is flagged.
+    #[test]
+    fn a_speed_trigger_follows_the_mean_speed() {
+        let dt = 0.002;
+        let mut t = Trigger::new(TriggerConfig {
+            source: TriggerSource::Speed {
+                threshold_m_per_s: 0.1,
+            },
+            reference_n: -5.0,
+            mean_window: 10,
+            dwell_s: 0.1,
+            ..TriggerConfig::thesis(dt)
+        })
+        .unwrap();
+        // a strong force does not trigger it: only the speed does
+        assert!((0..100).all(|_| !t.step_with_speed(9.0, 0.05).active));
+        // the mean of 10 samples (six at 0.05 m/s left) passes 0.1 m/s at the 4th sample at
+        // 0.2 m/s: (6·0.05 + 4·0.2)/10 = 0.11
+        let on = (1..=100)
+            .find(|_| t.step_with_speed(0.0, 0.2).active)
+            .unwrap();
+        assert_eq!(on, 4);
+        let o = t.step_with_speed(0.0, 0.2);
+        assert!(o.active && o.reference_n == -5.0);
+        // slower again: the mean is below 0.1 m/s within a few samples, but it switches off only
+        // once the dwell of 0.1 s (50 samples) since switching on has passed
+        let off = (1..=200)
+            .find(|_| !t.step_with_speed(0.0, 0.0).active)
+            .unwrap();
+        assert!((49..=50).contains(&off), "{off}");
+        let o = t.step_with_speed(0.0, f64::NAN);
+        assert_eq!(o.status, Status::NonFiniteInput);
+        // without a speed (the force-only step) it is flagged, never triggered
+        assert_eq!(t.step(1.0).status, Status::NonFiniteInput);
+    }
+
+    #[test]
+    fn trigger_sources_are_refused_by_their_field_names() {
+        for (source, field) in [
+            (TriggerSource::Time { after_s: -1.0 }, "source.after_s"),
+            (
+                TriggerSource::Speed {
+                    threshold_m_per_s: 0.0,
+                },
+                "source.threshold_m_per_s",
+            ),
+        ] {
+            let e = Trigger::new(TriggerConfig {
+                source,
+                ..TriggerConfig::thesis(0.01)
+            })
+            .unwrap_err();
+            assert!(e.to_string().contains(field), "{e}");
+        }
     }
 
     #[test]

@@ -13,7 +13,9 @@ use nalgebra::ComplexField as _;
 use nalgebra::RealField as _;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
-use super::assist::{GravityAwareReference, Mode, ModeEvent, ModeSwitch, Trigger, TriggerConfig};
+use super::assist::{
+    GravityAwareReference, Mode, ModeEvent, ModeSwitch, Trigger, TriggerConfig, TriggerSource,
+};
 use super::blocks::{deadband, LowPass, Pid, PidConfig, RateLimiter};
 use super::inverse_dynamics::{
     gains_from_omega, joint_acceleration, selection_in_base, task_error, Dls, TaskReference,
@@ -587,7 +589,8 @@ impl ThesisHybrid {
         let f_plane = Vector3::y() * (-c.plane_kp_n_per_m * e_y - c.plane_kd_n_s_per_m * v.y);
         // force law along the tangent
         let f_p = patient_force_in_base.dot(&t);
-        let trig = self.trigger.step(f_p);
+        // the trigger watches the force, the time or the speed along the path (§2.3.2)
+        let trig = self.trigger.step_with_speed(f_p, v.dot(&t));
         let f_g = c.gravity_ref.map_or(0.0, |g| g.gravity_along_path(&t));
         let (reference, _) = self.reference.step(trig.reference_n - f_g);
         let u_law = if !trig.active && reference.abs() < 1e-12 {
@@ -660,8 +663,17 @@ impl TangentialForceLaw {
     /// Configure.
     ///
     /// # Errors
-    /// As the PID, low-pass and trigger constructors.
+    /// As the PID, low-pass and trigger constructors; [`RehabError::OutOfRange`] naming
+    /// `trigger.source.threshold_m_per_s` for a speed trigger, which this law alone, given
+    /// only the force, cannot see ([`ThesisHybrid`] gives its trigger the speed).
     pub fn new(law: ForceLaw, trigger: TriggerConfig) -> Result<Self, RehabError> {
+        if let TriggerSource::Speed { threshold_m_per_s } = trigger.source {
+            return Err(RehabError::out_of_range(
+                "trigger.source.threshold_m_per_s",
+                threshold_m_per_s,
+                "no speed trigger: the force law alone sees no speed (ThesisHybrid's does)",
+            ));
+        }
         let dt = trigger.dt_s;
         let (pid_cfg, lp) = match law {
             ForceLaw::Pid(p) => (p, LowPass::new(1.0, 1.0, dt)?),

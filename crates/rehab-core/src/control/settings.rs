@@ -18,7 +18,7 @@
 use nalgebra::ComplexField as _;
 use nalgebra::Vector3;
 
-use super::assist::{GravityAwareReference, TriggerConfig};
+use super::assist::{GravityAwareReference, TriggerConfig, TriggerSource};
 use super::hybrid::{CirclePath, ForceLaw, ThesisHybridConfig};
 use super::impedance::MoughamirConfig;
 use super::servo::ServoConfig;
@@ -74,6 +74,11 @@ pub struct ThesisHybridSettings {
     pub tangential_damping_n_s_per_m: f64,
     /// Arm mass of the gravity-aware reference, eq. (5.9) [kg] (0: off; thesis 5.7), ≥ 0.
     pub arm_mass_kg: f64,
+    /// What the trigger watches (Blokkum §2.3.2): `{ kind = "force" }` (the default, with
+    /// `trigger_n`), `{ kind = "time", after_s = … }` or `{ kind = "speed",
+    /// threshold_m_per_s = … }`.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub trigger_source: TriggerSource,
 }
 
 impl Default for ThesisHybridSettings {
@@ -92,6 +97,7 @@ impl Default for ThesisHybridSettings {
             radial_kd_n_s_per_m: c.radial_kd_n_s_per_m,
             tangential_damping_n_s_per_m: c.tangential_damping_n_s_per_m,
             arm_mass_kg: 0.0,
+            trigger_source: TriggerSource::Force,
         }
     }
 }
@@ -116,6 +122,8 @@ impl ThesisHybridSettings {
                     "mean_window" => "trigger_window",
                     "dwell_s" => "trigger_dwell_s",
                     "hysteresis_n" => "trigger_hysteresis_n",
+                    "source.after_s" => "trigger_source.after_s",
+                    "source.threshold_m_per_s" => "trigger_source.threshold_m_per_s",
                     other => other,
                 },
                 value,
@@ -150,6 +158,7 @@ impl ThesisHybridSettings {
                 dwell_s: self.trigger_dwell_s,
                 hysteresis_n: self.trigger_hysteresis_n,
                 adapt_max_n: self.trigger_n.max(self.reference_n),
+                source: self.trigger_source,
                 ..TriggerConfig::thesis(dt_s)
             },
             gravity_ref: if self.arm_mass_kg > 0.0 {
