@@ -178,8 +178,8 @@ impl Trigger {
     /// # Errors
     /// [`RehabError::OutOfRange`] naming the field: `threshold_n` (< 0), `reference_n`
     /// (not finite), `mean_window` (0 or > 256), `dwell_s` (< 0), `hysteresis_n` (< 0 or
-    /// > threshold), `adapt_fraction` (< 0), `adapt_max_n` (< threshold), `dt_s` (≤ 0),
-    /// `source.after_s` (< 0), `source.threshold_m_per_s` (≤ 0).
+    /// above the threshold), `adapt_fraction` (< 0), `adapt_max_n` (< threshold), `dt_s`
+    /// (≤ 0), `source.after_s` (< 0), `source.threshold_m_per_s` (≤ 0).
     pub fn new(cfg: TriggerConfig) -> Result<Self, RehabError> {
         cfg.validate()?;
         Ok(Self {
