@@ -95,7 +95,8 @@ fn bench(c: &mut Criterion) {
     });
     let cfg = ThesisHybridConfig::ur5_circle(dt);
     let mut hyb = ThesisHybrid::new(model.clone(), cfg).unwrap();
-    g.bench_function("ur5_task_space_hybrid_full_dynamics", |b| {
+    // the Jacobian-transpose scheme of §5.5 (Jᵀ·wrench + g(q)), not the model-based (4.45)
+    g.bench_function("ur5_thesis_hybrid_jacobian_transpose", |b| {
         b.iter(|| hyb.step(black_box(&q), &qd, &Vector3::new(0.5, 0.0, 2.0)))
     });
     let mut sup = rehab::core::safety::supervisor::Supervisor::new(

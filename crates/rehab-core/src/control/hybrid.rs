@@ -412,7 +412,8 @@ impl ThesisHybridConfig {
     /// centred at (0, 0.45, 0.35) m in front of the robot, the tool along +y, deadband 5 mm,
     /// radial and out-of-plane PD 2000 N/m / 80 N·s/m, orientation hold 5 N·m/rad /
     /// 0.2 N·m·s/rad, a 20 N·s/m viscous guide, the force PID of table 9.3 (K_p 12, K_i 6,
-    /// K_d 6, T_f 0.05 s) and the 0.5 N / 5 N trigger, with full dynamics compensation.
+    /// K_d 6, T_f 0.05 s) and the 0.5 N / 5 N trigger, on the Jacobian-transpose scheme of
+    /// [`ThesisHybrid`] (gravity compensated, no D(q)).
     #[must_use]
     pub fn ur5_circle(dt_s: f64) -> Self {
         Self {
@@ -470,7 +471,11 @@ pub struct HybridOutput {
     pub status: Status,
 }
 
-/// The thesis's hybrid position/force therapy controller, in 3-D task space on a 6-joint arm.
+/// The thesis's hybrid position/force therapy controller, in 3-D task space on a 6-joint arm:
+/// the Jacobian-transpose scheme of Blokkum §5.5, τ = Jᵀ·[F_radial + F_plane + F_tangent;
+/// torque] + g(q) (with `coriolis_compensation`, + C(q, q̇) q̇). It uses no mass matrix D(q):
+/// the thesis's model-based law of eqs. (4.45)–(4.48), u = D(q) a_q + C q̇ + g + J_gᵀ a_f, is
+/// not implemented here (issue #29).
 #[derive(Debug, Clone)]
 pub struct ThesisHybrid {
     cfg: ThesisHybridConfig,
