@@ -5,16 +5,10 @@
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use nalgebra::SVector;
 use rehab::core::robot::ur5::{self, UR5_DH};
-use rehab::core::robot::{Data, Model};
+use rehab::core::robot::Data;
 
 fn bench(c: &mut Criterion) {
-    let m = Model::<6>::from_urdf_str_with(
-        include_str!("../urdf/ur5.urdf"),
-        "base_link",
-        "tool0",
-        rehab::core::robot::BeyondTip::Excluded,
-    )
-    .unwrap();
+    let m = rehab::sim::kinds::plant::arm_model().unwrap();
     let mut d = Data::new(&m);
     let q = SVector::<f64, 6>::from([0.31, -1.02, 1.24, -0.73, 1.13, 0.37]);
     let qd = SVector::<f64, 6>::from([0.21, -0.13, 0.32, 0.11, -0.24, 0.41]);

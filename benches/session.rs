@@ -117,13 +117,7 @@ fn bench(c: &mut Criterion) {
     // Rapier's own share: the world stepped 10 000 times under constant gravity torques,
     // nothing else: the default (rigid sensor, the handle stepped exactly: a 6-DOF multibody),
     // the compliant multibody orthosis (12 DOFs) and the bare arm
-    let arm = rehab::core::robot::Model::<6>::from_urdf_str_with(
-        rehab::sim::session::UR5_URDF,
-        "base_link",
-        "tool0",
-        rehab::core::robot::BeyondTip::Excluded,
-    )
-    .unwrap();
+    let arm = rehab::sim::kinds::plant::arm_model().unwrap();
     let q0 = nalgebra::SVector::<f64, 6>::from([1.2, -1.6, 1.6, 0.0, 1.57, 0.0]);
     let mut d = rehab::core::robot::Data::new(&arm);
     let g0 = arm.gravity(&mut d, &q0);

@@ -316,13 +316,7 @@ fn moughamir_flexion_smaller_workspace_smaller_error() {
 }
 
 fn ur5() -> Model<6> {
-    Model::from_urdf_str_with(
-        include_str!("../urdf/ur5.urdf"),
-        "base_link",
-        "tool0",
-        rehab::core::robot::BeyondTip::Excluded,
-    )
-    .unwrap()
+    rehab::sim::kinds::plant::arm_model().unwrap()
 }
 
 /// The UR5 carrying its F/T sensor and orthosis (3.3 kg folded into the last body).

@@ -45,13 +45,7 @@ fn allocations<F: FnMut()>(mut f: F) -> u64 {
 
 #[test]
 fn dynamics_calls_allocate_nothing() {
-    let model = Model::<6>::from_urdf_str_with(
-        include_str!("../urdf/ur5.urdf"),
-        "base_link",
-        "tool0",
-        rehab::core::robot::BeyondTip::Excluded,
-    )
-    .unwrap();
+    let model = rehab::sim::kinds::plant::arm_model().unwrap();
     let mut d = Data::new(&model);
     let mut q = SVector::<f64, 6>::from([0.1, -1.0, 1.2, -0.7, 1.1, 0.3]);
     let qd = SVector::<f64, 6>::from([0.2, -0.1, 0.3, 0.1, -0.2, 0.4]);
@@ -324,13 +318,7 @@ fn the_counter_counts() {
 fn the_model_plant_step_allocates_nothing_and_rapiers_is_counted() {
     use rehab::sim::plant::ModelPlant;
     use rehab::sim::plant::{OrthosisParams, Plant, Ur5World};
-    let arm = rehab::core::robot::Model::<6>::from_urdf_str_with(
-        rehab::sim::session::UR5_URDF,
-        "base_link",
-        "tool0",
-        rehab::core::robot::BeyondTip::Excluded,
-    )
-    .unwrap();
+    let arm = rehab::sim::kinds::plant::arm_model().unwrap();
     let q0 = SVector::<f64, 6>::from([1.2, -1.6, 1.6, 0.0, 1.57, 0.0]);
     let o = OrthosisParams::default();
     let mut model = ModelPlant::new(&arm, o, &q0, 1e-3, 2, 0.5).unwrap();

@@ -104,12 +104,12 @@ fn patient_markers(sc: &Scenario, simulated: bool) -> Result<PatientMarkers, Sim
     } else if sc.patient.kind() == PatientKind::Articulated {
         PatientMarkers::Arm
     } else {
-        let handle = kinds::plant::tcp_model()?
+        // the handle in wrist_3_link; a model without it draws no hand (never one at a 0)
+        kinds::plant::tcp_model()?
             .frame("orthosis")
-            .map_or([0.0; 3], |(_, f)| f.translation.vector.into());
-        PatientMarkers::Hand {
-            in_wrist_3_m: handle,
-        }
+            .map_or(PatientMarkers::None, |(_, f)| PatientMarkers::Hand {
+                in_wrist_3_m: f.translation.vector.into(),
+            })
     })
 }
 
