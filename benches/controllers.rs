@@ -95,9 +95,23 @@ fn bench(c: &mut Criterion) {
     });
     let cfg = ThesisHybridConfig::ur5_circle(dt);
     let mut hyb = ThesisHybrid::new(model.clone(), cfg).unwrap();
-    // the Jacobian-transpose scheme of §5.5 (Jᵀ·wrench + g(q)), not the model-based (4.45)
+    // the Jacobian-transpose scheme of §5.5 (Jᵀ·wrench + g(q)), the default
     g.bench_function("ur5_thesis_hybrid_jacobian_transpose", |b| {
         b.iter(|| hyb.step(black_box(&q), &qd, &Vector3::new(0.5, 0.0, 2.0)))
+    });
+    // the model-based law of eqs. (4.45)-(4.48): D(q) a_q + C q̇ + g + J_gᵀ a_f
+    let mut mb = ThesisHybrid::new(
+        model.clone(),
+        ThesisHybridConfig {
+            law: rehab::core::control::hybrid::HybridLaw::ModelBased {
+                omega_rad_per_s: 20.0,
+            },
+            ..cfg
+        },
+    )
+    .unwrap();
+    g.bench_function("ur5_thesis_hybrid_model_based", |b| {
+        b.iter(|| mb.step(black_box(&q), &qd, &Vector3::new(0.5, 0.0, 2.0)))
     });
     let mut sup = rehab::core::safety::supervisor::Supervisor::new(
         model.clone(),

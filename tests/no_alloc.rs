@@ -262,7 +262,7 @@ fn safety_steps_allocate_nothing() {
     .unwrap();
     let mut sl = SlidingImpedance::new(SlidingImpedanceConfig {
         k: SVector::repeat(1.0),
-        ..SlidingImpedanceConfig::joint_default(0.002)
+        ..SlidingImpedanceConfig::for_model(&model, 0.002).unwrap()
     })
     .unwrap();
     let r = TaskReference::hold(Vector3::new(0.1, 0.4, 0.4), Matrix3::identity());

@@ -462,8 +462,9 @@ fn sliding_impedance_against_model_based_with_20_percent_mass_error() {
     // masses are wrong by ±20 %.
     let m = ur5();
     let q_rest = SVector::<f64, 6>::from([1.2, -1.6, 1.6, -1.5, -1.57, 0.0]);
-    let (kd, kp) = (SVector::repeat(30.0), SVector::repeat(100.0));
-    let kf = SVector::repeat(1.0);
+    let (kd, kp): (SVector<f64, 6>, SVector<f64, 6>) =
+        (SVector::repeat(30.0), SVector::repeat(100.0));
+    let kf: SVector<f64, 6> = SVector::repeat(1.0);
     let push = |t: f64| {
         if (0.5..1.5).contains(&t) {
             Vector3::new(0.0, 0.0, 10.0)
@@ -486,20 +487,11 @@ fn sliding_impedance_against_model_based_with_20_percent_mass_error() {
         }
         let wrong = Model::new(*m.joints(), bodies, *m.last_from_tip()).unwrap();
         let mut dw = Data::new(&wrong);
-        let mut sl = SlidingImpedance::new(SlidingImpedanceConfig {
-            kd,
-            kp,
-            kf,
-            // bounds: k_M ≈ 3 kg·m² (shoulder), k_G ≈ 60 N·m; wrist gains kept low for the
-            // small wrist inertias at 2 ms sampling
-            k1: SVector::from([2.0, 2.0, 1.0, 0.05, 0.05, 0.01]),
-            k2: SVector::from([1.0, 1.0, 0.5, 0.02, 0.02, 0.005]),
-            k3: SVector::from([5.0, 60.0, 30.0, 2.0, 1.0, 0.3]),
-            k: SVector::from([60.0, 60.0, 40.0, 2.0, 1.0, 0.3]),
-            boundary_layer: SVector::from([0.05, 0.05, 0.05, 0.3, 0.3, 0.5]),
-            dt_s: DT,
-        })
-        .unwrap();
+        // the default preset, its gains derived from the model's bounds (eq. (22))
+        let mut sl =
+            SlidingImpedance::new(SlidingImpedanceConfig::for_model(&m, DT).unwrap()).unwrap();
+        // bumpless transfer from the hold before (its gravity torque)
+        sl.preload(&m.gravity(&mut d, &q_rest));
         let (mut q, mut qd) = (q_rest, SVector::<f64, 6>::zeros());
         // the desired impedance, integrated alongside: M_d ë + C_d ė + G_d e = −τ_d (Sharifi eq. (6))
         let (mut e_ref, mut ed_ref) = (SVector::<f64, 6>::zeros(), SVector::<f64, 6>::zeros());
@@ -723,55 +715,304 @@ fn a_torque_that_would_pass_the_tcp_speed_limit_within_the_step_is_stopped_befor
     assert_ne!(o.tau_nm, push);
 }
 
-/// Sharifi et al.'s Property 3 bounds for the UR5 with its tooling (the whole URDF), which the
-/// switching gains must cover (eq. (22), issue #29): sampled over the joint ranges, they hold
-/// on configurations the sampling never saw. Printed beside the default gains with
-/// `cargo test --test safety sharifi -- --nocapture`.
-#[test]
-fn sharifi_eq_22_bounds_of_the_ur5_with_its_tooling() {
-    let arm =
-        Model::<6>::from_urdf_str(include_str!("../urdf/ur5.urdf"), "base_link", "tool0").unwrap();
-    // a xorshift over ±π on every joint, and unit joint-velocity directions
-    let mut state = 0x2545_f491_4f6c_dd1d_u64;
-    let mut uniform = move || {
+/// A xorshift over [−1, 1) for the tests' configurations.
+fn uniform(seed: u64) -> impl FnMut() -> f64 {
+    let mut state = seed;
+    move || {
         state ^= state << 13;
         state ^= state >> 7;
         state ^= state << 17;
         #[allow(clippy::cast_precision_loss)]
         let u = (state >> 11) as f64 / (1u64 << 53) as f64;
         2.0 * u - 1.0
-    };
+    }
+}
+
+/// Sharifi et al.'s Property 3 bounds for the UR5 with its tooling (the whole URDF), which the
+/// switching gains must cover (eq. (22), issue #29): sampled over the joint ranges, they hold
+/// on configurations the sampling never saw, and the default gains meet them with a layer
+/// the sampled loop takes. Printed beside the default gains with
+/// `cargo test --test safety sharifi -- --nocapture`.
+#[test]
+fn sharifi_eq_22_bounds_of_the_ur5_with_its_tooling() {
+    let arm =
+        Model::<6>::from_urdf_str(include_str!("../urdf/ur5.urdf"), "base_link", "tool0").unwrap();
+    let mut uniform = uniform(0x9e37_79b9_7f4a_7c15);
     let mut draw = |n: usize, scale: f64| -> Vec<SVector<f64, 6>> {
         (0..n)
             .map(|_| SVector::<f64, 6>::from_fn(|_, _| scale * uniform()))
             .collect()
     };
-    let (qs, us) = (draw(1500, std::f64::consts::PI), draw(40, 1.0));
-    let b = ModelBounds::sampled(&arm, &qs, &us, 1.0).unwrap();
-    let d = SlidingImpedanceConfig::joint_default(0.001);
-    println!(
-        "Sharifi eq. (22) for the UR5 with its F/T sensor and orthosis: k_M = {:.3} kg·m², \
-         k_C = {:.3} kg·m², k_G = {:.2} N·m; the default gains K1 = {}, K2 = {}, K3 = {} N·m",
-        b.k_m, b.k_c, b.k_g, d.k1[0], d.k2[0], d.k3[0]
-    );
+    let b = ModelBounds::of_model(&arm).unwrap();
+    for dt in [0.001, 0.002] {
+        let d = SlidingImpedanceConfig::for_model(&arm, dt).unwrap();
+        if dt < 0.0015 {
+            println!(
+                "Sharifi eq. (22), UR5 with its F/T sensor and orthosis, as the paper bounds it: \
+                 k_M = {:.3} kg·m², k_C = {:.3} kg·m², k_G = {:.2} N·m; per joint: \
+                 k_M,i = {:.3?}, k_C,i = {:.3?}, k_G,i = {:.2?}, k_d,i = {:.2?}; least apparent \
+                 inertias {:.4?} kg·m²",
+                b.k_m,
+                b.k_c,
+                b.k_g,
+                b.joint_k_m.as_slice(),
+                b.joint_k_c.as_slice(),
+                b.joint_k_g.as_slice(),
+                d.k_d_nm.as_slice(),
+                b.apparent_inertia_min.as_slice()
+            );
+        }
+        println!(
+            "  default gains at dt = {dt} s: K1 = {:.3?}, K2 = {:.3?}, K3 = {:.2?} N·m, \
+             K = {:.2?} N·m·s/rad, layer β = {:.2?} N·m·s/rad",
+            d.k1.as_slice(),
+            d.k2.as_slice(),
+            d.k3.as_slice(),
+            d.k.as_slice(),
+            d.layer_gain.as_slice()
+        );
+        for i in 0..6 {
+            assert!(d.k1[i] >= b.joint_k_m[i] && d.k2[i] >= b.joint_k_c[i]);
+            assert!(d.k3[i] >= b.joint_k_g[i] + d.k_d_nm[i]);
+            // each row bound is at most the paper's norm bound
+            assert!(b.joint_k_m[i] <= b.k_m && b.joint_k_c[i] <= b.k_c && b.joint_k_g[i] <= b.k_g);
+        }
+        // the wrist's switching gain is a small part of the shoulder's
+        assert!(d.k3[5] < 0.1 * d.k3[1], "{} {}", d.k3[5], d.k3[1]);
+        // the wrist's inertia limits its feedback to a few N·m·s/rad, the shoulder's to hundreds
+        assert!(d.layer_gain[5] + d.k[5] < 0.02 * (d.layer_gain[1] + d.k[1]));
+        // the layer's sampled loop gain stays below 1 on 2000 configurations not sampled
+        let mut data = Data::new(&arm);
+        let worst = draw(2000, std::f64::consts::PI)
+            .iter()
+            .map(|q| d.layer_loop_gain(&arm, &mut data, q).unwrap())
+            .fold(0.0, f64::max);
+        println!("  the layer's loop gain ρ(dt·M⁻¹(β + K)) at most {worst:.3}");
+        assert!(worst < 1.0 && worst > 0.2, "{worst}");
+    }
     // the issue's pose: Pinocchio's whole-tree gravity there is (.., −49.6, −30.9, −3.27, ..)
     let q = SVector::<f64, 6>::from([0.3, -1.2, 1.4, -1.6, -1.5, 0.2]);
     assert!(b.k_g >= arm.gravity(&mut Data::new(&arm), &q).norm() && b.k_g > 49.6);
-    // the sampled bounds, with a 10 % margin, hold on 3000 configurations not sampled
-    let cover = ModelBounds::sampled(&arm, &qs, &us, 1.1).unwrap();
+    // the bounds (sampled, with their 10 % margin) hold on 3000 configurations not sampled
     let mut data = Data::new(&arm);
     let (fresh, dirs) = (draw(3000, std::f64::consts::PI), draw(20, 1.0));
     for q in &fresh {
-        assert!(arm.crba(&mut data, q).symmetric_eigenvalues().amax() <= cover.k_m);
-        assert!(arm.gravity(&mut data, q).norm() <= cover.k_g);
+        let m = *arm.crba(&mut data, q);
+        assert!(m.symmetric_eigenvalues().amax() <= b.k_m);
+        let mi = m.try_inverse().unwrap();
+        let g = arm.gravity(&mut data, q);
+        assert!(g.norm() <= b.k_g);
+        for i in 0..6 {
+            assert!(
+                1.0 / mi[(i, i)] >= b.apparent_inertia_min[i],
+                "joint {i}: {} < {}",
+                1.0 / mi[(i, i)],
+                b.apparent_inertia_min[i]
+            );
+            assert!(m.row(i).norm() <= b.joint_k_m[i]);
+            assert!(
+                g[i].abs() <= b.joint_k_g[i] + 1e-9,
+                "joint {i}: {} > {}",
+                g[i],
+                b.joint_k_g[i]
+            );
+        }
     }
     for q in fresh.iter().take(300) {
         for u in &dirs {
             let c = *arm.coriolis(&mut data, q, &u.normalize());
-            assert!(c.singular_values().max() <= cover.k_c);
+            assert!(c.singular_values().max() <= b.k_c);
+            assert!((0..6).all(|i| c.row(i).norm() <= b.joint_k_c[i] + 1e-9));
         }
     }
     // and refuse what is no bound
+    let (qs, us) = (draw(10, 1.0), draw(3, 1.0));
     assert!(ModelBounds::sampled(&arm, &qs, &us, 0.9).is_err());
     assert!(ModelBounds::sampled(&arm, &[], &us, 1.0).is_err());
+}
+
+/// `SlidingImpedance::new` refuses switching gains below eq. (22)'s bounds, naming the gain,
+/// its joint and the bound, unless told to accept them.
+#[test]
+fn gains_below_eq_22_are_refused_by_name() {
+    let m = ur5();
+    let d = SlidingImpedanceConfig::for_model(&m, 0.001).unwrap();
+    for (field, cfg) in [
+        (
+            "k1",
+            SlidingImpedanceConfig {
+                k1: SVector::repeat(1.0),
+                ..d
+            },
+        ),
+        (
+            "k2",
+            SlidingImpedanceConfig {
+                k2: d.k2 * 0.5,
+                ..d
+            },
+        ),
+        (
+            "k3",
+            SlidingImpedanceConfig {
+                k3: d.k3 * 0.9,
+                ..d
+            },
+        ),
+    ] {
+        let e = SlidingImpedance::new(cfg).unwrap_err();
+        let rehab::core::RehabError::BelowBound {
+            field: f,
+            joint,
+            bound,
+            ..
+        } = e
+        else {
+            panic!("{e:?}")
+        };
+        assert_eq!((f, joint), (field, 0));
+        assert!(bound > 0.0);
+        assert!(e.to_string().contains("accept_gains_below_bounds"), "{e}");
+        let ok = SlidingImpedance::new(SlidingImpedanceConfig {
+            accept_gains_below_bounds: true,
+            ..cfg
+        });
+        assert!(ok.is_ok());
+    }
+    // k_d is in the bound of K3: a larger measurement error needs a larger K3
+    let e = SlidingImpedance::new(SlidingImpedanceConfig {
+        k_d_nm: d.k_d_nm * 2.0,
+        ..d
+    })
+    .unwrap_err();
+    assert!(
+        e.to_string().contains("`k3`[0]") && e.to_string().contains("k_G,i + k_d,i"),
+        "{e}"
+    );
+}
+
+/// The default preset on the issue's case: the UR5 with its orthosis at
+/// q = (0, −1.2, 1.5, −1.9, −1.57, 0), forward dynamics at 0.1 ms, the torque held 1 ms. It
+/// holds the pose, and under a 10 N push at the orthosis follows the desired impedance
+/// M_d ë + C_d ė + G_d e = −τ_d (Sharifi eq. (6)) within the stated error.
+#[test]
+fn the_default_sliding_impedance_holds_the_issues_pose() {
+    let m = ur5();
+    let dt = 0.001;
+    let q_rest = SVector::<f64, 6>::from([0.0, -1.2, 1.5, -1.9, -1.57, 0.0]);
+    let cfg = SlidingImpedanceConfig::for_model(&m, dt).unwrap();
+    let (kd, kp, kf) = (cfg.kd, cfg.kp, cfg.kf);
+    let mut sl = SlidingImpedance::new(cfg).unwrap();
+    let mut d = Data::new(&m);
+    // bumpless transfer from the hold that held the arm before (its gravity torque)
+    sl.preload(&m.gravity(&mut d, &q_rest));
+    let (mut q, mut qd) = (q_rest, SVector::<f64, 6>::zeros());
+    let (mut e_ref, mut ed_ref) = (SVector::<f64, 6>::zeros(), SVector::<f64, 6>::zeros());
+    let (mut drift, mut err, mut peak_dev, mut settled) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for k in 0..2500 {
+        let t = f64::from(k) * dt;
+        let f = if (1.0..2.0).contains(&t) {
+            Vector3::new(0.0, 0.0, 10.0)
+        } else {
+            Vector3::zeros()
+        };
+        let j = *m.jacobian(&mut d, &q);
+        let tau_ext = j.transpose() * SVector::<f64, 6>::from([f.x, f.y, f.z, 0.0, 0.0, 0.0]);
+        let tau_d = -tau_ext;
+        let tau = sl.step(&q, &qd, &q_rest, &SVector::zeros(), &tau_d).0;
+        for _ in 0..10 {
+            let qdd = m
+                .forward_dynamics(&mut d, &q, &qd, &(tau + tau_ext))
+                .unwrap();
+            qd += qdd * (dt / 10.0);
+            q += qd * (dt / 10.0);
+            let edd =
+                -kd.component_mul(&ed_ref) - kp.component_mul(&e_ref) - kf.component_mul(&tau_d);
+            ed_ref += edd * (dt / 10.0);
+            e_ref += ed_ref * (dt / 10.0);
+        }
+        let dev = (q - q_rest).abs().max();
+        if t < 1.0 {
+            drift = drift.max(dev);
+        }
+        peak_dev = peak_dev.max(dev);
+        let e_imp = ((q - q_rest) - e_ref).abs().max();
+        err = err.max(e_imp);
+        if (1.8..2.0).contains(&t) {
+            settled = settled.max(e_imp);
+        }
+    }
+    println!(
+        "default sliding impedance at 1 ms: drift at rest {drift:.2e} rad, under 10 N the \
+         deflection peaks at {peak_dev:.4} rad, the impedance error |q − q_rest − e_ref| at \
+         {err:.4} rad, {settled:.2e} rad in the push's last 0.2 s"
+    );
+    // stated: the rest pose held to 1 mrad; the impedance followed within 0.03 rad in the
+    // transient and 10 mrad once the push has settled
+    assert!(drift < 1e-3, "{drift}");
+    assert!(peak_dev > 0.03, "the push moves the arm: {peak_dev}");
+    assert!(err < 0.03, "{err}");
+    assert!(settled < 0.01, "{settled}");
+}
+
+/// Theorem 1 on a recorded run, joint by joint: Ẇ = Σ_i z̄_i (τ_i − Δ_i) with
+/// Δ = M q̈_r + C q̇_r + G (eq. (34)), and on a joint outside the boundary layer, where τ_s,i
+/// is eq. (21)'s −g_i sgn(z̄_i), the gains of eq. (22) make its share at most −K_i z̄_i²
+/// (eq. (37)). Δ comes from the model, which only the test knows; the run starts with the
+/// arm thrown, every joint moving, and ends inside the layer, W near 0.
+#[test]
+fn sharifi_lyapunov_share_of_each_joint_outside_the_layer() {
+    let m = ur5();
+    let dt = 0.001;
+    let q_rest = SVector::<f64, 6>::from([0.0, -1.2, 1.5, -1.9, -1.57, 0.0]);
+    let mut sl = SlidingImpedance::new(SlidingImpedanceConfig::for_model(&m, dt).unwrap()).unwrap();
+    let c = *sl.config();
+    let mut d = Data::new(&m);
+    sl.preload(&m.gravity(&mut d, &q_rest));
+    let (mut q, mut qd) = (
+        q_rest,
+        SVector::<f64, 6>::from([1.0, -1.0, 1.5, -3.0, 3.0, -3.0]),
+    );
+    let (mut checked, mut worst, mut w0, mut w_end) = (0, f64::NEG_INFINITY, None, 0.0);
+    let mut qd_r_prev: Option<SVector<f64, 6>> = None;
+    for _ in 0..3000 {
+        let (tau, _) = sl.step(&q, &qd, &q_rest, &SVector::zeros(), &SVector::zeros());
+        let (z, phi) = sl.sliding();
+        let qd_r = qd - z;
+        let mm = *m.crba(&mut d, &q);
+        let w = 0.5 * (z.transpose() * mm * z)[0];
+        w0.get_or_insert(w);
+        w_end = w;
+        if let Some(prev) = qd_r_prev {
+            let qdd_r = (qd_r - prev) / dt;
+            let cq = *m.coriolis(&mut d, &q, &qd);
+            let delta = mm * qdd_r + cq * qd_r + m.gravity(&mut d, &q);
+            for i in 0..6 {
+                if z[i].abs() > phi[i] {
+                    // the switching and feedback torques against Δ (the integrator's torque,
+                    // held outside the layer, is part of what the switching covers)
+                    let share = z[i] * (tau[i] - delta[i]);
+                    let margin = share + c.k[i] * z[i] * z[i];
+                    worst = worst.max(margin / z[i].abs());
+                    checked += 1;
+                }
+            }
+        }
+        qd_r_prev = Some(qd_r);
+        for _ in 0..10 {
+            let qdd = m.forward_dynamics(&mut d, &q, &qd, &tau).unwrap();
+            qd += qdd * (dt / 10.0);
+            q += qd * (dt / 10.0);
+        }
+    }
+    let (z, phi) = sl.sliding();
+    println!(
+        "Theorem 1 joint by joint: {checked} joint-steps outside the layer, the largest \
+         (share + K z̄²)/|z̄| {worst:.3} N·m (≤ 0: eq. (37) holds); W from {:.3} J to {w_end:.2e} J",
+        w0.unwrap_or(0.0)
+    );
+    assert!(checked >= 20, "{checked}");
+    assert!(worst <= 0.0, "{worst}");
+    assert!(w_end < 1e-3 * w0.unwrap_or(1.0));
+    assert!((0..6).all(|i| z[i].abs() <= phi[i]), "{z:?} {phi:?}");
 }

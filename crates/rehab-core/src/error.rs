@@ -14,6 +14,23 @@ pub enum RehabError {
         /// The accepted range in words, e.g. `a finite value > 0`.
         expected: &'static str,
     },
+    /// A gain below the bound a theorem needs of it (Sharifi et al. eq. (22)).
+    #[error(
+        "`{field}`[{joint}] = {value} is below its bound {bound_name} = {bound} (Sharifi et al. \
+         eq. (22)); set `accept_gains_below_bounds` to run it anyway"
+    )]
+    BelowBound {
+        /// The gain, e.g. `k3`.
+        field: &'static str,
+        /// Its joint (0-based).
+        joint: usize,
+        /// The value given.
+        value: f64,
+        /// The bound's name, e.g. `k_G + k_d`.
+        bound_name: &'static str,
+        /// The bound's value.
+        bound: f64,
+    },
     /// Matrices or vectors whose sizes do not fit together.
     #[error("`{field}` has size {got_rows}×{got_cols}, expected {expected_rows}×{expected_cols}")]
     SizeMismatch {

@@ -698,12 +698,16 @@ sampled! {
 
 binding!(
     /// Sharifi et al.'s model-free sliding impedance control (eqs. (16)–(23)). All gains are
-    /// per joint (6,); see `SlidingImpedanceConfig` for the units and `default_config`.
+    /// per joint (6,); see `SlidingImpedanceConfig` for the units and `default_config`. The
+    /// preset's gains come from the bounds of eq. (22) of `robot` (default: the UR5 with its
+    /// tooling); gains below them are refused unless `accept_gains_below_bounds=True`.
     SlidingImpedance(rehab_core::safety::singularity::SlidingImpedance);
-    new(py, dt_s: f64; **config) {
+    new(py, dt_s: f64, robot: Option<PyRef<'_, Robot>> = None; **config) {
+        let model = model_of(py, robot)?;
+        let preset = SlidingImpedanceConfig::for_model(&model, dt_s).or_raise(py)?;
         let (inner, _) = build(
             py,
-            SlidingImpedanceConfig::joint_default(dt_s),
+            preset,
             config,
             rehab_core::safety::singularity::SlidingImpedance::new,
         )?;
@@ -713,11 +717,34 @@ binding!(
 
 #[pymethods]
 impl SlidingImpedance {
-    /// The default tuning for a period `dt_s` [s] (`SlidingImpedanceConfig::joint_default`),
-    /// as a dict of every field: `SlidingImpedance(**default_config(dt))` round-trips.
+    /// The default tuning for a period `dt_s` [s] on `robot` (default: the UR5 with its
+    /// tooling; `SlidingImpedanceConfig::for_model`), as a dict of every field, the bounds of
+    /// eq. (22) among them: `SlidingImpedance(**default_config(dt))` round-trips.
     #[staticmethod]
-    fn default_config(py: Python<'_>, dt_s: f64) -> PyResult<Bound<'_, PyAny>> {
-        dict(py, &SlidingImpedanceConfig::joint_default(dt_s))
+    #[pyo3(signature = (dt_s, robot=None))]
+    fn default_config<'py>(
+        py: Python<'py>,
+        dt_s: f64,
+        robot: Option<PyRef<'_, Robot>>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let model = model_of(py, robot)?;
+        dict(
+            py,
+            &SlidingImpedanceConfig::for_model(&model, dt_s).or_raise(py)?,
+        )
+    }
+
+    /// Bumpless transfer: start the conditional integrator so that its torque is `tau_nm`
+    /// [N·m] (6,), e.g. the gravity torque the arm was held with before.
+    fn preload(&mut self, tau_nm: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.inner.preload(&vecn(tau_nm, "tau_nm")?);
+        Ok(())
+    }
+
+    /// The last step's sliding variable z̄ [rad/s] and boundary layer φ [rad/s], each (6,).
+    fn sliding(&self) -> ([f64; 6], [f64; 6]) {
+        let (z, phi) = self.inner.sliding();
+        (z.into(), phi.into())
     }
 }
 sampled! {

@@ -928,3 +928,65 @@ fn time_and_speed_triggers_on_the_ur5() {
     let (speed, _) = triggered("{kind=\"speed\", threshold_m_per_s=0.01}");
     assert!(speed > 0.3 && speed < 1.0, "{speed}");
 }
+
+/// Both of the thesis's hybrid laws on the four patients (issue #29): the model-based law of
+/// Blokkum eqs. (4.45)–(4.48) (`controller.law = { kind = "model-based" }`) gives the same
+/// outcome by patient as the Jacobian-transpose scheme of §5.5 (the default, which
+/// `the_four_patients_on_the_ur5` runs): the weak patient assisted, the strong resisted,
+/// both totals at the 5 N reference, the too-weak one never triggered, the spastic one
+/// smoothed; and the arm on the circle.
+#[test]
+fn the_four_patients_under_both_hybrid_laws() {
+    let laws = [
+        "{kind=\"jacobian-transpose\"}",
+        "{kind=\"model-based\", omega_rad_per_s=20.0}",
+    ];
+    for law in laws {
+        let set = format!("controller.law={law}");
+        let run = |file: &str| {
+            *run_set(file, &["session.duration_s=6.0", &set])
+                .section
+                .circle()
+                .unwrap()
+        };
+        let (weak, strong, too_weak, spastic) = (
+            run("weak_circle_pid.toml"),
+            run("strong_circle_pid.toml"),
+            run("too_weak_circle_pid.toml"),
+            run("spastic_circle_pid.toml"),
+        );
+        println!(
+            "{law}: weak robot {:.2} N, total {:.3} N, radial rms {:.2} mm, {:.2} turns; strong \
+             robot {:.2} N, total {:.3} N; too weak triggered {:.0} %; spastic total-force \
+             variance {:.4} N², radial rms {:.2} mm",
+            weak.control_force_mean_n.unwrap(),
+            weak.total_force_mean_n.unwrap(),
+            weak.radial_error_rms_m.unwrap() * 1e3,
+            weak.turns,
+            strong.control_force_mean_n.unwrap(),
+            strong.total_force_mean_n.unwrap(),
+            too_weak.triggered_fraction.unwrap() * 100.0,
+            spastic.total_force_variance_n2.unwrap(),
+            spastic.radial_error_rms_m.unwrap() * 1e3
+        );
+        assert!(weak.control_force_mean_n.unwrap() > 2.0, "{law}: {weak:?}");
+        assert!(
+            strong.control_force_mean_n.unwrap() < -3.0,
+            "{law}: {strong:?}"
+        );
+        for c in [&weak, &strong] {
+            assert!(
+                (c.total_force_mean_n.unwrap() - 5.0).abs() < 0.15,
+                "{law}: {c:?}"
+            );
+            assert!(c.radial_error_peak_m.unwrap() < 0.015, "{law}: {c:?}");
+        }
+        assert!(weak.turns > 0.5, "{law}: {weak:?}");
+        assert_eq!(too_weak.triggered_fraction.unwrap(), 0.0, "{law}");
+        assert!(too_weak.control_force_mean_n.unwrap().abs() < 1e-9, "{law}");
+        assert!(
+            spastic.total_force_variance_n2.unwrap() < 1.0,
+            "{law}: {spastic:?}"
+        );
+    }
+}

@@ -331,6 +331,34 @@ impl ForceLaw {
     }
 }
 
+/// Which of the thesis's two hybrid laws [`ThesisHybrid`] runs.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)
+)]
+pub enum HybridLaw {
+    /// The Jacobian-transpose scheme of Blokkum §5.5 (the default): τ = Jᵀ·[F_radial +
+    /// F_plane + F_tangent; torque] + g(q) (+ C(q, q̇) q̇), the position law a stiffness and
+    /// a damping at the tip, no mass matrix. The default because it is what the thesis ran
+    /// on the UR5 (§5.5) and the law the shipped figures come from, and because it needs no
+    /// inverse of J: the arm's own inertia is what the patient moves.
+    #[default]
+    JacobianTranspose,
+    /// The model-based hybrid law of Blokkum eqs. (4.45)–(4.48): u = D(q) a_q + C(q, q̇) q̇ +
+    /// g(q) + J_gᵀ a_f, with a_q = J⁻¹(a_x − J̇ q̇) (eq. (4.41), J⁺ damped near a singularity)
+    /// and a_x = Ẍ_d − K_0 (X − X_d) − K_1 (Ẋ − Ẋ_d) (eq. (4.43)) in the position-controlled
+    /// directions (radial, out of plane, orientation; K_0 = ω², K_1 = 2ω, eq. (4.37)); along
+    /// the tangent a_x = 0 and the force law's a_f (eq. (4.46), the force law of §5.2.1)
+    /// acts through J_gᵀ (eq. (4.48)). Ẍ_d is the circle's centripetal acceleration at the
+    /// tangential speed.
+    ModelBased {
+        /// The position law's natural frequency ω [rad/s], > 0.
+        omega_rad_per_s: f64,
+    },
+}
+
 /// Configuration of [`ThesisHybrid`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(
@@ -373,8 +401,12 @@ pub struct ThesisHybridConfig {
     pub mode: Mode,
     /// Mode-change ramp [s].
     pub mode_ramp_s: f64,
-    /// Compensate C(q, q̇) q̇ as well as g(q).
+    /// Compensate C(q, q̇) q̇ as well as g(q) (the Jacobian-transpose law; the model-based
+    /// law always does, eq. (4.45)).
     pub coriolis_compensation: bool,
+    /// Which of the thesis's laws (default the Jacobian-transpose scheme of §5.5).
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub law: HybridLaw,
 }
 
 impl ThesisHybridConfig {
@@ -398,6 +430,9 @@ impl ThesisHybridConfig {
             self.tangential_damping_n_s_per_m,
         )?;
         non_negative("mode_ramp_s", self.mode_ramp_s)?;
+        if let HybridLaw::ModelBased { omega_rad_per_s } = self.law {
+            positive("law.omega_rad_per_s", omega_rad_per_s)?;
+        }
         if !all_finite(self.rotation_ref.as_slice()) {
             return Err(RehabError::out_of_range(
                 "rotation_ref",
@@ -438,6 +473,7 @@ impl ThesisHybridConfig {
             mode: Mode::ActiveAssisted,
             mode_ramp_s: 0.5,
             coriolis_compensation: true,
+            law: HybridLaw::JacobianTranspose,
         }
     }
 }
@@ -471,11 +507,12 @@ pub struct HybridOutput {
     pub status: Status,
 }
 
-/// The thesis's hybrid position/force therapy controller, in 3-D task space on a 6-joint arm:
-/// the Jacobian-transpose scheme of Blokkum §5.5, τ = Jᵀ·[F_radial + F_plane + F_tangent;
-/// torque] + g(q) (with `coriolis_compensation`, + C(q, q̇) q̇). It uses no mass matrix D(q):
-/// the thesis's model-based law of eqs. (4.45)–(4.48), u = D(q) a_q + C q̇ + g + J_gᵀ a_f, is
-/// not implemented here (issue #29).
+/// The thesis's hybrid position/force therapy controller, in 3-D task space on a 6-joint arm,
+/// by either of the thesis's laws ([`HybridLaw`]): the Jacobian-transpose scheme of Blokkum
+/// §5.5, τ = Jᵀ·[F_radial + F_plane + F_tangent; torque] + g(q) (with
+/// `coriolis_compensation`, + C(q, q̇) q̇), the default; or the model-based law of eqs.
+/// (4.45)–(4.48), u = D(q) a_q + C q̇ + g + J_gᵀ a_f. Both share the force law along the
+/// tangent, the trigger, the modes and the gravity-aware reference.
 #[derive(Debug, Clone)]
 pub struct ThesisHybrid {
     cfg: ThesisHybridConfig,
@@ -627,15 +664,45 @@ impl ThesisHybrid {
         let e_task = task_error(&p, &r_now, &p, &c.rotation_ref);
         let e_rot = Vector3::new(e_task[3], e_task[4], e_task[5]);
         let torque = -e_rot * c.rot_kp_nm_per_rad - w * c.rot_kd_nm_s_per_rad;
-        let f = f_radial + f_plane + f_tan;
-        let wrench = SVector::<f64, 6>::from([f.x, f.y, f.z, torque.x, torque.y, torque.z]);
-        // g(q), or C(q, q̇) q̇ + g(q) in one RNEA pass with q̈ = 0
-        let bias = if c.coriolis_compensation {
-            self.model.rnea(&mut self.data, q, qd, &SVector::zeros())
-        } else {
-            self.model.gravity(&mut self.data, q)
+        let (tau, wrench) = match c.law {
+            HybridLaw::JacobianTranspose => {
+                let f = f_radial + f_plane + f_tan;
+                let wrench = SVector::<f64, 6>::from([f.x, f.y, f.z, torque.x, torque.y, torque.z]);
+                // g(q), or C(q, q̇) q̇ + g(q) in one RNEA pass with q̈ = 0
+                let bias = if c.coriolis_compensation {
+                    self.model.rnea(&mut self.data, q, qd, &SVector::zeros())
+                } else {
+                    self.model.gravity(&mut self.data, q)
+                };
+                (j.transpose() * wrench + bias, wrench)
+            }
+            HybridLaw::ModelBased {
+                omega_rad_per_s: w0,
+            } => {
+                // eq. (4.43) in the position-controlled directions, K_0 = ω², K_1 = 2ω; Ẍ_d
+                // the centripetal acceleration of the circle at the tangential speed
+                let (k0, k1) = (w0 * w0, 2.0 * w0);
+                let v_t = v.dot(&t);
+                let a_radial = n
+                    * (k0 * settings.position_gain_sign * deadband(e_p, c.deadband_m)
+                        - k1 * v.dot(&n)
+                        - v_t * v_t / c.path.radius_m);
+                let a_plane = Vector3::y() * (-k0 * e_y - k1 * v.y);
+                let alpha = -e_rot * k0 - w * k1;
+                let a_lin = a_radial + a_plane;
+                let a_x =
+                    SVector::<f64, 6>::from([a_lin.x, a_lin.y, a_lin.z, alpha.x, alpha.y, alpha.z]);
+                let jd = *self.model.jacobian_dot(&mut self.data, q, qd);
+                // eq. (4.41); no inverse: no acceleration (the bias torque)
+                let a_q = joint_acceleration(&j, &jd, qd, &a_x, &Dls::NAKAMURA)
+                    .map_or_else(SVector::zeros, |(a, _)| a);
+                // eq. (4.48): the force law's a_f along the tangent, through J_gᵀ
+                let wrench = SVector::<f64, 6>::from([f_tan.x, f_tan.y, f_tan.z, 0.0, 0.0, 0.0]);
+                // eq. (4.47): D(q) a_q + C(q, q̇) q̇ + g(q), one RNEA pass at q̈ = a_q
+                let u_position = self.model.rnea(&mut self.data, q, qd, &a_q);
+                (u_position + j.transpose() * wrench, wrench)
+            }
         };
-        let tau = j.transpose() * wrench + bias;
         self.last = HybridOutput {
             tau_nm: tau,
             wrench_cmd: wrench,

@@ -19,7 +19,7 @@ use nalgebra::ComplexField as _;
 use nalgebra::Vector3;
 
 use super::assist::{GravityAwareReference, TriggerConfig, TriggerSource};
-use super::hybrid::{CirclePath, ForceLaw, ThesisHybridConfig};
+use super::hybrid::{CirclePath, ForceLaw, HybridLaw, ThesisHybridConfig};
 use super::impedance::MoughamirConfig;
 use super::servo::ServoConfig;
 use crate::error::{finite, non_negative, positive, RehabError};
@@ -79,6 +79,10 @@ pub struct ThesisHybridSettings {
     /// threshold_m_per_s = … }`.
     #[cfg_attr(feature = "serde", serde(default))]
     pub trigger_source: TriggerSource,
+    /// Which of the thesis's hybrid laws: `{ kind = "jacobian-transpose" }` (the default,
+    /// §5.5) or `{ kind = "model-based", omega_rad_per_s = … }` (eqs. (4.45)–(4.48)).
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub law: HybridLaw,
 }
 
 impl Default for ThesisHybridSettings {
@@ -98,6 +102,7 @@ impl Default for ThesisHybridSettings {
             tangential_damping_n_s_per_m: c.tangential_damping_n_s_per_m,
             arm_mass_kg: 0.0,
             trigger_source: TriggerSource::Force,
+            law: c.law,
         }
     }
 }
@@ -166,6 +171,7 @@ impl ThesisHybridSettings {
             } else {
                 None
             },
+            law: self.law,
             ..ThesisHybridConfig::ur5_circle(dt_s)
         };
         cfg.validate()?;

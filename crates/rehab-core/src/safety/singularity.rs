@@ -24,7 +24,7 @@
 use nalgebra::ComplexField as _;
 #[allow(unused_imports)]
 use nalgebra::RealField as _;
-use nalgebra::SVector;
+use nalgebra::{SMatrix, SVector};
 
 use crate::control::inverse_dynamics::{
     gains_from_omega, joint_acceleration, task_error, Dls, TaskReference,
@@ -499,41 +499,135 @@ pub struct SlidingImpedanceConfig {
     pub kf: SVector<f64, 6>,
     /// Switching gains K1 ≥ k_M [kg·m²], K2 ≥ k_C, K3 ≥ k_G + k_d [N·m] (eq. (22)).
     pub k1: SVector<f64, 6>,
-    /// K2.
+    /// K2 [kg·m²].
     pub k2: SVector<f64, 6>,
     /// K3 [N·m].
     pub k3: SVector<f64, 6>,
     /// Feedback gain K [N·m·s/rad] (eq. (23)).
     pub k: SVector<f64, 6>,
-    /// Boundary layer φ [rad/s]: sgn(z̄) is replaced by sat(z̄/φ).
+    /// The boundary layer's gain β [N·m·s/rad]: sgn(z̄_i) of eq. (21) is replaced by
+    /// sat(z̄_i/φ_i) with φ_i = max(`boundary_layer`_i, g_i/β_i), g_i the switching gain
+    /// K1‖q̈_r‖ + K2‖q̇‖‖q̇_r‖ + K3 of the step. Inside the layer the switching term is the
+    /// linear −β z̄, whatever g: the layer widens with the gain so that the sampled loop sees
+    /// β + K, not K3/φ (Slotine & Li's balance of the layer with the gain, applied at the
+    /// sampling rate). See [`SlidingImpedanceConfig::for_model`] for how it is chosen.
+    pub layer_gain: SVector<f64, 6>,
+    /// The layer's least thickness φ₀ [rad/s].
     pub boundary_layer: SVector<f64, 6>,
+    /// The conditional integrator's rate λ_I [1/s] (0: none): inside the layer, σ̇_i = z̄_i
+    /// and τ_i gets −λ_I,i (β_i + K_i) σ_i, its size held within the switching gain g_i
+    /// (Seshagiri & Khalil's conditional integrator for a boundary layer). The layer alone
+    /// leaves z̄ = (what the switching should reject)/(β + K), a steady error the wrist's
+    /// small sampled gains make large; the integrator takes z̄ to 0 there, the desired
+    /// impedance of eq. (9), and outside the layer it is held, so Theorem 1 holds as before.
+    pub integral_rate: SVector<f64, 6>,
+    /// The model's bounds the switching gains are checked against (eq. (22)).
+    pub bounds: ModelBounds,
+    /// k_d,i [N·m]: the bound on the interaction torque's measurement error |τ̂_d,i − τ_d,i|
+    /// per joint (Sharifi et al. Assumption 1, componentwise).
+    pub k_d_nm: SVector<f64, 6>,
+    /// Accept switching gains below the bounds of eq. (22) (default false: refused, naming
+    /// the gain and its bound). Below them, Theorem 1 does not hold.
+    pub accept_gains_below_bounds: bool,
     /// Period [s].
     pub dt_s: f64,
 }
 
-/// The model bounds of Sharifi et al. Property 3 that the switching gains must cover
-/// (eq. (22): k1 ≥ k_M, k2 ≥ k_C, k3 ≥ k_G + k_d): ‖M(q)‖ ≤ k_M, ‖C(q, q̇)‖ ≤ k_C ‖q̇‖ (C in
-/// Christoffel form, as eq. (35) uses it) and ‖G(q)‖ ≤ k_G, norms the spectral and the
-/// Euclidean.
+/// The model bounds of Sharifi et al. Property 3 that the switching gains must cover: as the
+/// paper states them, ‖M(q)‖ ≤ k_M, ‖C(q, q̇)‖ ≤ k_C ‖q̇‖ (C in Christoffel form, as eq. (35)
+/// uses it) and ‖G(q)‖ ≤ k_G (spectral and Euclidean norms), and per joint, the rows'
+/// ‖M_i·(q)‖ ≤ k_M,i, ‖C_i·(q, q̇)‖ ≤ k_C,i ‖q̇‖, |G_i(q)| ≤ k_G,i.
+///
+/// The per-joint bounds are eq. (22) in componentwise form: bounding eq. (34)'s
+/// z̄ᵀ(M q̈_r + C q̇_r + G − τ̃_d) by Σ_i |z̄_i| (k_M,i‖q̈_r‖ + k_C,i‖q̇‖‖q̇_r‖ + k_G,i + k_d,i)
+/// instead of by ‖z̄‖(k_M‖q̈_r‖ + …) as eq. (35) does, Theorem 1's Ẇ ≤ −z̄ᵀKz̄ (eq. (37))
+/// follows from k_{1,i} ≥ k_M,i, k_{2,i} ≥ k_C,i, k_{3,i} ≥ k_G,i + k_d,i. Each row bound is
+/// at most the paper's norm bound, so the paper's gains meet them too; a wrist, whose row
+/// of M and gravity torque are small, then needs small switching gains, which its small
+/// inertia can take at a sampled rate.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub struct ModelBounds {
-    /// k_M [kg·m²].
+    /// k_M [kg·m²], the paper's.
     pub k_m: f64,
-    /// k_C [kg·m²] (per rad/s of ‖q̇‖, giving N·m per (rad/s)²).
+    /// k_C [kg·m²] (per rad/s of ‖q̇‖, giving N·m per (rad/s)²), the paper's.
     pub k_c: f64,
-    /// k_G [N·m].
+    /// k_G [N·m], the paper's.
     pub k_g: f64,
+    /// k_M,i [kg·m²]: the largest ‖M_i·(q)‖, row i.
+    pub joint_k_m: SVector<f64, 6>,
+    /// k_C,i [kg·m²]: the largest ‖C_i·(q, u)‖ over unit u.
+    pub joint_k_c: SVector<f64, 6>,
+    /// k_G,i [N·m]: the largest |G_i(q)|.
+    pub joint_k_g: SVector<f64, 6>,
+    /// The largest distance from joint i's axis to the model's tip, ‖J_v,i(q)‖ [m]: the
+    /// lever of a force error at the tip on joint i (for k_d,i).
+    pub reach_m: SVector<f64, 6>,
+    /// The least apparent inertia of each joint, min over q of 1/(M⁻¹(q))_ii [kg·m²]: the
+    /// inertia a torque on joint i alone meets with the other joints free. It limits the
+    /// velocity-feedback gain a sampled loop can take on that joint.
+    pub apparent_inertia_min: SVector<f64, 6>,
+}
+
+/// The samples [`ModelBounds::of_model`] takes: configurations, and joint-velocity
+/// directions per configuration.
+pub const BOUND_SAMPLES: (usize, usize) = (600, 12);
+
+/// The margin [`ModelBounds::of_model`] puts on its sampled maxima (and under its minima).
+pub const BOUND_MARGIN: f64 = 1.1;
+
+/// The workspace samples of [`ModelBounds::of_model`]: configurations uniform in each
+/// joint's range clipped to ±π, and joint-velocity directions.
+fn workspace_samples_of(
+    model: &Model<6>,
+) -> (
+    [SVector<f64, 6>; BOUND_SAMPLES.0],
+    [SVector<f64, 6>; BOUND_SAMPLES.1],
+) {
+    let mut u = Uniform(0x2545_f491_4f6c_dd1d);
+    let mut qs = [SVector::<f64, 6>::zeros(); BOUND_SAMPLES.0];
+    for q in &mut qs {
+        for (i, j) in model.joints().iter().enumerate() {
+            let pi = core::f64::consts::PI;
+            let (lo, hi) = (j.lower_rad.max(-pi), j.upper_rad.min(pi));
+            q[i] = 0.5 * (lo + hi) + 0.5 * (hi - lo) * u.next();
+        }
+    }
+    let mut us = [SVector::<f64, 6>::zeros(); BOUND_SAMPLES.1];
+    for d in &mut us {
+        *d = SVector::from_fn(|_, _| u.next());
+    }
+    (qs, us)
+}
+
+/// A xorshift64 stream of uniform numbers in [−1, 1): deterministic samples for the bounds.
+struct Uniform(u64);
+
+impl Uniform {
+    fn next(&mut self) -> f64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        #[allow(clippy::cast_precision_loss)]
+        let u = (self.0 >> 11) as f64 / (1u64 << 53) as f64;
+        2.0 * u - 1.0
+    }
 }
 
 impl ModelBounds {
     /// For a 6-joint arm (the sliding impedance's): the largest ‖M(q)‖₂, ‖C(q, u)‖₂ and
-    /// ‖G(q)‖ over the configurations `qs` [rad] and, for
-    /// k_C, the unit joint-velocity directions `us` (normalised here), times `margin` (≥ 1):
-    /// a sampled maximum estimates the bound from below, the margin covers what the samples
-    /// missed. Non-finite samples are skipped.
+    /// ‖G(q)‖, and the least 1/(M⁻¹)_ii, over the configurations `qs` [rad] and, for
+    /// k_C, the unit joint-velocity directions `us` (normalised here), times `margin` (≥ 1;
+    /// the inertias divided by its square, as their minima converge slowest): a sampled maximum estimates the bound from below, the
+    /// margin covers what the samples missed. Non-finite samples are skipped.
     ///
     /// # Errors
-    /// [`RehabError::OutOfRange`] naming `margin` (below 1 or not finite), `qs` or `us` (empty).
+    /// [`RehabError::OutOfRange`] naming `margin` (below 1 or not finite), `qs` or `us`
+    /// (empty); [`RehabError::Numerical`] for a mass matrix that does not invert.
     pub fn sampled(
         model: &Model<6>,
         qs: &[SVector<f64, 6>],
@@ -549,15 +643,34 @@ impl ModelBounds {
             }
         }
         let mut data = Data::new(model);
+        let z = SVector::<f64, 6>::zeros();
         let mut b = Self {
             k_m: 0.0,
             k_c: 0.0,
             k_g: 0.0,
+            joint_k_m: z,
+            joint_k_c: z,
+            joint_k_g: z,
+            reach_m: z,
+            apparent_inertia_min: SVector::repeat(f64::INFINITY),
         };
         for q in qs.iter().filter(|q| all_finite(q.as_slice())) {
             let m = *model.crba(&mut data, q);
             b.k_m = b.k_m.max(m.symmetric_eigenvalues().amax());
-            b.k_g = b.k_g.max(model.gravity(&mut data, q).norm());
+            for i in 0..6 {
+                b.joint_k_m[i] = b.joint_k_m[i].max(m.row(i).norm());
+            }
+            let mi = m.try_inverse().ok_or(RehabError::Numerical {
+                what: "the mass matrix M(q) of the bounds",
+            })?;
+            let g = model.gravity(&mut data, q);
+            b.k_g = b.k_g.max(g.norm());
+            let j = *model.jacobian(&mut data, q);
+            for i in 0..6 {
+                b.apparent_inertia_min[i] = b.apparent_inertia_min[i].min(1.0 / mi[(i, i)]);
+                b.joint_k_g[i] = b.joint_k_g[i].max(g[i].abs());
+                b.reach_m[i] = b.reach_m[i].max(j.fixed_view::<3, 1>(0, i).norm());
+            }
             for u in us
                 .iter()
                 .filter(|u| u.norm() > 0.0 && all_finite(u.as_slice()))
@@ -565,41 +678,167 @@ impl ModelBounds {
                 let c = *model.coriolis(&mut data, q, &u.normalize());
                 b.k_c = b.k_c.max(c.singular_values().max());
             }
+            // C is linear in q̇: row i of C(q, u) is Σ_k u_k row i of C(q, e_k), so its
+            // largest norm over unit u is the largest singular value of that map, exact
+            let mut basis = [SMatrix::<f64, 6, 6>::zeros(); 6];
+            for (k, c) in basis.iter_mut().enumerate() {
+                *c = *model.coriolis(&mut data, q, &SVector::<f64, 6>::ith(k, 1.0));
+            }
+            for i in 0..6 {
+                let map = SMatrix::<f64, 6, 6>::from_fn(|j, k| basis[k][(i, j)]);
+                b.joint_k_c[i] = b.joint_k_c[i].max(map.singular_values().max());
+            }
         }
+        // a matrix's spectral norm is at least each row's norm: the sampled k_C is lifted to
+        // the largest exact row bound
+        b.k_c = b.k_c.max(b.joint_k_c.max());
         Ok(Self {
             k_m: b.k_m * margin,
             k_c: b.k_c * margin,
             k_g: b.k_g * margin,
+            joint_k_m: b.joint_k_m * margin,
+            joint_k_c: b.joint_k_c * margin,
+            joint_k_g: b.joint_k_g * margin,
+            reach_m: b.reach_m * margin,
+            apparent_inertia_min: b.apparent_inertia_min / (margin * margin),
         })
+    }
+
+    /// [`ModelBounds::sampled`] over the model's whole workspace: [`BOUND_SAMPLES`]
+    /// configurations drawn uniformly in each joint's range (clipped to ±π, where M, C and G
+    /// repeat), the directions uniform on the sphere's cube, with the margin
+    /// [`BOUND_MARGIN`]. Deterministic: the same model gives the same bounds.
+    ///
+    /// # Errors
+    /// As [`ModelBounds::sampled`].
+    pub fn of_model(model: &Model<6>) -> Result<Self, RehabError> {
+        let (qs, us) = workspace_samples_of(model);
+        Self::sampled(model, &qs, &us, BOUND_MARGIN)
+    }
+
+    fn check(&self) -> Result<(), RehabError> {
+        for (n, v) in [
+            ("bounds.k_m", self.k_m),
+            ("bounds.k_c", self.k_c),
+            ("bounds.k_g", self.k_g),
+        ] {
+            non_negative(n, v)?;
+        }
+        for i in 0..6 {
+            for (n, v) in [
+                ("bounds.joint_k_m", self.joint_k_m[i]),
+                ("bounds.joint_k_c", self.joint_k_c[i]),
+                ("bounds.joint_k_g", self.joint_k_g[i]),
+                ("bounds.reach_m", self.reach_m[i]),
+            ] {
+                non_negative(n, v)?;
+            }
+            positive("bounds.apparent_inertia_min", self.apparent_inertia_min[i])?;
+        }
+        Ok(())
     }
 }
 
+/// The sampled loop gain inside the layer, ρ(dt·M⁻¹(q)·(β + K)) at its worst over the
+/// workspace, that [`SlidingImpedanceConfig::for_model`] tunes β + K to: z̄ₙ₊₁ = (I − A) z̄ₙ
+/// is stable for ρ(A) < 2, and with one sample of delay for ρ(A) < 1; 0.5 leaves a factor 2
+/// for what the samples missed and the model got wrong.
+pub const LAYER_LOOP_GAIN: f64 = 0.5;
+
+/// The share of that feedback given to K (eq. (23)); the rest is the layer's β.
+pub const FEEDBACK_SHARE: f64 = 0.2;
+
+/// The F/T sensor's force error [N] the default k_d is made of (Assumption 1).
+pub const FORCE_ERROR_N: f64 = 2.0;
+
+/// The F/T sensor's moment error [N·m] the default k_d is made of (Assumption 1).
+pub const MOMENT_ERROR_NM: f64 = 0.2;
+
 impl SlidingImpedanceConfig {
-    /// The default tuning at period `dt_s` [s], the same on every joint: a critically damped
-    /// desired impedance K_d = 30 1/s, K_p = 100 1/s² (K_d² ≥ 4K_p, Sharifi et al. eq. (10)),
-    /// K_f = 1, switching gains K1 = K2 = 1, K3 = 1 N·m (eq. (22)), feedback K = 10 N·m·s/rad
-    /// (eq. (23)) and a boundary layer φ = 0.1 rad/s.
-    #[must_use]
-    pub fn joint_default(dt_s: f64) -> Self {
-        Self {
+    /// The default tuning for `model` at period `dt_s` [s], derived from the model's bounds
+    /// ([`ModelBounds::of_model`]):
+    /// - the desired impedance, the same on every joint: critically damped K_d = 30 1/s,
+    ///   K_p = 100 1/s² (K_d² ≥ 4K_p, Sharifi et al. eq. (10)), K_f = 1;
+    /// - the measurement error per joint, k_d,i = [`FORCE_ERROR_N`]·reach_i +
+    ///   [`MOMENT_ERROR_NM`] (Assumption 1);
+    /// - the switching gains at their per-joint bounds (eq. (22), componentwise, see
+    ///   [`ModelBounds`]): K1_i = k_M,i, K2_i = k_C,i, K3_i = k_G,i + k_d,i;
+    /// - per joint, the velocity feedback the layer and K give together,
+    ///   β_i + K_i ∝ I_min,i/dt, scaled so that the layer's sampled loop gain
+    ///   ([`SlidingImpedanceConfig::layer_loop_gain`]) is [`LAYER_LOOP_GAIN`] at its worst
+    ///   over the workspace samples, with K_i its [`FEEDBACK_SHARE`]: the wrist's small
+    ///   inertias (a few 0.001 kg·m²) take a few N·m·s/rad at 1 ms, the shoulder's over 100. A switching torque g on a wrist moves it by g·dt/I in one sample;
+    ///   the layer φ_i = g_i/β_i is then wider than that step, so the sampled sgn does not
+    ///   chatter;
+    /// - the layer's floor φ₀ = 1e-3 rad/s;
+    /// - the conditional integrator at λ_I = 10 1/s, below the impedance's slower root E
+    ///   and far below the layer's sampled bandwidth.
+    ///
+    /// # Errors
+    /// [`RehabError::OutOfRange`] naming `dt_s`; those of [`ModelBounds::of_model`].
+    pub fn for_model(model: &Model<6>, dt_s: f64) -> Result<Self, RehabError> {
+        positive("dt_s", dt_s)?;
+        let b = ModelBounds::of_model(model)?;
+        let k_d = b.reach_m * FORCE_ERROR_N + SVector::repeat(MOMENT_ERROR_NM);
+        let total = b.apparent_inertia_min / dt_s;
+        let mut c = Self {
             kd: SVector::repeat(30.0),
             kp: SVector::repeat(100.0),
             kf: SVector::repeat(1.0),
-            k1: SVector::repeat(1.0),
-            k2: SVector::repeat(1.0),
-            k3: SVector::repeat(1.0),
-            k: SVector::repeat(10.0),
-            boundary_layer: SVector::repeat(0.1),
+            k1: b.joint_k_m,
+            k2: b.joint_k_c,
+            k3: b.joint_k_g + k_d,
+            k: total * FEEDBACK_SHARE,
+            layer_gain: total * (1.0 - FEEDBACK_SHARE),
+            boundary_layer: SVector::repeat(1e-3),
+            integral_rate: SVector::repeat(3.0),
+            bounds: b,
+            k_d_nm: k_d,
+            accept_gains_below_bounds: false,
             dt_s,
+        };
+        // scale β + K so that the loop gain's worst over the workspace is LAYER_LOOP_GAIN
+        let mut data = Data::new(model);
+        let mut worst = 0.0f64;
+        for q in &workspace_samples_of(model).0 {
+            worst = worst.max(c.layer_loop_gain(model, &mut data, q)?);
         }
+        let scale = LAYER_LOOP_GAIN / worst;
+        c.k *= scale;
+        c.layer_gain *= scale;
+        Ok(c)
+    }
+
+    /// The spectral radius of dt·M⁻¹(q)·diag(β + K) at `q`: the sampled loop's gain inside
+    /// the layer, which must stay below 1 (one sample of delay) for the loop to be stable.
+    ///
+    /// # Errors
+    /// [`RehabError::Numerical`] for a mass matrix that does not invert.
+    pub fn layer_loop_gain(
+        &self,
+        model: &Model<6>,
+        data: &mut Data<6>,
+        q: &SVector<f64, 6>,
+    ) -> Result<f64, RehabError> {
+        let m = *model.crba(data, q);
+        let ch = m.cholesky().ok_or(RehabError::Numerical {
+            what: "the mass matrix M(q) of the layer's loop gain",
+        })?;
+        // dt·M⁻¹G is similar to dt·G^½ M⁻¹ G^½, symmetric
+        let g_half =
+            SMatrix::<f64, 6, 6>::from_diagonal(&(self.layer_gain + self.k).map(libm::sqrt));
+        let a = g_half * ch.inverse() * g_half * self.dt_s;
+        Ok(a.symmetric_eigenvalues().amax())
     }
 }
 
 /// The model-free sliding impedance controller of Sharifi et al. eqs. (16)–(23):
 /// τ = τ_s + τ_f + τ̂_d, with Υ, E from Υ + E = K_d, EΥ = K_p (eq. (10), constant), the
 /// filter τ̂_l' + E τ̂_l = K_f τ̂_d (18), q̇_r = q̇_d − Υ e − τ̂_l (17), z̄ = q̇ − q̇_r (20),
-/// τ_s = −(K1‖q̈_r‖ + K2‖q̇‖‖q̇_r‖ + K3) sat(z̄/φ) (21, boundary-layer smoothing) and
-/// τ_f = −K z̄ (23). It needs only the bounds k_M, k_C, k_G of the model, not the model.
+/// τ_s = −(K1‖q̈_r‖ + K2‖q̇‖‖q̇_r‖ + K3) sat(z̄/φ) (21, with the boundary layer of
+/// [`SlidingImpedanceConfig::layer_gain`]) and τ_f = −K z̄ (23). It needs only the bounds
+/// k_M, k_C, k_G of the model (eq. (22)), not the model; outside the layer, Theorem 1's
+/// W = ½ z̄ᵀ M(q) z̄ (eq. (33)) does not increase.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SlidingImpedance {
     cfg: SlidingImpedanceConfig,
@@ -609,16 +848,24 @@ pub struct SlidingImpedance {
     qd_r_prev: SVector<f64, 6>,
     started: bool,
     last: SVector<f64, 6>,
+    z: SVector<f64, 6>,
+    phi: SVector<f64, 6>,
+    sigma: SVector<f64, 6>,
 }
 
 impl SlidingImpedance {
     /// Configure. Υ and E are the roots of λ² − K_d λ + K_p = 0 (real and positive: needs
-    /// K_d² ≥ 4 K_p, an overdamped or critically damped impedance).
+    /// K_d² ≥ 4 K_p, an overdamped or critically damped impedance). The switching gains must
+    /// meet eq. (22) against `cfg.bounds` on every joint (componentwise, see
+    /// [`ModelBounds`]), unless
+    /// `cfg.accept_gains_below_bounds`.
     ///
     /// # Errors
-    /// [`RehabError::OutOfRange`] naming the field (`kd` when K_d² < 4 K_p).
+    /// [`RehabError::OutOfRange`] naming the field (`kd` when K_d² < 4 K_p);
+    /// [`RehabError::BelowBound`] naming the switching gain, its joint and its bound.
     pub fn new(cfg: SlidingImpedanceConfig) -> Result<Self, RehabError> {
         positive("dt_s", cfg.dt_s)?;
+        cfg.bounds.check()?;
         let mut upsilon = SVector::zeros();
         let mut e_gain = SVector::zeros();
         for i in 0..6 {
@@ -633,7 +880,31 @@ impl SlidingImpedance {
             ] {
                 non_negative(n, v)?;
             }
+            non_negative("k_d_nm", cfg.k_d_nm[i])?;
+            positive("layer_gain", cfg.layer_gain[i])?;
             positive("boundary_layer", cfg.boundary_layer[i])?;
+            non_negative("integral_rate", cfg.integral_rate[i])?;
+            let b = &cfg.bounds;
+            for (field, value, bound_name, bound) in [
+                ("k1", cfg.k1[i], "k_M,i", b.joint_k_m[i]),
+                ("k2", cfg.k2[i], "k_C,i", b.joint_k_c[i]),
+                (
+                    "k3",
+                    cfg.k3[i],
+                    "k_G,i + k_d,i",
+                    b.joint_k_g[i] + cfg.k_d_nm[i],
+                ),
+            ] {
+                if value < bound && !cfg.accept_gains_below_bounds {
+                    return Err(RehabError::BelowBound {
+                        field,
+                        joint: i,
+                        value,
+                        bound_name,
+                        bound,
+                    });
+                }
+            }
             let disc = cfg.kd[i] * cfg.kd[i] - 4.0 * cfg.kp[i];
             if disc < 0.0 {
                 return Err(RehabError::out_of_range(
@@ -642,7 +913,7 @@ impl SlidingImpedance {
                     "kd^2 >= 4 kp (real Upsilon, E)",
                 ));
             }
-            let s = disc.sqrt();
+            let s = libm::sqrt(disc);
             upsilon[i] = 0.5 * (cfg.kd[i] + s);
             e_gain[i] = 0.5 * (cfg.kd[i] - s);
         }
@@ -654,7 +925,36 @@ impl SlidingImpedance {
             qd_r_prev: SVector::zeros(),
             started: false,
             last: SVector::zeros(),
+            z: SVector::zeros(),
+            phi: cfg.boundary_layer,
+            sigma: SVector::zeros(),
         })
+    }
+
+    /// The configuration.
+    #[must_use]
+    pub const fn config(&self) -> &SlidingImpedanceConfig {
+        &self.cfg
+    }
+
+    /// Bumpless transfer: start the integrator so that its torque is `tau` [N·m] (e.g. the
+    /// torque the arm was held with before this controller took over). Joints without an
+    /// integrator are left as they are.
+    pub fn preload(&mut self, tau: &SVector<f64, 6>) {
+        let c = &self.cfg;
+        for i in 0..6 {
+            let ki = c.integral_rate[i] * (c.layer_gain[i] + c.k[i]);
+            if ki > 0.0 && tau[i].is_finite() {
+                self.sigma[i] = -tau[i] / ki;
+            }
+        }
+    }
+
+    /// The last step's sliding variable z̄ = q̇ − q̇_r [rad/s] (eq. (20)) and boundary layer
+    /// φ [rad/s]: joint i is outside the layer when |z̄_i| > φ_i, where τ_s is eq. (21)'s sgn.
+    #[must_use]
+    pub const fn sliding(&self) -> (SVector<f64, 6>, SVector<f64, 6>) {
+        (self.z, self.phi)
     }
 
     /// One period: joint state, the rest trajectory (q_d, q̇_d) and the estimated interaction
@@ -705,9 +1005,21 @@ impl SlidingImpedance {
         let (nqdd, nqd, nqdr) = (qdd_r.norm(), qd.norm(), qd_r.norm());
         for i in 0..6 {
             let gain = c.k1[i] * nqdd + c.k2[i] * nqd * nqdr + c.k3[i];
-            let sat = (z[i] / c.boundary_layer[i]).clamp(-1.0, 1.0);
-            tau[i] += -gain * sat - c.k[i] * z[i];
+            let phi = c.boundary_layer[i].max(gain / c.layer_gain[i]);
+            let sat = (z[i] / phi).clamp(-1.0, 1.0);
+            let ki = c.integral_rate[i] * (c.layer_gain[i] + c.k[i]);
+            if ki > 0.0 {
+                if z[i].abs() < phi {
+                    self.sigma[i] += z[i] * dt;
+                }
+                // anti-windup: the integral's torque within the switching gain
+                let lim = gain / ki;
+                self.sigma[i] = self.sigma[i].clamp(-lim, lim);
+            }
+            tau[i] += -gain * sat - c.k[i] * z[i] - ki * self.sigma[i];
+            self.phi[i] = phi;
         }
+        self.z = z;
         self.last = tau;
         (tau, Status::Ok)
     }
