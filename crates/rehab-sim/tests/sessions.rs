@@ -990,3 +990,44 @@ fn the_four_patients_under_both_hybrid_laws() {
         );
     }
 }
+
+/// Sharifi et al.'s model-free sliding impedance holds its rest pose on both simulated plants
+/// (issue #29): `scenarios/sliding_impedance_hold.toml`, the default preset (gains from the
+/// bounds of eq. (22) of the arm with its tooling, at the 2 ms control period) under a 10 N
+/// push up for 2 s. Stated: the joints follow the desired impedance of eq. (6) within
+/// 20 mrad while the push moves them by more than 30 mrad; no safety event; the Rapier
+/// multibody and the model plant agree to 1 %.
+#[test]
+fn the_sliding_impedance_holds_its_rest_pose_on_both_plants() {
+    let run = |plant: &str| {
+        let set = format!("session.plant=\"{plant}\"");
+        let s = run_set("sliding_impedance_hold.toml", &[&set]);
+        assert_eq!(s.safety_state, "normal", "{plant}: {s:?}");
+        assert_eq!(s.safety_events, 0, "{plant}: {s:?}");
+        let c = *s.section.sliding_hold().unwrap();
+        println!(
+            "{plant}: impedance error peak {:.2} mrad (rms {:.2}), deflection peak {:.2} mrad, \
+             tip {:.1} mm, push peak {:.1} N",
+            c.impedance_error_peak_rad.unwrap() * 1e3,
+            c.impedance_error_rms_rad.unwrap() * 1e3,
+            c.deflection_peak_rad.unwrap() * 1e3,
+            c.tip_deflection_peak_m.unwrap() * 1e3,
+            c.push_peak_n.unwrap()
+        );
+        assert!(c.impedance_error_peak_rad.unwrap() < 0.02, "{plant}: {c:?}");
+        assert!(c.deflection_peak_rad.unwrap() > 0.03, "{plant}: {c:?}");
+        assert!(c.push_peak_n.unwrap() > 9.0, "{plant}: {c:?}");
+        c
+    };
+    let (rapier, model) = (run("rapier"), run("model"));
+    for (a, b) in [
+        (
+            rapier.impedance_error_peak_rad,
+            model.impedance_error_peak_rad,
+        ),
+        (rapier.deflection_peak_rad, model.deflection_peak_rad),
+    ] {
+        let (a, b) = (a.unwrap(), b.unwrap());
+        assert!((a - b).abs() < 0.01 * a, "{a} {b}");
+    }
+}

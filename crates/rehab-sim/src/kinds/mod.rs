@@ -377,6 +377,7 @@ kinds! {
     replay::TeachReplay => "teach-replay" TeachReplay,
     singular_pass::SingularPass => "singularity-robust" SingularityRobust,
     isometric::Isometric => "isometric" Isometric,
+    sliding_hold::SlidingHold => "sliding-impedance" SlidingImpedance,
 }
 
 /// `x·scale` to `digits`, or "n/a" where the figure has nothing behind it.
