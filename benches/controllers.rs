@@ -113,6 +113,14 @@ fn bench(c: &mut Criterion) {
     g.bench_function("ur5_thesis_hybrid_model_based", |b| {
         b.iter(|| mb.step(black_box(&q), &qd, &Vector3::new(0.5, 0.0, 2.0)))
     });
+    // Sharifi et al.'s model-free sliding impedance (eqs. (16)-(23)), the preset of the bounds
+    let mut sl = rehab::core::safety::singularity::SlidingImpedance::new(
+        rehab::core::safety::singularity::SlidingImpedanceConfig::for_model(&model, dt).unwrap(),
+    )
+    .unwrap();
+    g.bench_function("sliding_impedance", |b| {
+        b.iter(|| sl.step(black_box(&q), &qd, &q, &SVector::zeros(), &w))
+    });
     let mut sup = rehab::core::safety::supervisor::Supervisor::new(
         model.clone(),
         rehab::core::safety::supervisor::SupervisorConfig::ur5(dt),

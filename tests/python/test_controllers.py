@@ -176,6 +176,49 @@ def test_sliding_impedance_and_6d_kovacs_stepan():
     np.testing.assert_allclose(v[:3], rz @ [one.step(0.0, 0.0), 0, 0], atol=1e-15)
 
 
+def test_sliding_impedance_gains_come_from_the_bounds_of_eq_22():
+    """Sharifi et al. eq. (22) (issue #29): the preset's switching gains meet the robot's
+    bounds; a gain below its bound is refused by name unless accepted explicitly."""
+    cfg = rehab.control.SlidingImpedance.default_config(0.001)
+    b = cfg["bounds"]
+    assert b["k_g"] > 49.6 and b["k_m"] > 1.0  # the UR5 with its tooling
+    for i in range(6):
+        assert cfg["k1"][i] >= b["joint_k_m"][i] and cfg["k2"][i] >= b["joint_k_c"][i]
+        assert cfg["k3"][i] >= b["joint_k_g"][i] + cfg["k_d_nm"][i]
+    low = list(cfg["k3"])
+    low[3] = 0.5 * low[3]
+    with pytest.raises(InvalidInputError, match=r"`k3`\[3\].*below its bound k_G,i \+ k_d,i"):
+        rehab.control.SlidingImpedance(dt_s=0.001, k3=low)
+    sl = rehab.control.SlidingImpedance(dt_s=0.001, k3=low, accept_gains_below_bounds=True)
+    # bumpless: preloaded with the torque that held the arm, the first step returns it
+    g = np.array([0.0, -49.6, -30.9, -3.27, 0.1, 0.0])
+    sl.preload(g)
+    tau = sl.step(Q, np.zeros(6), Q, np.zeros(6), np.zeros(6))
+    np.testing.assert_allclose(tau, g, atol=1e-9)
+    z, phi = sl.sliding()
+    assert np.allclose(z, 0.0) and all(p > 0 for p in phi)
+    # another robot's bounds: a bare arm's are smaller than the tooled one's
+    bare = rehab.control.SlidingImpedance.default_config(0.001, robot=rehab.Robot.ur5(bare=True))
+    assert bare["bounds"]["k_g"] < b["k_g"]
+
+
+def test_both_hybrid_laws_of_the_thesis():
+    """Blokkum's two hybrid laws (issue #29): the Jacobian-transpose scheme of §5.5 (the
+    default) and the model-based law of eqs. (4.45)-(4.48), chosen by `law`."""
+    jt = rehab.control.ThesisHybrid(dt_s=0.002)
+    assert rehab.control.ThesisHybrid.default_config(0.002)["law"] == {"kind": "jacobian-transpose"}
+    mb = rehab.control.ThesisHybrid(dt_s=0.002, law={"kind": "model-based", "omega_rad_per_s": 20.0})
+    q = np.array([1.2, -1.6, 1.6, 0.0, 1.57, 0.0])
+    a = jt.step(q, np.zeros(6), [0.5, 0.0, 2.0])["tau_nm"]
+    b = mb.step(q, np.zeros(6), [0.5, 0.0, 2.0])["tau_nm"]
+    assert np.all(np.isfinite(a)) and np.all(np.isfinite(b))
+    assert np.max(np.abs(a - b)) > 1e-3
+    with pytest.raises(InvalidInputError, match="law.omega_rad_per_s"):
+        rehab.control.ThesisHybrid(dt_s=0.002, law={"kind": "model-based", "omega_rad_per_s": -1.0})
+    with pytest.raises(InvalidInputError, match="law"):
+        rehab.control.ThesisHybrid(dt_s=0.002, law={"kind": "computed-torque"})
+
+
 def test_lowpass_is_blokkum_eq_5_8():
     lp = rehab.control.LowPass(gain=2.0, tau_s=1.0, dt_s=0.01)
     y = lp.run([1.0] * 2000)
