@@ -738,3 +738,41 @@ fn the_two_link_run_of_section_6_2_1() {
     let (t1, a1) = *angles.last().unwrap();
     assert!(((a1 - a0) / (t1 - t0) - mean).abs() < 0.01 * mean);
 }
+
+/// The gravity-aware reference of Blokkum eq. (5.9) follows the handle's place on the
+/// circle from the first sample: F_ref − m g cos θ, the trigger's F_ref rate-limited (its
+/// switches are bumpless) and the arm's weight along the path not (issue #29: it was
+/// rate-limited with the trigger, so a 5.7 kg arm's 56 N took 5.6 s to reach the reference).
+#[test]
+fn the_gravity_aware_reference_follows_the_path_unlimited() {
+    let m = ur5_with_orthosis();
+    let grav = rehab::core::control::assist::GravityAwareReference::new(5.7, 9.81).unwrap();
+    let cfg = ThesisHybridConfig {
+        gravity_ref: Some(grav),
+        ..hybrid_cfg(pid_law())
+    };
+    let mut ctrl = ThesisHybrid::new(m.clone(), cfg).unwrap();
+    // at θ = 0 the tangent is vertical: the path climbs against the arm's whole weight
+    let mut t = nalgebra::Matrix4::identity();
+    t.fixed_view_mut::<3, 3>(0, 0).copy_from(&cfg.rotation_ref);
+    let p0 = cfg.path.point(0.0);
+    t[(0, 3)] = p0.x;
+    t[(1, 3)] = p0.y;
+    t[(2, 3)] = p0.z;
+    let q = ur5::inverse_kinematics_nearest(
+        &UR5_DH,
+        &t,
+        &SVector::from([1.2, -1.6, 1.6, 0.0, 1.57, 0.0]),
+    )
+    .unwrap();
+    let tangent = cfg.path.frame_at(&p0).1;
+    let f_g = grav.gravity_along_path(&tangent);
+    assert!((f_g.abs() - 5.7 * 9.81).abs() < 1e-6, "{f_g}");
+    // below the trigger (no patient force): the reference is −F_g at once
+    let o = ctrl.step(&q, &SVector::zeros(), &Vector3::zeros());
+    assert!(
+        (o.reference_n + f_g).abs() < 1e-9,
+        "{} {f_g}",
+        o.reference_n
+    );
+}

@@ -633,8 +633,12 @@ impl ThesisHybrid {
         let f_p = patient_force_in_base.dot(&t);
         // the trigger watches the force, the time or the speed along the path (§2.3.2)
         let trig = self.trigger.step_with_speed(f_p, v.dot(&t));
+        // the trigger's and the modes' reference is rate-limited (bumpless switches); the
+        // arm's weight along the path (eq. (5.9)) is a function of where the handle is, and
+        // follows it unlimited
         let f_g = c.gravity_ref.map_or(0.0, |g| g.gravity_along_path(&t));
-        let (reference, _) = self.reference.step(trig.reference_n - f_g);
+        let (limited, _) = self.reference.step(trig.reference_n);
+        let reference = limited - f_g;
         let u_law = if !trig.active && reference.abs() < 1e-12 {
             // no help below the trigger: hold the force law at rest
             self.pid.reset();
