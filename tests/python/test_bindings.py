@@ -275,3 +275,34 @@ def test_certify_cli_matches_python(sim_bin):
     assert cli["decay_rate"] == pytest.approx(py["decay_rate"], abs=1e-12)
     assert cli["worst_frozen_radius"] == pytest.approx(py["worst_frozen_radius"], abs=1e-12)
     assert cli["max_certified_gain_s_per_kg"] == pytest.approx(0.0150, abs=0.5e-4)
+
+
+def test_gravity_on_the_circle_judged_from_the_log(tmp_path):
+    """Blokkum eq. (5.9) on the UR5 (issue #29), judged from the log alone: the true force on
+    the handle (`/patient/wrench`, the patient's force and the 5.7 kg arm's weight) plus the
+    robot's force along the path (`/controller/state.control_force`) stays at the 5 N
+    reference with the gravity-aware reference, within 0.5 N rms once triggered after 2 s;
+    without it, the arm's weight along the path is what is left over."""
+    def along_path(overrides):
+        res = rehab.sim.run(str(ROOT / "scenarios" / "gravity_circle_pid.toml"),
+                            overrides=overrides, out=tmp_path / "g.mcap")
+        ch = res["channels"]
+        cs, pw = ch["/controller/state"], ch["/patient/wrench"]
+        pw = pw.reindex(cs.index, method="nearest")
+        th = cs["phase"].to_numpy()
+        tangent = np.stack([-np.sin(th), np.zeros_like(th), np.cos(th)], axis=1)
+        f = pw[["force.x", "force.y", "force.z"]].to_numpy()
+        total = (f * tangent).sum(axis=1) + cs["control_force"].to_numpy()
+        keep = (cs.index.to_numpy() > 2.0) & cs["triggered"].to_numpy().astype(bool)
+        return res["summary"], total[keep] - 5.0
+    summary, err = along_path({})
+    assert summary["turns"] > 1.5 and summary["safety_state"] == "normal"
+    rms = float(np.sqrt(np.mean(err ** 2)))
+    assert rms < 0.5, rms
+    # the summary's figure (the sensed force and the modelled arm) is below the log's truth,
+    # which holds the sensor's noise and the handle's own dynamics besides: both in the band
+    assert summary["path_force_error_rms_n"] <= rms < 0.5, (rms, summary["path_force_error_rms_n"])
+    summary, err = along_path({"controller.gravity_reference": False,
+                               "controller.law": {"kind": "model-based", "omega_rad_per_s": 20.0}})
+    assert summary["turns"] < 0.0
+    assert float(np.sqrt(np.mean(err ** 2))) > 2.0

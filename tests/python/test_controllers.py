@@ -315,7 +315,7 @@ def test_configs_patch_their_preset_through_serde():
                                    force_law={"anti_windup": "back-calculation", "tt_s": 0.4},
                                    rotation_ref=np.eye(3), path={"radius_m": np.float64(0.12)})
     c = h.config
-    assert c["gravity_ref"] == {"arm_mass_kg": 5.7, "g_m_per_s2": 9.81}
+    assert c["gravity_ref"] == {"arm_mass_kg": 5.7, "g_m_per_s2": 9.81, "along_path": True}
     assert c["force_law"]["kind"] == "pid" and c["force_law"]["tt_s"] == 0.4
     assert c["force_law"]["kp"] == 12.0  # the rest of the preset's PID stays
     np.testing.assert_array_equal(c["rotation_ref"], np.eye(3))

@@ -236,6 +236,13 @@ pub struct LoadInput {
 pub trait Load: Send {
     /// The force on the handle, base frame [N].
     fn force(&mut self, at: &LoadInput) -> Vector3<f64>;
+    /// The force resting on the handle when the sensor is tared, base frame [N] (default
+    /// none): the weight of an arm strapped into the orthosis, which the tare takes off the
+    /// readings as a clinic zeroes the sensor with the arm in place. The kind's orthosis
+    /// carries the same force from the start ([`crate::plant::OrthosisParams::resting_n`]).
+    fn resting_force(&self) -> Vector3<f64> {
+        Vector3::zeros()
+    }
     /// The articulated arm's state, if there is one.
     fn arm(&self) -> Option<ArmSample> {
         None
@@ -414,7 +421,13 @@ pub struct Outcome {
 /// A later phase's builder failing, or a supervisor configuration refused.
 pub fn run(session: &mut Session, observer: &mut dyn Observer) -> Result<Outcome, SimError> {
     let mut lp = Loop::new(session)?;
-    // tare the sensor at rest before the patient's force, the payload's weight known
+    // an arm resting on the handle from the start (the plant's handle at rest under it)
+    lp.resting_n = session
+        .phases
+        .first()
+        .map_or_else(Vector3::zeros, |p| p.load.resting_force());
+    // tare the sensor at rest before the patient's force, the payload's weight known; the
+    // resting arm is in the tare, so the laws read the patient's own force
     let tare_n = match &mut session.sensor {
         Sensor::Model(s) => {
             let r = session.world.flange_rotation();
@@ -495,6 +508,10 @@ struct Loop {
     held_model: Model<6>,
     data: Data<6>,
     g: Vector3<f64>,
+    /// The force resting on the handle at the tare, base frame [N] ([`Load::resting_force`]):
+    /// off the laws' readings, back in the supervisor's (its contact and cross-checks see
+    /// the whole force on the handle).
+    resting_n: Vector3<f64>,
     k: u64,
     planned: f64,
 }
@@ -542,6 +559,7 @@ impl Loop {
             g,
             held_model,
             k: 0,
+            resting_n: Vector3::zeros(),
             planned: session.phases.iter().map(|p| p.duration_s).sum(),
         })
     }
@@ -573,7 +591,14 @@ impl Loop {
             .duration_s()
             .map_or(phase_duration, |d| d.min(phase_duration));
         self.planned += duration - phase_duration;
-        let g0 = self.held_model.gravity(&mut self.data, &q0);
+        let mut g0 = self.held_model.gravity(&mut self.data, &q0);
+        if self.resting_n != Vector3::zeros() {
+            // and the force resting on the handle, held where it acts
+            let j = *self.held_model.jacobian(&mut self.data, &q0);
+            let lever = session.world.handle_state().0 - self.data.tip_pos;
+            let (f, m) = (self.resting_n, lever.cross(&self.resting_n));
+            g0 -= j.transpose() * SVector::<f64, 6>::from([f.x, f.y, f.z, m.x, m.y, m.z]);
+        }
         // c_{−d} … c_{−1}: what the plant sees before the first d samples are released
         let initial = law.initial(&PhaseStart {
             q: q0,
@@ -672,8 +697,9 @@ impl Loop {
         if !ft.stale || j == 0 {
             *last_cmd = law.sample(&m);
         }
+        let whole = est + self.resting_n;
         *reading = Reading {
-            wrench: SVector::from([est.x, est.y, est.z, 0.0, 0.0, 0.0]),
+            wrench: SVector::from([whole.x, whole.y, whole.z, 0.0, 0.0, 0.0]),
             seq: ft.seq,
             saturated: ft.saturated,
         };

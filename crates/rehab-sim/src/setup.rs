@@ -497,6 +497,12 @@ pub struct ForcePatient {
     pub ramp_s: f64,
     /// Circle: force noise σ [N] (default 0), ≥ 0.
     pub noise_n: f64,
+    /// Circle: the mass of the patient's arm resting on the handle [kg] (default 0: the arm
+    /// supported; Blokkum §5.2.2: 6.5 % of 88 kg, 5.7 kg), ≥ 0. Its weight acts on the handle
+    /// throughout, along the path as m g cos θ (eq. (5.9)); the F/T sensor is tared with it
+    /// resting (zeroed with the arm strapped in), so the force the laws read is the patient's
+    /// own.
+    pub arm_mass_kg: f64,
     /// Teaching-in: the force is applied for t < `until_s` [s] (default: the whole session).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub until_s: Option<f64>,
@@ -513,6 +519,7 @@ impl Default for ForcePatient {
             force_n: None,
             ramp_s: 1.0,
             noise_n: 0.0,
+            arm_mass_kg: 0.0,
             until_s: None,
             push_n: 0.0,
             push_at_s: 1.0,
@@ -602,6 +609,8 @@ pub struct PatientForce {
     pub ramp_s: f64,
     /// Noise σ [N].
     pub noise_n: f64,
+    /// The arm's mass resting on the handle [kg] (0: none).
+    pub arm_mass_kg: f64,
     /// End of the force [s] (∞: none).
     pub until_s: f64,
     /// The replay's push [N] and its start [s].
@@ -637,6 +646,7 @@ impl PatientCfg {
                 force_n: p.force_n.unwrap_or(default_force(kind)),
                 ramp_s: p.ramp_s,
                 noise_n: p.noise_n,
+                arm_mass_kg: p.arm_mass_kg,
                 until_s: p.until_s.unwrap_or(f64::INFINITY),
                 push: (p.push_n, p.push_at_s),
             },
@@ -644,6 +654,7 @@ impl PatientCfg {
                 force_n: 0.0,
                 ramp_s: 0.0,
                 noise_n: p.noise_n,
+                arm_mass_kg: 0.0,
                 until_s: f64::INFINITY,
                 push: (p.push_n, p.push_at_s),
             },
@@ -651,6 +662,7 @@ impl PatientCfg {
                 force_n: p.force_n,
                 ramp_s: 0.0,
                 noise_n: 0.0,
+                arm_mass_kg: 0.0,
                 until_s: p.until_s.unwrap_or(f64::INFINITY),
                 push: (p.push_n, p.push_at_s),
             },
@@ -658,6 +670,7 @@ impl PatientCfg {
                 force_n: 0.0,
                 ramp_s: 0.0,
                 noise_n: 0.0,
+                arm_mass_kg: 0.0,
                 until_s: f64::INFINITY,
                 push: (0.0, d_push_at()),
             },
@@ -941,6 +954,12 @@ impl ForcePatient {
             "patient.noise_n",
             self.noise_n,
             "a noise σ >= 0 N",
+        )?;
+        need(
+            self.arm_mass_kg.is_finite() && (0.0..=20.0).contains(&self.arm_mass_kg),
+            "patient.arm_mass_kg",
+            self.arm_mass_kg,
+            "an arm mass in 0..=20 kg",
         )?;
         match self.until_s {
             Some(u) => need(u >= 0.0, "patient.until_s", u, "a time >= 0 s"),

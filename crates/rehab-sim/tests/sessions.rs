@@ -1031,3 +1031,56 @@ fn the_sliding_impedance_holds_its_rest_pose_on_both_plants() {
         assert!((a - b).abs() < 0.01 * a, "{a} {b}");
     }
 }
+
+/// Gravity on the vertical circle (Blokkum §5.2.2, eq. (5.9); issue #29):
+/// `scenarios/gravity_circle_pid.toml`, the weak patient with a 5.7 kg arm resting in the
+/// orthosis. With the gravity-aware reference, under either hybrid law, the whole force along
+/// the path (the patient's, the robot's and the arm's weight) stays within 0.5 N (a tenth of
+/// the 5 N reference) of F_ref all round, over more than a turn and a half, with no safety
+/// event. Without it (`controller.gravity_reference = false`: the weight still carried off
+/// the path), the weight along the path rolls the arm back down the circle against the
+/// patient: the force along the path is off by more than 2 N where it is measured, or the
+/// session never gets round.
+#[test]
+fn gravity_on_the_circle_with_and_without_the_reference() {
+    for law in [
+        "{kind=\"jacobian-transpose\"}",
+        "{kind=\"model-based\", omega_rad_per_s=20.0}",
+    ] {
+        let set = format!("controller.law={law}");
+        let with = run_set("gravity_circle_pid.toml", &[&set]);
+        let without = run_set(
+            "gravity_circle_pid.toml",
+            &[&set, "controller.gravity_reference=false"],
+        );
+        let (a, b) = (
+            *with.section.circle().unwrap(),
+            *without.section.circle().unwrap(),
+        );
+        println!(
+            "{law}: with the reference {:.2} turns, path force error rms {:.3} N (peak {:.3} N), \
+             radial rms {:.2} mm, {}; without: {:.2} turns, path force error rms {:?} N, {}",
+            a.turns,
+            a.path_force_error_rms_n.unwrap(),
+            a.path_force_error_peak_n.unwrap(),
+            a.radial_error_rms_m.unwrap() * 1e3,
+            with.safety_state,
+            b.turns,
+            b.path_force_error_rms_n,
+            without.safety_state
+        );
+        assert_eq!(
+            (with.safety_state.as_str(), with.safety_events),
+            ("normal", 0),
+            "{law}"
+        );
+        assert!(a.turns > 1.5, "{law}: {a:?}");
+        assert!(a.path_force_error_rms_n.unwrap() < 0.5, "{law}: {a:?}");
+        assert!(a.path_force_error_peak_n.unwrap() < 1.0, "{law}: {a:?}");
+        assert!(b.turns < 0.0, "{law}: {b:?}");
+        assert!(
+            b.path_force_error_rms_n.is_none_or(|e| e > 2.0),
+            "{law}: {b:?}"
+        );
+    }
+}

@@ -300,7 +300,9 @@ impl Trigger {
 /// The gravity-aware force reference along a path (Blokkum eq. (5.9)): gravity on the arm
 /// does work F_g = m_arm·g·cos θ along the path, θ the angle between −z and the path tangent.
 /// The reference the robot controller tracks is F_ref − F_g, so the patient's share is the
-/// same everywhere on the circle.
+/// same everywhere on the circle. The arm's mass is also what [`super::hybrid::ThesisHybrid`]
+/// carries off the path; `along_path = false` keeps that and leaves the reference F_ref (the
+/// thesis's circle without eq. (5.9)).
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(
     feature = "serde",
@@ -312,6 +314,15 @@ pub struct GravityAwareReference {
     pub arm_mass_kg: f64,
     /// Gravity magnitude g [m/s²].
     pub g_m_per_s2: f64,
+    /// The weight's part along the path enters the reference (eq. (5.9), default true).
+    #[cfg_attr(feature = "serde", serde(default = "yes"))]
+    pub along_path: bool,
+}
+
+/// `true`, for serde's defaults.
+#[cfg(feature = "serde")]
+const fn yes() -> bool {
+    true
 }
 
 impl GravityAwareReference {
@@ -325,6 +336,7 @@ impl GravityAwareReference {
         Ok(Self {
             arm_mass_kg,
             g_m_per_s2,
+            along_path: true,
         })
     }
 

@@ -407,6 +407,18 @@ pub struct ThesisHybridConfig {
     /// Which of the thesis's laws (default the Jacobian-transpose scheme of §5.5).
     #[cfg_attr(feature = "serde", serde(default))]
     pub law: HybridLaw,
+    /// Where the patient's arm rests, in the tip frame [m] (default (0, 0, 0.1): the
+    /// orthosis shell's centre in `urdf/ur5.urdf`, 0.1 m along the tool axis): with
+    /// `gravity_ref`, the law carries the arm's weight there, off the path and its moment
+    /// about the tip.
+    #[cfg_attr(feature = "serde", serde(default = "arm_rest_default"))]
+    pub arm_rest_in_tip_m: Vector3<f64>,
+}
+
+/// [`ThesisHybridConfig::arm_rest_in_tip_m`]'s default.
+#[cfg(feature = "serde")]
+fn arm_rest_default() -> Vector3<f64> {
+    Vector3::new(0.0, 0.0, 0.1)
 }
 
 impl ThesisHybridConfig {
@@ -430,6 +442,13 @@ impl ThesisHybridConfig {
             self.tangential_damping_n_s_per_m,
         )?;
         non_negative("mode_ramp_s", self.mode_ramp_s)?;
+        if !all_finite(self.arm_rest_in_tip_m.as_slice()) {
+            return Err(RehabError::out_of_range(
+                "arm_rest_in_tip_m",
+                f64::NAN,
+                "a finite point in the tip frame [m]",
+            ));
+        }
         if let HybridLaw::ModelBased { omega_rad_per_s } = self.law {
             positive("law.omega_rad_per_s", omega_rad_per_s)?;
         }
@@ -474,6 +493,7 @@ impl ThesisHybridConfig {
             mode_ramp_s: 0.5,
             coriolis_compensation: true,
             law: HybridLaw::JacobianTranspose,
+            arm_rest_in_tip_m: Vector3::new(0.0, 0.0, 0.1),
         }
     }
 }
@@ -635,24 +655,31 @@ impl ThesisHybrid {
         let trig = self.trigger.step_with_speed(f_p, v.dot(&t));
         // the trigger's and the modes' reference is rate-limited (bumpless switches); the
         // arm's weight along the path (eq. (5.9)) is a function of where the handle is, and
-        // follows it unlimited
-        let f_g = c.gravity_ref.map_or(0.0, |g| g.gravity_along_path(&t));
+        // follows it unlimited: the reference F_ref − F_g. The law's error is on the total
+        // F_p + u, its own output inside it, so the −F_g part is fed forward into u (the
+        // force law then tracks F_ref − F_p and sees it cancel): the reference is met at once
+        // instead of after the force law's lag.
+        let f_g = c
+            .gravity_ref
+            .filter(|g| g.along_path)
+            .map_or(0.0, |g| g.gravity_along_path(&t));
         let (limited, _) = self.reference.step(trig.reference_n);
         let reference = limited - f_g;
-        let u_law = if !trig.active && reference.abs() < 1e-12 {
-            // no help below the trigger: hold the force law at rest
+        let u_law = if !trig.active && limited.abs() < 1e-12 {
+            // no help below the trigger: hold the force law at rest (the arm's weight along
+            // the path still carried)
             self.pid.reset();
             self.lp.set_output(0.0);
-            0.0
+            -f_g
         } else {
-            match c.force_law {
+            -f_g + match c.force_law {
                 ForceLaw::Pid(_) => {
                     // e = r − (F_p + u), u = α e + β  ⇒  e = (r − F_p − β)/(1 + α)
                     let (alpha, beta) = self.pid.affine();
-                    let e = (reference - f_p - beta) / (1.0 + alpha);
+                    let e = (limited - f_p - beta) / (1.0 + alpha);
                     self.pid.step(e).0
                 }
-                ForceLaw::LowPass { .. } => self.lp.step(reference - f_p).0,
+                ForceLaw::LowPass { .. } => self.lp.step(limited - f_p).0,
             }
         };
         // counterbalance blends toward u = −F_g (the robot only carries the arm's weight)
@@ -663,11 +690,19 @@ impl ThesisHybrid {
             u_law
         };
         self.u_f = u_f;
-        let f_tan = t * (u_f - c.tangential_damping_n_s_per_m * v.dot(&t));
+        // the arm's weight where it rests: its part off the path (normal to the tangent) and
+        // its moment about the tip are carried here; its part along the path is the force
+        // law's, through the reference of eq. (5.9)
+        let w_arm = c.gravity_ref.map_or_else(Vector3::zeros, |g| {
+            Vector3::z() * (-g.arm_mass_kg * g.g_m_per_s2)
+        });
+        let f_carry = -(w_arm - t * w_arm.dot(&t));
+        let m_carry = -(r_now * c.arm_rest_in_tip_m).cross(&w_arm);
+        let f_tan = t * (u_f - c.tangential_damping_n_s_per_m * v.dot(&t)) + f_carry;
         // orientation hold
         let e_task = task_error(&p, &r_now, &p, &c.rotation_ref);
         let e_rot = Vector3::new(e_task[3], e_task[4], e_task[5]);
-        let torque = -e_rot * c.rot_kp_nm_per_rad - w * c.rot_kd_nm_s_per_rad;
+        let torque = -e_rot * c.rot_kp_nm_per_rad - w * c.rot_kd_nm_s_per_rad + m_carry;
         let (tau, wrench) = match c.law {
             HybridLaw::JacobianTranspose => {
                 let f = f_radial + f_plane + f_tan;
@@ -701,7 +736,9 @@ impl ThesisHybrid {
                 let a_q = joint_acceleration(&j, &jd, qd, &a_x, &Dls::NAKAMURA)
                     .map_or_else(SVector::zeros, |(a, _)| a);
                 // eq. (4.48): the force law's a_f along the tangent, through J_gᵀ
-                let wrench = SVector::<f64, 6>::from([f_tan.x, f_tan.y, f_tan.z, 0.0, 0.0, 0.0]);
+                let wrench = SVector::<f64, 6>::from([
+                    f_tan.x, f_tan.y, f_tan.z, m_carry.x, m_carry.y, m_carry.z,
+                ]);
                 // eq. (4.47): D(q) a_q + C(q, q̇) q̇ + g(q), one RNEA pass at q̈ = a_q
                 let u_position = self.model.rnea(&mut self.data, q, qd, &a_q);
                 (u_position + j.transpose() * wrench, wrench)

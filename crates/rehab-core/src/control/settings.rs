@@ -72,8 +72,13 @@ pub struct ThesisHybridSettings {
     pub radial_kd_n_s_per_m: f64,
     /// Viscous guide along the tangent [N·s/m] (20), ≥ 0.
     pub tangential_damping_n_s_per_m: f64,
-    /// Arm mass of the gravity-aware reference, eq. (5.9) [kg] (0: off; thesis 5.7), ≥ 0.
+    /// The patient's arm mass the controller models [kg] (0: none; thesis 5.7, §5.2.2), ≥ 0:
+    /// the law carries its weight off the path and its moment, and (with
+    /// `gravity_reference`) tracks the gravity-aware reference of eq. (5.9).
     pub arm_mass_kg: f64,
+    /// With `arm_mass_kg` > 0: the weight's part along the path enters the reference,
+    /// F_ref − m g cos θ (eq. (5.9); default true). False: the reference stays F_ref.
+    pub gravity_reference: bool,
     /// What the trigger watches (Blokkum §2.3.2): `{ kind = "force" }` (the default, with
     /// `trigger_n`), `{ kind = "time", after_s = … }` or `{ kind = "speed",
     /// threshold_m_per_s = … }`.
@@ -101,6 +106,7 @@ impl Default for ThesisHybridSettings {
             radial_kd_n_s_per_m: c.radial_kd_n_s_per_m,
             tangential_damping_n_s_per_m: c.tangential_damping_n_s_per_m,
             arm_mass_kg: 0.0,
+            gravity_reference: true,
             trigger_source: TriggerSource::Force,
             law: c.law,
         }
@@ -145,6 +151,13 @@ impl ThesisHybridSettings {
     /// [`RehabError::OutOfRange`] naming the field.
     pub fn config(&self, dt_s: f64, path: CirclePath) -> Result<ThesisHybridConfig, RehabError> {
         non_negative("arm_mass_kg", self.arm_mass_kg)?;
+        if !self.gravity_reference && self.arm_mass_kg == 0.0 {
+            return Err(RehabError::out_of_range(
+                "gravity_reference",
+                0.0,
+                "true unless arm_mass_kg > 0 (without an arm there is no gravity to leave out)",
+            ));
+        }
         let force_law = match self.force_law {
             ForceLawKind::Pid => ForceLaw::thesis_pid(dt_s),
             ForceLawKind::LowPass => ForceLaw::thesis_low_pass(),
@@ -167,7 +180,10 @@ impl ThesisHybridSettings {
                 ..TriggerConfig::thesis(dt_s)
             },
             gravity_ref: if self.arm_mass_kg > 0.0 {
-                Some(GravityAwareReference::new(self.arm_mass_kg, 9.81)?)
+                Some(GravityAwareReference {
+                    along_path: self.gravity_reference,
+                    ..GravityAwareReference::new(self.arm_mass_kg, 9.81)?
+                })
             } else {
                 None
             },

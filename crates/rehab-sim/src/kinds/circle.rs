@@ -29,6 +29,7 @@ pub struct CircleLaw {
     last: Option<HybridOutput>,
     score: PathScore,
     ferr: Stats,
+    path_err: Stats,
     total: Stats,
     control: Stats,
     radial: Stats,
@@ -61,6 +62,14 @@ impl Law for CircleLaw {
             if m.t_s > 2.0 {
                 self.ferr.add(o.reference_n - o.total_force_n);
                 self.total.add(o.total_force_n);
+                // with a modelled arm: the whole force along the path, its weight included,
+                // against the trigger's reference
+                if let Some(g) = self.ctrl.config().gravity_ref {
+                    let tangent = self.path.frame_at(&self.path.point(o.phase_rad)).1;
+                    let f_g = g.gravity_along_path(&tangent);
+                    let f_ref = o.reference_n + if g.along_path { f_g } else { 0.0 };
+                    self.path_err.add(f_ref - (o.total_force_n + f_g));
+                }
             }
         }
         self.control.add(o.control_force_n);
@@ -104,10 +113,12 @@ impl Law for CircleLaw {
     }
 }
 
-/// A force-profile patient along the circle's tangent at the handle.
+/// A force-profile patient along the circle's tangent at the handle, the weight of their
+/// arm (`patient.arm_mass_kg`) resting on it.
 struct TangentPatient {
     patient: Patient,
     path: CirclePath,
+    weight_n: Vector3<f64>,
 }
 
 impl CircleLaw {
@@ -124,6 +135,8 @@ impl CircleLaw {
             force_error_mean_n: after_2s.then(|| self.ferr.mean()),
             force_error_rms_n: after_2s.then(|| self.ferr.rms()),
             force_error_peak_n: after_2s.then(|| self.ferr.peak()),
+            path_force_error_rms_n: (self.path_err.count() > 0).then(|| self.path_err.rms()),
+            path_force_error_peak_n: (self.path_err.count() > 0).then(|| self.path_err.peak()),
             total_force_variance_n2: after_2s.then(|| self.total.variance()),
             total_force_mean_n: after_2s.then(|| self.total.mean()),
             control_force_mean_n: (self.control.count() > 0).then(|| self.control.mean()),
@@ -138,7 +151,11 @@ impl CircleLaw {
 impl Load for TangentPatient {
     fn force(&mut self, at: &LoadInput) -> Vector3<f64> {
         let (_, tan, _, _) = self.path.frame_at(&at.handle_m);
-        tan * self.patient.force(at.t_s)
+        tan * self.patient.force(at.t_s) + self.weight_n
+    }
+
+    fn resting_force(&self) -> Vector3<f64> {
+        self.weight_n
     }
 }
 
@@ -199,9 +216,15 @@ fn start(ctrl_model: &Model<6>, cfg: &ThesisHybridConfig) -> Result<SVector<f64,
 pub fn build(sc: &Setup, c: &ThesisHybridSettings, path: &CirclePath) -> Result<Session, SimError> {
     let cfg = c.config(sc.session.tau_s, *path)?;
     let ctrl_model = plant::tcp_model()?;
+    let gravity = ctrl_model.gravity_m_per_s2;
     let q0 = start(&ctrl_model, &cfg)?;
     let path = cfg.path;
-    let orth = plant::orthosis(sc, OrthosisParams::default());
+    // the patient's arm resting on the handle from the start (its weight, eq. (5.9)'s m g)
+    let resting = gravity * sc.patient.force().arm_mass_kg;
+    let orth = OrthosisParams {
+        resting_n: resting,
+        ..plant::orthosis(sc, OrthosisParams::default())
+    };
     let ctrl = ThesisHybrid::new(ctrl_model, cfg)?;
     let law = CircleLaw {
         ctrl,
@@ -210,6 +233,7 @@ pub fn build(sc: &Setup, c: &ThesisHybridSettings, path: &CirclePath) -> Result<
         last: None,
         score: PathScore::new(0.02)?,
         ferr: Stats::default(),
+        path_err: Stats::default(),
         total: Stats::default(),
         control: Stats::default(),
         radial: Stats::default(),
@@ -246,6 +270,7 @@ pub fn build(sc: &Setup, c: &ThesisHybridSettings, path: &CirclePath) -> Result<
             )
             .with_profile(sc.patient.force_profile()),
             path,
+            weight_n: resting,
         })
     };
     session.phases.push(Phase {
@@ -296,6 +321,14 @@ pub struct CircleSummary {
     pub force_error_rms_n: Option<f64>,
     /// Its peak [N].
     pub force_error_peak_n: Option<f64>,
+    /// With an arm modelled (`controller.arm_mass_kg` > 0): the whole force along the path,
+    /// the patient's, the robot's and the arm's weight m g cos θ (eq. (5.9)), against the
+    /// trigger's reference F_ref, rms while triggered after 2 s [N] (None: no arm modelled,
+    /// or never triggered after 2 s). Small when the gravity-aware reference does its work;
+    /// about m g/√2 without it.
+    pub path_force_error_rms_n: Option<f64>,
+    /// Its peak [N] (None: as above).
+    pub path_force_error_peak_n: Option<f64>,
     /// Variance of the total force along the path [N²], over the force error's samples (None
     /// as the force error).
     pub total_force_variance_n2: Option<f64>,
@@ -332,13 +365,21 @@ impl super::Kind for Circle {
         if p == PatientKind::Articulated {
             &[]
         } else {
-            &["force_n", "ramp_s", "noise_n", "profile"]
+            &["force_n", "ramp_s", "noise_n", "arm_mass_kg", "profile"]
         }
     }
     fn default_path() -> Option<PathCfg> {
         Some(PathCfg::Circle(CirclePath::default()))
     }
-    fn validate(c: &Self::Settings, _: &Setup) -> Result<(), Refused> {
+    fn validate(c: &Self::Settings, setup: &Setup) -> Result<(), Refused> {
+        let arm = setup.patient.force().arm_mass_kg;
+        if arm > 0.0 && setup.orthosis.model == crate::plant::OrthosisModel::Multibody {
+            return Err(Refused::new(
+                "patient.arm_mass_kg",
+                arm,
+                "0 with orthosis.model = \"multibody\" (its handle starts unloaded: only the rigid orthosis starts at rest under the arm)",
+            ));
+        }
         c.validate().map_err(|e| Refused::core("controller", &e))
     }
     fn limits(setup: &Setup) -> KindLimits {
@@ -367,7 +408,7 @@ impl super::Kind for Circle {
 impl super::SectionText for CircleSummary {
     fn terminal(&self) -> Vec<String> {
         use super::fig;
-        vec![
+        let mut v = vec![
             format!(
                 "  score {:.1}/100, {:.2} turns, radial error rms {} mm (peak {} mm)",
                 self.score,
@@ -388,7 +429,15 @@ impl super::SectionText for CircleSummary {
                 self.assistance_ratio,
                 fig(self.triggered_fraction, 100.0, 0)
             ),
-        ]
+        ];
+        if self.path_force_error_rms_n.is_some() {
+            v.push(format!(
+                "  force along the path with the arm's weight: error rms {} N, peak {} N",
+                fig(self.path_force_error_rms_n, 1.0, 3),
+                fig(self.path_force_error_peak_n, 1.0, 3)
+            ));
+        }
+        v
     }
     fn brief(&self) -> Vec<String> {
         use super::fig_unit;

@@ -271,7 +271,14 @@ impl OrthosisParams {
         let tip_p = last_from_tip.translation.vector;
         let face = Vector3::z() * self.sensor_height_m;
         RigidOrthosis::new(
-            ExactHandle::at_rest(self.m2_kg, self.s2_n_per_m, self.d2_n_s_per_m, dt_s, g),
+            // at rest under its own weight and the force resting on it
+            ExactHandle::at_rest(
+                self.m2_kg,
+                self.s2_n_per_m,
+                self.d2_n_s_per_m,
+                dt_s,
+                &(g + self.resting_n / self.m2_kg),
+            ),
             self.m2_kg,
             self.sensor_mass_kg,
             [
@@ -305,6 +312,11 @@ pub struct OrthosisParams {
     pub attached: bool,
     /// How the sensor and the handle are simulated.
     pub model: OrthosisModel,
+    /// A force resting on the handle from the start, base frame [N] (default none): the
+    /// weight of a patient's arm strapped in ([`crate::engine::Load::resting_force`]). The
+    /// rigid orthosis's handle starts at rest under it, so the sensor reads it from the first
+    /// sample and the tare takes it off (the sensor zeroed with the arm in place).
+    pub resting_n: Vector3<f64>,
 }
 
 /// How the F/T sensor and the handle are simulated (`orthosis.model` of a scenario).
@@ -339,6 +351,7 @@ impl Default for OrthosisParams {
             sensor_height_m: 0.0375,
             attached: true,
             model: OrthosisModel::default(),
+            resting_n: Vector3::zeros(),
         }
     }
 }
