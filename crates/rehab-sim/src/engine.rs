@@ -236,13 +236,6 @@ pub struct LoadInput {
 pub trait Load: Send {
     /// The force on the handle, base frame [N].
     fn force(&mut self, at: &LoadInput) -> Vector3<f64>;
-    /// The force resting on the handle when the sensor is tared, base frame [N] (default
-    /// none): the weight of an arm strapped into the orthosis, which the tare takes off the
-    /// readings as a clinic zeroes the sensor with the arm in place. The kind's orthosis
-    /// carries the same force from the start ([`crate::plant::OrthosisParams::resting_n`]).
-    fn resting_force(&self) -> Vector3<f64> {
-        Vector3::zeros()
-    }
     /// The articulated arm's state, if there is one.
     fn arm(&self) -> Option<ArmSample> {
         None
@@ -326,6 +319,12 @@ pub struct Session {
     pub hold_model: Model<6>,
     /// Payload below the sensor [kg] (its weight is not the patient's force).
     pub payload_kg: f64,
+    /// The force resting on the handle from the start, base frame [N]: the weight of an arm
+    /// strapped into the orthosis ([`crate::plant::OrthosisParams::resting_n`], which the
+    /// plant's handle starts at rest under). The sensor's tare takes it off the laws'
+    /// readings, as a clinic zeroes the sensor with the arm in place; the supervisor's
+    /// readings get it back (its contact and cross-checks see the whole force).
+    pub resting_n: Vector3<f64>,
     /// The phases, in order.
     pub phases: Vec<Phase>,
 }
@@ -421,11 +420,7 @@ pub struct Outcome {
 /// A later phase's builder failing, or a supervisor configuration refused.
 pub fn run(session: &mut Session, observer: &mut dyn Observer) -> Result<Outcome, SimError> {
     let mut lp = Loop::new(session)?;
-    // an arm resting on the handle from the start (the plant's handle at rest under it)
-    lp.resting_n = session
-        .phases
-        .first()
-        .map_or_else(Vector3::zeros, |p| p.load.resting_force());
+    lp.resting_n = session.resting_n;
     // tare the sensor at rest before the patient's force, the payload's weight known; the
     // resting arm is in the tare, so the laws read the patient's own force
     let tare_n = match &mut session.sensor {
@@ -508,9 +503,7 @@ struct Loop {
     held_model: Model<6>,
     data: Data<6>,
     g: Vector3<f64>,
-    /// The force resting on the handle at the tare, base frame [N] ([`Load::resting_force`]):
-    /// off the laws' readings, back in the supervisor's (its contact and cross-checks see
-    /// the whole force on the handle).
+    /// The force resting on the handle at the tare, base frame [N] ([`Session::resting_n`]).
     resting_n: Vector3<f64>,
     k: u64,
     planned: f64,

@@ -677,6 +677,14 @@ impl PatientCfg {
         }
     }
 
+    /// The force model of a force or profile patient, its noise seeded with `seed`.
+    #[must_use]
+    pub fn force_model(&self, seed: u64) -> crate::patient::Patient {
+        let f = self.force();
+        crate::patient::Patient::new(self.kind(), f.force_n, f.ramp_s, f.noise_n, seed)
+            .with_profile(self.force_profile())
+    }
+
     /// The profile of a `profile` patient.
     #[must_use]
     pub fn force_profile(&self) -> Option<crate::patient::Profile> {

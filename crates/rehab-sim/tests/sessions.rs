@@ -1083,4 +1083,34 @@ fn gravity_on_the_circle_with_and_without_the_reference() {
             "{law}: {b:?}"
         );
     }
+    // refused, by name: an arm on the multibody orthosis (its handle starts unloaded), a
+    // modelled patient's arm on a real robot, no arm without the reference
+    let path = format!(
+        "{}/../../scenarios/gravity_circle_pid.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let text = std::fs::read_to_string(&path).unwrap();
+    for (sets, field) in [
+        (vec!["orthosis.model=\"multibody\""], "patient.arm_mass_kg"),
+        (
+            vec![
+                "session.plant=\"ur\"",
+                "ur.host=\"127.0.0.1\"",
+                "sensor.noise_n=0.0",
+            ],
+            "patient.arm_mass_kg",
+        ),
+        (
+            vec![
+                "controller.arm_mass_kg=0.0",
+                "controller.gravity_reference=false",
+            ],
+            "controller.gravity_reference",
+        ),
+    ] {
+        let sets: Vec<String> = sets.into_iter().map(String::from).collect();
+        let t = Scenario::apply_overrides(&text, &sets, &path).unwrap();
+        let e = Scenario::from_toml(&t, &path).unwrap_err().to_string();
+        assert!(e.contains(field), "{sets:?}: {e}");
+    }
 }

@@ -703,6 +703,7 @@ impl ThesisHybrid {
         let e_task = task_error(&p, &r_now, &p, &c.rotation_ref);
         let e_rot = Vector3::new(e_task[3], e_task[4], e_task[5]);
         let torque = -e_rot * c.rot_kp_nm_per_rad - w * c.rot_kd_nm_s_per_rad + m_carry;
+        let mut singular = false;
         let (tau, wrench) = match c.law {
             HybridLaw::JacobianTranspose => {
                 let f = f_radial + f_plane + f_tan;
@@ -733,8 +734,13 @@ impl ThesisHybrid {
                     SVector::<f64, 6>::from([a_lin.x, a_lin.y, a_lin.z, alpha.x, alpha.y, alpha.z]);
                 let jd = *self.model.jacobian_dot(&mut self.data, q, qd);
                 // eq. (4.41); no inverse: no acceleration (the bias torque)
-                let a_q = joint_acceleration(&j, &jd, qd, &a_x, &Dls::NAKAMURA)
-                    .map_or_else(SVector::zeros, |(a, _)| a);
+                let a_q = joint_acceleration(&j, &jd, qd, &a_x, &Dls::NAKAMURA).map_or_else(
+                    || {
+                        singular = true;
+                        SVector::zeros()
+                    },
+                    |(a, _)| a,
+                );
                 // eq. (4.48): the force law's a_f along the tangent, through J_gᵀ
                 let wrench = SVector::<f64, 6>::from([
                     f_tan.x, f_tan.y, f_tan.z, m_carry.x, m_carry.y, m_carry.z,
@@ -756,7 +762,11 @@ impl ThesisHybrid {
             reference_n: reference,
             triggered: trig.active,
             tangential_speed_m_per_s: v.dot(&t),
-            status: trig.status,
+            status: if singular {
+                Status::Singular
+            } else {
+                trig.status
+            },
         };
         self.last
     }

@@ -778,7 +778,18 @@ impl SlidingImpedanceConfig {
     /// [`RehabError::OutOfRange`] naming `dt_s`; those of [`ModelBounds::of_model`].
     pub fn for_model(model: &Model<6>, dt_s: f64) -> Result<Self, RehabError> {
         positive("dt_s", dt_s)?;
-        let b = ModelBounds::of_model(model)?;
+        Self::from_bounds(model, ModelBounds::of_model(model)?, dt_s)
+    }
+
+    /// [`SlidingImpedanceConfig::for_model`] on bounds `b` already computed for `model` (a
+    /// caller that builds several controllers on one model samples it once).
+    ///
+    /// # Errors
+    /// [`RehabError::OutOfRange`] naming `dt_s` or a field of `b`;
+    /// [`RehabError::Numerical`] for a mass matrix that does not factor.
+    pub fn from_bounds(model: &Model<6>, b: ModelBounds, dt_s: f64) -> Result<Self, RehabError> {
+        positive("dt_s", dt_s)?;
+        b.check()?;
         let k_d = b.reach_m * FORCE_ERROR_N + SVector::repeat(MOMENT_ERROR_NM);
         let total = b.apparent_inertia_min / dt_s;
         let mut c = Self {

@@ -114,7 +114,7 @@ impl Law for CircleLaw {
 }
 
 /// A force-profile patient along the circle's tangent at the handle, the weight of their
-/// arm (`patient.arm_mass_kg`) resting on it.
+/// arm (`patient.arm_mass_kg`) resting on it (as the orthosis's `resting_n`, from the start).
 struct TangentPatient {
     patient: Patient,
     path: CirclePath,
@@ -152,10 +152,6 @@ impl Load for TangentPatient {
     fn force(&mut self, at: &LoadInput) -> Vector3<f64> {
         let (_, tan, _, _) = self.path.frame_at(&at.handle_m);
         tan * self.patient.force(at.t_s) + self.weight_n
-    }
-
-    fn resting_force(&self) -> Vector3<f64> {
-        self.weight_n
     }
 }
 
@@ -259,16 +255,8 @@ pub fn build(sc: &Setup, c: &ThesisHybridSettings, path: &CirclePath) -> Result<
             reflex_peak_nm: 0.0,
         })
     } else {
-        let f = sc.patient.force();
         Box::new(TangentPatient {
-            patient: Patient::new(
-                sc.patient.kind(),
-                f.force_n,
-                f.ramp_s,
-                f.noise_n,
-                sc.session.seed,
-            )
-            .with_profile(sc.patient.force_profile()),
+            patient: sc.patient.force_model(sc.session.seed),
             path,
             weight_n: resting,
         })
@@ -373,6 +361,13 @@ impl super::Kind for Circle {
     }
     fn validate(c: &Self::Settings, setup: &Setup) -> Result<(), Refused> {
         let arm = setup.patient.force().arm_mass_kg;
+        if arm > 0.0 && setup.session.plant == crate::plant::PlantKind::Ur {
+            return Err(Refused::new(
+                "patient.arm_mass_kg",
+                arm,
+                "0 with session.plant = \"ur\" (the patient and their arm are real there; model the arm with controller.arm_mass_kg)",
+            ));
+        }
         if arm > 0.0 && setup.orthosis.model == crate::plant::OrthosisModel::Multibody {
             return Err(Refused::new(
                 "patient.arm_mass_kg",

@@ -279,6 +279,7 @@ pub fn session(
         tcp_model: supervisor_model(&orth)?,
         hold_model: hold_model(&orth)?,
         payload_kg: orth.sensor_mass_kg + orth.m2_kg,
+        resting_n: orth.resting_n,
         phases,
     })
 }

@@ -19,7 +19,7 @@
 use nalgebra::{SVector, Vector3};
 use rehab_core::control::servo::Setpoint;
 use rehab_core::robot::{Data, Model};
-use rehab_core::safety::singularity::{SlidingImpedance, SlidingImpedanceConfig};
+use rehab_core::safety::singularity::{ModelBounds, SlidingImpedance, SlidingImpedanceConfig};
 use serde::{Deserialize, Serialize};
 
 use super::plant::{self, KindLimits, PlantSpec};
@@ -67,13 +67,15 @@ impl Default for SlidingHoldSettings {
 }
 
 impl SlidingHoldSettings {
-    /// The controller's configuration on `model` at the control period `dt_s` [s].
+    /// The controller's configuration at the control period `dt_s` [s], on the controller's
+    /// model ([`plant::tcp_model`]).
     ///
     /// # Errors
     /// The field refused, under its name in `[controller]`.
-    pub fn config(&self, model: &Model<6>, dt_s: f64) -> Result<SlidingImpedanceConfig, Refused> {
-        let d = SlidingImpedanceConfig::for_model(model, dt_s)
-            .map_err(|e| Refused::core("session", &e))?;
+    pub fn config(&self, dt_s: f64) -> Result<SlidingImpedanceConfig, Refused> {
+        let model = plant::tcp_model()
+            .map_err(|_| Refused::new("controller", "the embedded URDF", "a model that loads"))?;
+        let d = preset(&model, dt_s).map_err(|e| Refused::core("session", &e))?;
         let cfg = SlidingImpedanceConfig {
             kd: SVector::repeat(self.kd_per_s),
             kp: SVector::repeat(self.kp_per_s2),
@@ -106,6 +108,20 @@ impl SlidingHoldSettings {
         let d = Vector3::from(self.push_direction);
         (d.iter().all(|x| x.is_finite()) && d.norm() > 1e-9).then(|| d.normalize())
     }
+}
+
+/// The preset at `dt_s` on the controller's model (the arm with its sensor and orthosis,
+/// [`plant::tcp_model`]), its bounds sampled once per process: the check and the build, and
+/// every session of a sweep, share them.
+fn preset(model: &Model<6>, dt_s: f64) -> Result<SlidingImpedanceConfig, rehab_core::RehabError> {
+    static BOUNDS: std::sync::OnceLock<ModelBounds> = std::sync::OnceLock::new();
+    let b = if let Some(b) = BOUNDS.get() {
+        *b
+    } else {
+        let b = ModelBounds::of_model(model)?;
+        *BOUNDS.get_or_init(|| b)
+    };
+    SlidingImpedanceConfig::from_bounds(model, b, dt_s)
 }
 
 /// The patient's scalar force along the push direction.
@@ -227,7 +243,7 @@ pub const LIMITS: KindLimits = KindLimits {
 pub fn build(sc: &Setup, c: &SlidingHoldSettings) -> Result<Session, SimError> {
     let model = plant::tcp_model()?;
     let cfg = c
-        .config(&model, sc.session.tau_s)
+        .config(sc.session.tau_s)
         .map_err(|r| SimError::World(r.expected))?;
     let ctrl = SlidingImpedance::new(cfg)?;
     let q_rest = SVector::from(c.q_rest_rad);
@@ -239,16 +255,8 @@ pub fn build(sc: &Setup, c: &SlidingHoldSettings) -> Result<Session, SimError> {
     let safety = plant::safety(sc, LIMITS, &tip_rest)?;
     let orth = plant::orthosis(sc, OrthosisParams::default());
     let mut session = plant::session(&PlantSpec::of(sc), &q_rest, orth, Vec::new())?;
-    let f = sc.patient.force();
     let load = Pusher {
-        patient: Patient::new(
-            sc.patient.kind(),
-            f.force_n,
-            f.ramp_s,
-            f.noise_n,
-            sc.session.seed,
-        )
-        .with_profile(sc.patient.force_profile()),
+        patient: sc.patient.force_model(sc.session.seed),
         dir,
     };
     let law = SlidingHoldLaw {
@@ -264,7 +272,7 @@ pub fn build(sc: &Setup, c: &SlidingHoldSettings) -> Result<Session, SimError> {
         err_sq: 0.0,
         deflection_peak: 0.0,
         tip_peak: 0.0,
-        push_peak: 0.0,
+        push_peak: f64::NEG_INFINITY,
         inside: 0,
         samples: 0,
         last: LawReport::mode("layer"),
@@ -292,8 +300,8 @@ pub struct SlidingHoldSummary {
     /// The orthosis frame's largest distance from where the rest pose puts it [m] (None: no
     /// sample ran).
     pub tip_deflection_peak_m: Option<f64>,
-    /// The largest push along the push direction, from the F/T sensor's estimate [N] (None:
-    /// no sample ran).
+    /// The largest push along the push direction, from the F/T sensor's estimate [N]
+    /// (negative: the patient only pulled; None: no sample ran).
     pub push_peak_n: Option<f64>,
     /// The fraction of samples with every joint inside the boundary layer (where the
     /// switching term is linear) [1] (None: no sample ran).
@@ -335,10 +343,7 @@ impl super::Kind for SlidingHold {
                 "a finite, non-zero vector (base frame)",
             ));
         }
-        let model = plant::tcp_model().map_err(|_| {
-            Refused::new("controller", "the embedded URDF", "a model that loads")
-        })?;
-        c.config(&model, setup.session.tau_s).map(|_| ())
+        c.config(setup.session.tau_s).map(|_| ())
     }
     fn limits(_: &Setup) -> KindLimits {
         LIMITS
